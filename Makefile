@@ -1,0 +1,31 @@
+# Two front doors: `make demo` (the simulated pour) and `make test`.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export OPENBLAS_NUM_THREADS ?= 1
+export OMP_NUM_THREADS ?= 1
+
+.PHONY: setup test bench demo train clean
+
+$(VENV)/.installed: setup.py requirements.txt
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade 'pip<26' 'setuptools<80' wheel
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $@
+
+setup: $(VENV)/.installed
+
+test: setup
+	$(PY) -m pytest -q test
+
+bench: setup
+	$(PY) -m audio_pouring.bench
+
+demo: setup
+	$(VENV)/bin/audio-pouring demo
+
+train: setup
+	$(VENV)/bin/audio-pouring train --out models/pouringnet_lstm.pt
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,1 @@
+"""Closed-loop robotic pouring by sound (PouringNet) for ROS 2 Jazzy."""

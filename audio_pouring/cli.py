@@ -1,0 +1,93 @@
+"""The `audio-pouring` command: train, evaluate, estimate."""
+import argparse
+import os
+import sys
+from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def default_model_path() -> Path:
+    """The shipped model: in the source tree, or in share/ of an install."""
+    for candidate in (PACKAGE_DIR.parent / 'models' / 'pouringnet_lstm.pt',
+                      Path(sys.prefix) / 'share' / 'audio_pouring' / 'models' / 'pouringnet_lstm.pt'):
+        if candidate.is_file():
+            return candidate
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('audio_pouring')) / 'models' / 'pouringnet_lstm.pt'
+    except Exception:  # no ament index: say where we looked
+        return PACKAGE_DIR.parent / 'models' / 'pouringnet_lstm.pt'
+
+
+def _threads(n):
+    # torch and OpenBLAS each default to all cores and fight over two.
+    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+    import torch
+    torch.set_num_threads(n)
+
+
+def cmd_train(a):
+    _threads(a.threads)
+    from .train import train
+    train(kind=a.kind, steps=a.steps, batch=a.batch, seed=a.seed, out=a.out, threads=a.threads)
+
+
+def cmd_evaluate(a):
+    _threads(1)
+    from .evaluate import evaluate
+    models = {k: v for k, v in (('lstm', a.model), ('gru', a.gru), ('fc', a.fc)) if v}
+    evaluate(models, out=a.json)
+
+
+def cmd_estimate(a):
+    _threads(1)
+    from .estimate import estimate, plot, write_csv
+    readings, frames, cfg = estimate(a.recording, a.model, a.mouth_radius)
+    write_csv(readings, a.csv)
+    n = sum(r.air_column_mm is not None for r in readings)
+    print(f'{a.recording}: {len(readings)} frames, {n} with a reading -> {a.csv}')
+    if a.plot:
+        plot(readings, frames, cfg, a.plot, title=Path(a.recording).name)
+        print(f'plot -> {a.plot}')
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog='audio-pouring', description=__doc__)
+    sub = p.add_subparsers(dest='command', required=True)
+    t = sub.add_parser('train', help='train a model on simulated pours')
+    t.add_argument('--kind', choices=['lstm', 'gru', 'fc'], default='lstm')
+    t.add_argument('--steps', type=int, default=6000)
+    t.add_argument('--batch', type=int, default=32)
+    t.add_argument('--seed', type=int, default=0)
+    t.add_argument('--threads', type=int, default=2)
+    t.add_argument('--out', required=True, help='where to save the model (.pt)')
+    t.set_defaults(func=cmd_train)
+    e = sub.add_parser('evaluate', help='score models on the held-out synthetic test set')
+    e.add_argument('--model', default=str(default_model_path()), help='the LSTM model')
+    e.add_argument('--gru', help='an AudioGRU model to compare')
+    e.add_argument('--fc', help='an AudioFC model to compare')
+    e.add_argument('--json', help='write the figures here')
+    e.set_defaults(func=cmd_evaluate)
+    s = sub.add_parser('estimate', help='run the streaming estimator over a recording')
+    s.add_argument('recording', help='a WAV/FLAC/OGG file, any common rate, mono or stereo')
+    s.add_argument('--csv', required=True)
+    s.add_argument('--plot', help='write a PNG of spectrogram and H_a')
+    s.add_argument('--model', default=str(default_model_path()))
+    s.add_argument('--mouth-radius', type=float, help='container mouth radius (m): adds the physics estimate')
+    s.set_defaults(func=cmd_estimate)
+    return p
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f'audio-pouring {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The ROS-free core: DSP, model, physics, containers. No rclpy imports here."""

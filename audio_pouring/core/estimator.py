@@ -1,0 +1,55 @@
+"""The streaming perception path in one object: audio chunks in, readings out.
+
+Resampler -> StftFramer -> StreamingModel (+ optional ResonanceTracker). The
+ROS graph splits the same objects across spectrogram_node and inference_node;
+the CLI, the evaluation and the benchmark use this one.
+"""
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .dsp import Resampler, StftFramer
+from .model import PouringNet, StreamingModel
+from .physics import ResonanceTracker
+
+
+@dataclass(frozen=True)
+class Reading:
+    time_s: float                 # end of the frame's last sample, in input time
+    air_column_mm: Optional[float]  # None: no reading (no pour audible)
+    presence: float               # probability that a pour is audible
+    physics_mm: Optional[float] = None
+
+
+class StreamingEstimator:
+    def __init__(self, model: PouringNet, sample_rate: int, mouth_radius_m: float = None):
+        self.cfg = model.cfg
+        dsp = self.cfg.dsp
+        self.resampler = Resampler(sample_rate, dsp.sample_rate)
+        self.framer = StftFramer(dsp)
+        self.net = StreamingModel(model)
+        self.physics = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
+        self._frames_out = 0
+
+    def reset(self) -> None:
+        """Forget the state (a new pour); the audio clock keeps running."""
+        self.net.reset()
+        if self.physics:
+            self.physics.reset()
+
+    def frame_time(self, k: int) -> float:
+        dsp = self.cfg.dsp
+        return (k * dsp.hop + dsp.n_fft) / dsp.sample_rate + self.resampler.delay_s
+
+    def step_frame(self, frame_db: np.ndarray) -> Reading:
+        ha, presence = self.net.step(frame_db)
+        phys = self.physics.step(frame_db) if self.physics else None
+        t = self.frame_time(self._frames_out)
+        self._frames_out += 1
+        present = presence >= self.cfg.presence_threshold
+        return Reading(t, ha if present else None, presence, phys if present else None)
+
+    def push(self, samples: np.ndarray) -> list:
+        frames = self.framer.push(self.resampler.push(samples))
+        return [self.step_frame(f) for f in frames]

@@ -1,0 +1,203 @@
+"""PouringNet (Liang et al. 2019) and the paper's baselines, plus streaming.
+
+Network: input normalisation (the training set's per-bin dB mean/std, stored
+in the model) -> encoder (1-layer LSTM or GRU 257 -> 256, or for AudioFC a
+per-frame FC+BN+ReLU) -> height predictor (FC + BatchNorm + ReLU, linear out).
+The output layer has two units: H_a, and a "pour audible" logit. The second is
+our addition: it is how the estimator says "no reading" on silence, room noise,
+speech or a pour that has ended, instead of inventing a number (the paper's
+model says -5 mm on silence).
+
+The batch forward (torch) is for training and evaluation. `StreamingModel` is
+the per-hop path: one frame in, H_a out, state kept, in numpy with BatchNorm
+folded into the linear layers, because a single LSTM step is ~50 us of BLAS
+and torch's per-op dispatch would cost more than the maths. Tests hold the two
+equal.
+"""
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from .dsp import DspConfig
+
+CONFIG_VERSION = 1
+KINDS = ('lstm', 'gru', 'fc')
+
+
+class ModelConfigError(ValueError):
+    """A model file that this code cannot run as it is configured."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    kind: str = 'lstm'
+    hidden: int = 256
+    head_hidden: int = 128
+    dsp: DspConfig = DspConfig()
+    norm_mean: tuple = ()          # per-bin dB mean of the training set
+    norm_std: tuple = ()           # per-bin dB std
+    ha_offset_mm: float = 125.0    # output unit 0 is (H_a - offset) / scale
+    ha_scale_mm: float = 75.0
+    span_mm: tuple = (5.0, 260.0)  # H_a range the model was trained on
+    presence_threshold: float = 0.5
+    trained: dict = field(default_factory=dict)  # provenance: command, date, data ranges
+    version: int = CONFIG_VERSION
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ModelConfigError(f'unknown model kind {self.kind!r}; expected one of {KINDS}')
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d['dsp'] = self.dsp.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> 'ModelConfig':
+        d = dict(d)
+        if d.get('version') != CONFIG_VERSION:
+            raise ModelConfigError(
+                f'model config version {d.get("version")!r} is not supported (this code reads {CONFIG_VERSION})')
+        d['dsp'] = DspConfig(**d['dsp'])
+        d['norm_mean'] = tuple(d['norm_mean'])
+        d['norm_std'] = tuple(d['norm_std'])
+        d['span_mm'] = tuple(d['span_mm'])
+        return cls(**d)
+
+
+class PouringNet(nn.Module):
+    """AudioLSTM (PouringNet), AudioGRU or AudioFC, by config.kind."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        n_bins = cfg.dsp.n_bins
+        mean = torch.tensor(cfg.norm_mean or [0.0] * n_bins, dtype=torch.float32)
+        std = torch.tensor(cfg.norm_std or [1.0] * n_bins, dtype=torch.float32)
+        self.register_buffer('norm_mean', mean)
+        self.register_buffer('norm_std', std)
+        if cfg.kind == 'lstm':
+            self.encoder = nn.LSTM(n_bins, cfg.hidden, batch_first=True)
+        elif cfg.kind == 'gru':
+            self.encoder = nn.GRU(n_bins, cfg.hidden, batch_first=True)
+        else:
+            self.encoder = nn.Sequential(nn.Linear(n_bins, cfg.hidden), nn.BatchNorm1d(cfg.hidden), nn.ReLU())
+        self.fc = nn.Linear(cfg.hidden, cfg.head_hidden)
+        self.bn = nn.BatchNorm1d(cfg.head_hidden)
+        self.out = nn.Linear(cfg.head_hidden, 2)
+
+    def forward(self, frames_db: torch.Tensor) -> torch.Tensor:
+        """(batch, time, bins) dB -> (batch, time, 2): normalised H_a, presence logit."""
+        x = (frames_db - self.norm_mean) / self.norm_std
+        b, t, _ = x.shape
+        if self.cfg.kind == 'fc':
+            enc = self.encoder[2](self.encoder[1](self.encoder[0](x).reshape(b * t, -1)))
+        else:
+            enc, _ = self.encoder(x)
+            enc = enc.reshape(b * t, -1)
+        y = self.out(torch.relu(self.bn(self.fc(enc))))
+        return y.reshape(b, t, 2)
+
+    def to_mm(self, y: torch.Tensor) -> torch.Tensor:
+        return y[..., 0] * self.cfg.ha_scale_mm + self.cfg.ha_offset_mm
+
+
+def save_model(model: PouringNet, path) -> None:
+    torch.save({'config': model.cfg.to_dict(), 'state_dict': model.state_dict()}, str(path))
+
+
+def load_model(path, dsp: DspConfig = None) -> PouringNet:
+    """Load a model file; refuse one trained for a different DSP than `dsp`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'model file not found: {path}')
+    try:
+        blob = torch.load(str(path), map_location='cpu', weights_only=True)
+        cfg = ModelConfig.from_dict(blob['config'])
+    except ModelConfigError:
+        raise
+    except Exception as exc:  # a truncated file, a pickled module, a foreign format
+        raise ModelConfigError(f'{path} is not an audio_pouring model file: {exc}') from exc
+    if dsp is not None and dsp != cfg.dsp:
+        raise ModelConfigError(
+            f'{path} was trained on spectrograms {cfg.dsp}, but the running DSP is {dsp}; '
+            'retrain the model or configure the DSP to match')
+    model = PouringNet(cfg)
+    model.load_state_dict(blob['state_dict'])
+    model.eval()
+    return model
+
+
+def _fold_bn(linear: nn.Linear, bn: nn.BatchNorm1d):
+    scale = (bn.weight / torch.sqrt(bn.running_var + bn.eps)).detach().double().numpy()
+    w = linear.weight.detach().double().numpy() * scale[:, None]
+    b = (linear.bias.detach().double().numpy() - bn.running_mean.detach().double().numpy()) * scale \
+        + bn.bias.detach().double().numpy()
+    return w.astype(np.float32), b.astype(np.float32)
+
+
+def _sigmoid(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+class StreamingModel:
+    """One spectrogram frame in, (H_a mm, presence probability) out; state kept."""
+
+    def __init__(self, model: PouringNet):
+        cfg = self.cfg = model.cfg
+        model = model.eval()
+        self._mean = model.norm_mean.numpy().astype(np.float32)
+        self._inv_std = (1.0 / model.norm_std.numpy()).astype(np.float32)
+        enc = model.encoder
+        if cfg.kind == 'fc':
+            self._w_enc, self._b_enc = _fold_bn(enc[0], enc[1])
+        else:
+            w_ih = enc.weight_ih_l0.detach().numpy()
+            w_hh = enc.weight_hh_l0.detach().numpy()
+            self._b_ih = enc.bias_ih_l0.detach().numpy().astype(np.float32)
+            self._b_hh = enc.bias_hh_l0.detach().numpy().astype(np.float32)
+            self._w_ih = np.ascontiguousarray(w_ih, np.float32)
+            self._w_hh = np.ascontiguousarray(w_hh, np.float32)
+            if cfg.kind == 'lstm':
+                # One matrix on [x, h]: a single BLAS call per step.
+                self._w_cat = np.ascontiguousarray(np.hstack([w_ih, w_hh]), np.float32)
+                self._b_cat = self._b_ih + self._b_hh
+        self._w_fc, self._b_fc = _fold_bn(model.fc, model.bn)
+        self._w_out = model.out.weight.detach().numpy().astype(np.float32)
+        self._b_out = model.out.bias.detach().numpy().astype(np.float32)
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.cfg.hidden
+        self._h = np.zeros(n, np.float32)
+        self._c = np.zeros(n, np.float32)
+        self._xh = np.zeros(self.cfg.dsp.n_bins + n, np.float32)
+
+    def step(self, frame_db: np.ndarray):
+        x = (np.asarray(frame_db, np.float32) - self._mean) * self._inv_std
+        n = self.cfg.hidden
+        if self.cfg.kind == 'lstm':
+            self._xh[:-n] = x
+            self._xh[-n:] = self._h
+            g = self._w_cat @ self._xh + self._b_cat
+            i, f, gg, o = _sigmoid(g[:n]), _sigmoid(g[n:2 * n]), np.tanh(g[2 * n:3 * n]), _sigmoid(g[3 * n:])
+            self._c = f * self._c + i * gg
+            self._h = o * np.tanh(self._c)
+            enc = self._h
+        elif self.cfg.kind == 'gru':
+            gi = self._w_ih @ x + self._b_ih
+            gh = self._w_hh @ self._h + self._b_hh
+            r = _sigmoid(gi[:n] + gh[:n])
+            z = _sigmoid(gi[n:2 * n] + gh[n:2 * n])
+            cand = np.tanh(gi[2 * n:] + r * gh[2 * n:])
+            self._h = (1 - z) * cand + z * self._h
+            enc = self._h
+        else:
+            enc = np.maximum(self._w_enc @ x + self._b_enc, 0)
+        hid = np.maximum(self._w_fc @ enc + self._b_fc, 0)
+        y = self._w_out @ hid + self._b_out
+        ha_mm = float(y[0] * self.cfg.ha_scale_mm + self.cfg.ha_offset_mm)
+        return ha_mm, float(_sigmoid(y[1]))

@@ -1,0 +1,187 @@
+"""`audio-pouring evaluate`: the held-out synthetic test set, scored like the paper.
+
+Every clip is run through the streaming path (one frame at a time, state from
+the start of the clip, which begins before the pour) and scored from 0.5 s after
+the pour becomes audible. The seeds (1_000_000+) and the container geometries
+(sim.dataset.held_out_containers) are never used in training.
+"""
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from .core.dsp import DspConfig
+from .core.model import StreamingModel, load_model
+from .core.physics import ResonanceTracker
+from .datasets import cached
+from .sim.dataset import held_out_containers
+
+TEST_SEED = 1_000_000
+POURS_PER_CONTAINER = 8
+SCORE_AFTER_S = 0.5
+PAPER_RANGE_MM = (10.0, 150.0)
+TALL_RANGE_MM = (150.0, 250.0)
+GAIN_SHIFTS_DB = (-20.0, -10.0, 6.0)
+SNR_DB = 10.0
+
+
+def _seeds(block, n):
+    start = TEST_SEED + 10_000 * block
+    return range(start, start + n)
+
+
+def test_sets(cache_dir=None):
+    """{name: (FrameSet, mouth radius per example or None)} for every test."""
+    kw = {} if cache_dir is None else {'cache_dir': cache_dir}
+    sets = {}
+    for j, c in enumerate(held_out_containers()):
+        sets[f'acc/{c.name}'] = cached(f'test-{c.name}', _seeds(j, POURS_PER_CONTAINER), container=c, **kw)
+    base = held_out_containers()[5]  # an ordinary glass for the robustness sets
+    sets['gain/0'] = cached('test-gain0', _seeds(20, 16), container=base, gain_db=-30.0, **kw)
+    for g in GAIN_SHIFTS_DB:
+        sets[f'gain/{g:+.0f}'] = cached(f'test-gain{g:+.0f}', _seeds(20, 16), container=base,
+                                        gain_db=-30.0 + g, **kw)
+    each = SNR_DB + 10 * np.log10(3)  # three noises adding up to 10 dB below the pour
+    noise = {'fan': -each, 'hum': -each, 'broadband': -each}
+    for j, c in enumerate(held_out_containers()):
+        sets[f'snr10/{c.name}'] = cached(f'test-snr10-{c.name}', _seeds(30 + j, 3), container=c,
+                                         noise=noise, **kw)
+    sets['nopour'] = cached('test-nopour', _seeds(40, 60), no_pour=True, **kw)
+    return sets
+
+
+def scored_mask(pouring: np.ndarray, dsp: DspConfig = DspConfig()) -> np.ndarray:
+    """Pour frames from SCORE_AFTER_S after the pour first becomes audible."""
+    idx = np.flatnonzero(pouring)
+    mask = np.zeros_like(pouring)
+    if len(idx):
+        skip = int(round(SCORE_AFTER_S / dsp.hop_s))
+        mask[idx[0] + skip:] = True
+    return mask & pouring
+
+
+def run_stream(estimator, frames):
+    """(H_a mm or nan for no reading) per frame, from a fresh state."""
+    estimator.reset()
+    out = np.full(len(frames), np.nan)
+    for i, f in enumerate(frames):
+        r = estimator.step(f)
+        ha, presence = r if isinstance(r, tuple) else (r, 1.0)
+        if ha is not None and presence >= 0.5:
+            out[i] = ha
+    return out
+
+
+def _stats(err, truth):
+    e, t = np.abs(err), truth
+    paper = (t >= PAPER_RANGE_MM[0]) & (t <= PAPER_RANGE_MM[1]) & np.isfinite(e)
+    tall = (t > TALL_RANGE_MM[0]) & (t <= TALL_RANGE_MM[1]) & np.isfinite(e)
+    return {'mae_mm': float(e[paper].mean()) if paper.any() else None,
+            'within_2mm': float((e[paper] <= 2.0).mean()) if paper.any() else None,
+            'tall_mae_mm': float(e[tall].mean()) if tall.any() else None,
+            'frames': int(paper.sum() + tall.sum())}
+
+
+def evaluate_estimator(make, sets, radius_of=None):
+    """Accuracy over the acc/* sets; make(container_name) gives a fresh estimator."""
+    per = defaultdict(lambda: ([], []))
+    for name, fs in sets.items():
+        if not name.startswith('acc/'):
+            continue
+        cname = name.split('/', 1)[1]
+        est = make(cname)
+        for i in range(len(fs)):
+            frames, air, pouring = fs.example(i)
+            m = scored_mask(pouring)
+            pred = run_stream(est, frames)
+            per[cname][0].append(pred[m] - air[m])
+            per[cname][1].append(air[m])
+    table = {c: _stats(np.concatenate(e), np.concatenate(t)) for c, (e, t) in per.items()}
+    overall = _stats(np.concatenate([np.concatenate(e) for e, _ in per.values()]),
+                     np.concatenate([np.concatenate(t) for _, t in per.values()]))
+    return overall, table
+
+
+def robustness(model, sets):
+    est = StreamingModel(model)
+
+    def preds(fs):
+        out = []
+        for i in range(len(fs)):
+            frames, air, pouring = fs.example(i)
+            m = scored_mask(pouring)
+            out.append((run_stream(est, frames)[m], air[m]))
+        return out
+
+    base = preds(sets['gain/0'])
+    shifts = []
+    for g in GAIN_SHIFTS_DB:
+        for (p0, _), (p1, _) in zip(base, preds(sets[f'gain/{g:+.0f}'])):
+            shifts.append(np.abs(p1 - p0))
+    shifts = np.concatenate(shifts)
+    snr = [np.abs(p - a) for k in sets if k.startswith('snr10/') for p, a in preds(sets[k])]
+    snr = np.concatenate(snr)
+    nopour = [run_stream(est, sets['nopour'].example(i)[0]) for i in range(len(sets['nopour']))]
+    nopour = np.concatenate(nopour)
+    during = np.concatenate([p for k in sets if k.startswith('acc/') for p, _ in preds(sets[k])])
+    return {'gain_shift_mm': float(np.nanmedian(shifts)),
+            'snr10_mae_mm': float(np.nanmean(snr)),
+            'no_reading_on_non_pour': float(np.isnan(nopour).mean()),
+            'no_reading_during_pour': float(np.isnan(during).mean())}
+
+
+def evaluate(models: dict, out=None, cache_dir=None, log=print):
+    """models: {'lstm': path, 'gru': path, 'fc': path}; writes accuracy.json."""
+    sets = test_sets(cache_dir)
+    radius = {c.name: c.mouth_radius for c in held_out_containers()}
+    result, tables = {}, {}
+    loaded = {}
+    for kind, path in models.items():
+        model = loaded[kind] = load_model(path, DspConfig())
+        result[kind], tables[kind] = evaluate_estimator(lambda _c, m=model: StreamingModel(m), sets)
+    if 'lstm' in loaded:
+        gate = loaded['lstm']
+
+        class GatedPhysics:
+            """The tracker, reporting only where the network hears a pour."""
+
+            def __init__(self, cname):
+                self.net, self.tracker = StreamingModel(gate), ResonanceTracker(radius[cname])
+
+            def reset(self):
+                self.net.reset()
+                self.tracker.reset()
+
+            def step(self, f):
+                return self.tracker.step(f), self.net.step(f)[1]
+
+        result['physics'], tables['physics'] = evaluate_estimator(GatedPhysics, sets)
+        result['robustness'] = robustness(loaded['lstm'], sets)
+    result['per_container'] = {k: t for k, t in tables.items()}
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(result, indent=2))
+    log(format_table(result))
+    return result
+
+
+def format_table(result) -> str:
+    kinds = [k for k in ('fc', 'gru', 'lstm', 'physics') if k in result]
+    lines = ['| container | ' + ' | '.join(f'{k} MAE mm (<=2 mm)' for k in kinds) + ' |',
+             '|---|' + '---|' * len(kinds)]
+    names = list(result['per_container'][kinds[0]])
+
+    def cell(s):
+        if s['mae_mm'] is None:
+            return f"tall {s['tall_mae_mm']:.2f}"
+        tall = f", tall {s['tall_mae_mm']:.2f}" if s['tall_mae_mm'] is not None else ''
+        return f"{s['mae_mm']:.2f} ({100 * s['within_2mm']:.0f} %){tall}"
+
+    for n in names + ['all']:
+        row = [cell(result[k] if n == 'all' else result['per_container'][k][n]) for k in kinds]
+        lines.append(f'| {n} | ' + ' | '.join(row) + ' |')
+    if 'robustness' in result:
+        lines.append('')
+        lines += [f'- {k}: {v:.4g}' for k, v in result['robustness'].items()]
+    return '\n'.join(lines)

@@ -1,0 +1,1 @@
+"""A pouring-sound simulator: flow and level dynamics, acoustics, synthesis."""

@@ -1,0 +1,128 @@
+"""`audio-pouring train`: fit PouringNet (or a baseline) on simulated pours.
+
+Loss = MSE(H_a) + 0.01 * sum_t max(0, H_a[t+1] - H_a[t]) (the paper's
+monotonicity term, both on the normalised H_a and over frames where the pour
+is audible) + BCE of the "pour audible" output on every frame. Windows of 4 s
+(251 frames, as the paper's clips) are drawn half from a clip's start (so the
+model learns to lock on from silence) and half from anywhere; each window gets
+a random gain shift in dB, which is what makes the model gain-invariant.
+"""
+import datetime
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from .core.dsp import DspConfig
+from .core.model import ModelConfig, PouringNet, save_model
+from .datasets import FrameSet, cached
+
+WINDOW = 251
+MONO_WEIGHT = 0.01
+GAIN_AUG_DB = (-24.0, 10.0)
+TRAIN_SEEDS = range(0, 2400)
+VAL_SEEDS = range(500000, 500200)
+
+
+def norm_stats(fs: FrameSet):
+    x = fs.frames.astype(np.float32)
+    return x.mean(0), np.maximum(x.std(0), 1.0)
+
+
+class WindowSampler:
+    def __init__(self, fs: FrameSet, dsp: DspConfig, rng: np.random.Generator):
+        self.fs, self.dsp, self.rng = fs, dsp, rng
+
+    def batch(self, size, window=WINDOW):
+        bins = self.fs.frames.shape[1]
+        x = np.full((size, window, bins), self.dsp.db_floor, np.float32)
+        ha = np.zeros((size, window), np.float32)
+        pour = np.zeros((size, window), bool)
+        for j in range(size):
+            i = self.rng.integers(len(self.fs))
+            a, b = self.fs.offsets[i], self.fs.offsets[i + 1]
+            n = b - a
+            start = 0 if (self.rng.random() < 0.5 or n <= window) else self.rng.integers(0, n - window)
+            m = min(window, n - start)
+            sl = slice(a + start, a + start + m)
+            gain = self.rng.uniform(*GAIN_AUG_DB)
+            x[j, :m] = np.maximum(self.fs.frames[sl].astype(np.float32) + gain, self.dsp.db_floor)
+            ha[j, :m] = np.nan_to_num(self.fs.air_mm[sl])
+            pour[j, :m] = self.fs.pouring[sl]
+        return torch.from_numpy(x), torch.from_numpy(ha), torch.from_numpy(pour)
+
+
+def loss_fn(model: PouringNet, x, ha_mm, pour):
+    y = model(x)
+    cfg = model.cfg
+    target = (ha_mm - cfg.ha_offset_mm) / cfg.ha_scale_mm
+    mask = pour.float()
+    mse = ((y[..., 0] - target) ** 2 * mask).sum() / mask.sum().clamp(min=1)
+    both = mask[:, 1:] * mask[:, :-1]
+    mono = (torch.relu(y[:, 1:, 0] - y[:, :-1, 0]) * both).sum(1).mean()
+    bce = nn.functional.binary_cross_entropy_with_logits(y[..., 1], mask)
+    return mse + MONO_WEIGHT * mono + bce, (mse.item(), mono.item(), bce.item())
+
+
+@torch.no_grad()
+def validate(model: PouringNet, fs: FrameSet, max_examples=200):
+    model.eval()
+    errs, correct, total = [], 0, 0
+    for i in range(min(len(fs), max_examples)):
+        x, ha, pour = fs.example(i)
+        y = model(torch.from_numpy(x)[None])[0]
+        pred = model.to_mm(y).numpy()
+        present = torch.sigmoid(y[:, 1]).numpy() > model.cfg.presence_threshold
+        errs.append(np.abs(pred - ha)[pour])
+        correct += int((present == pour).sum())
+        total += len(pour)
+    model.train()
+    e = np.concatenate(errs)
+    return float(e.mean()), float((e <= 2.0).mean()), correct / total
+
+
+def train(kind='lstm', steps=5000, batch=32, lr=2e-3, seed=0, out=None, threads=2,
+          cache_dir=None, train_seeds=TRAIN_SEEDS, val_seeds=VAL_SEEDS, log=print):
+    torch.manual_seed(seed)
+    torch.set_num_threads(threads)
+    dsp = DspConfig()
+    kw = {} if cache_dir is None else {'cache_dir': cache_dir}
+    fs = cached('train', train_seeds, **kw)
+    val = cached('val', val_seeds, **kw)
+    mean, std = norm_stats(fs)
+    air = fs.air_mm[fs.pouring]
+    cfg = ModelConfig(kind=kind, dsp=dsp, norm_mean=tuple(map(float, mean)), norm_std=tuple(map(float, std)),
+                      span_mm=(float(np.floor(air.min())), float(np.ceil(air.max()))))
+    model = PouringNet(cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps))
+    sampler = WindowSampler(fs, dsp, np.random.default_rng(seed))
+    t0 = time.time()
+    bar = tqdm(range(steps), desc=f'train {kind}', mininterval=2.0)
+    for step in bar:
+        x, ha, pour = sampler.batch(batch)
+        loss, (mse, mono, bce) = loss_fn(model, x, ha, pour)
+        opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        sched.step()
+        if step % 50 == 0:
+            bar.set_postfix(rmse_mm=f'{np.sqrt(mse) * cfg.ha_scale_mm:.2f}', bce=f'{bce:.3f}')
+        if (step + 1) % 1000 == 0 or step + 1 == steps:
+            mae, w2, acc = validate(model, val, 60)
+            log(f'step {step + 1}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, presence acc {acc:.4f}')
+    mae, w2, acc = validate(model, val)
+    model.cfg = ModelConfig(**{**model.cfg.__dict__, 'trained': {
+        'command': f'audio-pouring train --kind {kind} --steps {steps} --batch {batch} --seed {seed}',
+        'date': datetime.date.today().isoformat(), 'train_clips': len(fs), 'train_seeds':
+        [train_seeds[0], train_seeds[-1]], 'minutes': round((time.time() - t0) / 60, 1),
+        'val_mae_mm': round(mae, 3), 'val_within_2mm': round(w2, 4), 'val_presence_acc': round(acc, 4)}})
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        save_model(model.eval(), out)
+        log(f'saved {out}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, presence acc {acc:.4f}')
+    return model.eval()

@@ -1,0 +1,44 @@
+import numpy as np
+import pytest
+
+from audio_pouring.core import containers as cont
+
+
+def test_cylinder_volume_and_inverse():
+    c = cont.cylinder('c', 0.1, 0.03)
+    assert c.capacity == pytest.approx(np.pi * 0.03 ** 2 * 0.1)
+    v = c.volume_for_air_column(0.04)
+    assert v == pytest.approx(np.pi * 0.03 ** 2 * 0.06)
+    assert c.air_column_for_volume(v) == pytest.approx(0.04, abs=1e-5)
+
+
+def test_frustum_volume_is_exact():
+    c = cont.tapered('cup', 0.1, 0.02, 0.04)
+    expected = np.pi * 0.1 * (0.02 ** 2 + 0.02 * 0.04 + 0.04 ** 2) / 3
+    assert c.capacity == pytest.approx(expected)
+    assert c.mouth_radius == 0.04
+
+
+def test_segments_follow_the_air_column():
+    b = cont.bottle('b', 0.25, 0.04, 0.012, 0.17, 0.2)
+    segs = b.air_column_segments(0.1)
+    assert sum(length for length, _ in segs) == pytest.approx(0.15)
+    assert segs[-1][1] == pytest.approx(0.012)
+    assert b.air_column_segments(0.25) == []
+
+
+@pytest.mark.parametrize('profile', [((0.0, 0.03),), ((0.1, 0.03), (0.2, 0.03)),
+                                     ((0.0, 0.03), (0.0, 0.03)), ((0.0, -0.1), (0.1, 0.03))])
+def test_bad_profiles_are_rejected(profile):
+    with pytest.raises(ValueError):
+        cont.Container('bad', profile)
+
+
+def test_load_containers(tmp_path):
+    p = tmp_path / 'c.yaml'
+    p.write_text('containers:\n  glass: {profile: [[0, 0.03], [0.12, 0.033]]}\n')
+    c = cont.load_containers(p)['glass']
+    assert c.height == pytest.approx(0.12)
+    p.write_text('containers:\n  glass: {radius: 3}\n')
+    with pytest.raises(ValueError, match='profile'):
+        cont.load_containers(p)

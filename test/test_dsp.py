@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+from scipy import signal
+
+from audio_pouring.core.dsp import (DspConfig, Resampler, StftFramer, resample_batch,
+                                    spectrogram_db)
+
+
+def _chunked(fn, x, seed, max_chunk=900):
+    rng = np.random.default_rng(seed)
+    out, i = [], 0
+    while i < len(x):
+        n = int(rng.integers(0, max_chunk))  # 0-length chunks too
+        out.append(fn(x[i:i + n]))
+        i += n
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize('rate', [44100, 48000, 16000, 22050, 8000])
+def test_resampler_streaming_equals_batch(rate):
+    x = np.random.default_rng(1).standard_normal(rate)
+    r = Resampler(rate)
+    y = _chunked(r.push, x, seed=rate)
+    ref = resample_batch(x, rate)
+    assert len(y) == len(ref) == 16000
+    np.testing.assert_allclose(y, ref, atol=1e-12)
+
+
+@pytest.mark.parametrize('rate', [44100, 48000])
+def test_resampler_keeps_a_tone_and_removes_aliases(rate):
+    t = np.arange(rate) / rate
+    x = np.sin(2 * np.pi * 1000 * t) + np.sin(2 * np.pi * 11000 * t)  # 11 kHz would alias to 5 kHz
+    y = Resampler(rate).push(x)[2000:]
+    spec = np.abs(np.fft.rfft(y * np.hanning(len(y))))
+    f = np.fft.rfftfreq(len(y), 1 / 16000)
+    assert abs(f[np.argmax(spec)] - 1000) < 2
+    assert spec[np.argmin(abs(f - 5000))] < 1e-3 * spec.max()
+    assert np.std(y) == pytest.approx(np.sqrt(0.5), rel=0.01)
+
+
+def test_resampler_rejects_nonsense_rates():
+    with pytest.raises(ValueError):
+        Resampler(0)
+
+
+def test_stft_framer_streaming_equals_batch():
+    cfg = DspConfig()
+    x = np.random.default_rng(2).standard_normal(16000)
+    framer = StftFramer(cfg)
+    frames = _chunked(lambda c: framer.push(c), x, seed=3)
+    ref = spectrogram_db(x, cfg)
+    assert frames.shape == ref.shape == (1 + (16000 - 512) // 256, 257)
+    np.testing.assert_allclose(frames, ref, atol=1e-4)
+
+
+def test_stft_frames_are_complete_and_immediate():
+    framer = StftFramer()
+    assert len(framer.push(np.zeros(511))) == 0
+    assert len(framer.push(np.zeros(1))) == 1    # the 512th sample completes frame 0
+    assert len(framer.push(np.zeros(255))) == 0
+    assert len(framer.push(np.zeros(1))) == 1    # one hop later, frame 1
+
+
+def test_spectrogram_matches_scipy_stft_magnitude():
+    x = np.random.default_rng(4).standard_normal(4096)
+    _, _, z = signal.stft(x, nperseg=512, noverlap=256, window='hann', boundary=None,
+                          padded=False, scaling='spectrum')
+    ref = 20 * np.log10(np.abs(z) * np.sum(signal.get_window('hann', 512))).T
+    np.testing.assert_allclose(spectrogram_db(x), ref, atol=1e-3)
+
+
+def test_db_floor_makes_silence_finite():
+    frames = spectrogram_db(np.zeros(2048))
+    assert np.all(frames == DspConfig().db_floor)

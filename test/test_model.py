@@ -1,0 +1,68 @@
+import numpy as np
+import pytest
+import torch
+
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.model import (KINDS, ModelConfig, ModelConfigError, PouringNet,
+                                      StreamingModel, load_model, save_model)
+
+
+def _model(kind):
+    torch.manual_seed(0)
+    m = PouringNet(ModelConfig(kind=kind, norm_mean=tuple([-40.0] * 257), norm_std=tuple([20.0] * 257)))
+    m.train()
+    with torch.no_grad():  # give BatchNorm non-trivial running statistics
+        for _ in range(3):
+            m(torch.randn(4, 40, 257) * 20 - 40)
+    return m.eval()
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_streaming_step_equals_batch_forward(kind):
+    m = _model(kind)
+    x = torch.randn(1, 120, 257) * 25 - 45
+    with torch.no_grad():
+        y = m(x)[0]
+    s = StreamingModel(m)
+    out = np.array([s.step(f) for f in x[0].numpy()])
+    np.testing.assert_allclose(out[:, 0], m.to_mm(y).numpy(), atol=1e-3)
+    np.testing.assert_allclose(out[:, 1], torch.sigmoid(y[:, 1]).numpy(), atol=1e-5)
+    s.reset()
+    np.testing.assert_allclose(s.step(x[0, 0].numpy())[0], out[0, 0], atol=1e-6)
+
+
+def test_save_load_round_trip(tmp_path):
+    m = _model('lstm')
+    path = tmp_path / 'm.pt'
+    save_model(m, path)
+    m2 = load_model(path, DspConfig())
+    x = torch.randn(2, 30, 257)
+    with torch.no_grad():
+        torch.testing.assert_close(m(x), m2(x))
+    assert m2.cfg == m.cfg
+
+
+def test_model_for_another_dsp_is_refused(tmp_path):
+    path = tmp_path / 'm.pt'
+    save_model(_model('gru'), path)
+    with pytest.raises(ModelConfigError, match='running DSP'):
+        load_model(path, DspConfig(hop=128))
+
+
+def test_unknown_config_version_is_refused(tmp_path):
+    m = _model('fc')
+    blob = {'config': {**m.cfg.to_dict(), 'version': 99}, 'state_dict': m.state_dict()}
+    torch.save(blob, tmp_path / 'm.pt')
+    with pytest.raises(ModelConfigError, match='version 99'):
+        load_model(tmp_path / 'm.pt')
+
+
+def test_pickled_module_is_refused(tmp_path):
+    torch.save(_model('lstm'), tmp_path / 'whole.pt')  # the research code's format
+    with pytest.raises(ModelConfigError, match='not an audio_pouring model'):
+        load_model(tmp_path / 'whole.pt')
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match='model file not found'):
+        load_model(tmp_path / 'nope.pt')
