@@ -13,7 +13,7 @@ import numpy as np
 from .core.dsp import DspConfig
 from .sim import dataset as simdata
 
-SIM_VERSION = 1
+SIM_VERSION = 2
 DEFAULT_CACHE = Path.home() / '.cache' / 'audio_pouring'
 
 

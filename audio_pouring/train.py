@@ -23,7 +23,7 @@ from .datasets import FrameSet, cached
 WINDOW = 251
 MONO_WEIGHT = 0.01
 GAIN_AUG_DB = (-24.0, 10.0)
-TRAIN_SEEDS = range(0, 2400)
+TRAIN_SEEDS = range(0, 3000)
 VAL_SEEDS = range(500000, 500200)
 
 

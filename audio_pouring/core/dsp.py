@@ -7,6 +7,7 @@ between them is where the chunk boundaries fall.
 """
 from dataclasses import asdict, dataclass
 from fractions import Fraction
+from functools import lru_cache
 
 import numpy as np
 from scipy import signal
@@ -35,9 +36,13 @@ class DspConfig:
         return asdict(self)
 
 
+@lru_cache(maxsize=8)
 def window(cfg: DspConfig) -> np.ndarray:
-    # Periodic Hann, as scipy.signal.stft and torch.stft use.
-    return signal.get_window('hann', cfg.n_fft).astype(np.float64)
+    # Periodic Hann, as scipy.signal.stft and torch.stft use. Cached: the
+    # framer asks for it every hop. Read-only so the cached array stays intact.
+    w = signal.get_window('hann', cfg.n_fft).astype(np.float64)
+    w.flags.writeable = False
+    return w
 
 
 def frames_to_db(frames: np.ndarray, cfg: DspConfig) -> np.ndarray:

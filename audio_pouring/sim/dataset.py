@@ -137,7 +137,7 @@ def to_frames(clip, dsp: DspConfig = DspConfig()) -> Example:
 
 def make_example(seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None) -> Example:
     rng = np.random.default_rng(seed)
-    sr = sr or int(rng.choice(RANGES['sample_rates'], p=[0.6, 0.3, 0.1]))
+    sr = sr or int(rng.choice(RANGES['sample_rates'], p=[0.8, 0.15, 0.05]))
     if no_pour is None:
         no_pour = rng.random() < RANGES['no_pour_fraction']
     if no_pour:

@@ -78,6 +78,7 @@ def time_varying_filter(x, responses, hop, nfft):
     return out[win_len // 2:win_len // 2 + len(x)]
 
 
+
 def _colored_noise(n, exponent, rng, sr):
     m = fft.next_fast_len(n, real=True)
     spec = fft.rfft(rng.standard_normal(m))
@@ -86,37 +87,24 @@ def _colored_noise(n, exponent, rng, sr):
     return y / (np.std(y) + 1e-12)
 
 
-def _bubbles(n, sr, rate_fn, radius_mm, rng):
-    """Sum of damped, chirping sinusoids at Poisson times with rate rate_fn(t)."""
-    out = np.zeros(n)
-    expected = rate_fn.sum() / sr
-    count = rng.poisson(expected)
-    if count == 0:
-        return out
-    p = rate_fn / rate_fn.sum()
-    times = rng.choice(n, size=count, p=p)
-    radii = np.exp(rng.uniform(np.log(radius_mm[0]), np.log(radius_mm[1]), count))
-    amps = radii ** 1.5 * rng.lognormal(0, 0.5, count)  # bigger bubbles are louder
-    dur = int(0.03 * sr)
-    tt = np.arange(dur) / sr
-    for t0, r, a in zip(times, radii, amps):
-        f0 = 3260.0 / r
-        if f0 > 0.45 * sr:
-            continue
-        damping = 0.043 * f0 + 0.0014 * f0 ** 1.5
-        chirp = 1 + 0.1 * damping * tt * rng.uniform(0, 1)
-        burst = a * np.sin(2 * np.pi * f0 * np.cumsum(chirp) / sr) * np.exp(-damping * tt)
-        end = min(n, t0 + dur)
-        out[t0:end] += burst[:end - t0]
-    return out
+class BlockConvolver:
+    """Uniformly partitioned FFT convolution: a long IR applied block by block."""
 
+    def __init__(self, ir: np.ndarray, block: int):
+        self.block = block
+        parts = -(-len(ir) // block)
+        padded = np.zeros(parts * block)
+        padded[:len(ir)] = ir
+        self._h = np.fft.rfft(padded.reshape(parts, block), 2 * block, axis=1)
+        self._x = np.zeros_like(self._h)  # spectra of the last `parts` input blocks
+        self._prev = np.zeros(block)
 
-def _splash_clicks(n, sr, rate_fn, rng):
-    """Short broadband impulses (drops and splashes hitting the surface)."""
-    times = np.flatnonzero(rng.random(n) < rate_fn / sr)
-    out = np.zeros(n)
-    out[times] = rng.standard_normal(len(times)) * 30
-    return signal.lfilter([1.0], [1.0, -0.7], out)
+    def push(self, x: np.ndarray) -> np.ndarray:
+        self._x = np.roll(self._x, 1, axis=0)
+        self._x[0] = np.fft.rfft(np.concatenate([self._prev, x]))
+        self._prev = x
+        y = np.fft.irfft(np.einsum('pf,pf->f', self._x, self._h), 2 * self.block)
+        return y[self.block:]
 
 
 def _reverb_ir(sr, rt60, rng):
@@ -192,66 +180,153 @@ class Clip:
     pouring: np.ndarray      # bool per sample: liquid is landing, the pour is audible
 
 
+class PourSynth:
+    """The sound of a pour, one 16 ms block at a time, from the flow and level.
+
+    This is the one synthesizer: `render_pour` drives it over a precomputed
+    pour for training data, fake_mic_node drives it live from the simulated
+    world. Each block's windowed excitation (around the block's centre) is
+    filtered by the air-column response at that block's level and overlap-added,
+    so the output follows the level without clicks. The samples returned by a
+    call start LATENCY_BLOCKS blocks before the state passed in (the window's
+    look-ahead).
+    """
+
+    LATENCY_BLOCKS = 2
+
+    def __init__(self, container: Container, acoustics: Acoustics, room: Room, sr: int,
+                 rng: np.random.Generator, background_s: float = 20.0):
+        self.container, self.ac, self.room, self.sr, self.rng = container, acoustics, room, sr, rng
+        self.hop = hop = int(round(BLOCK_S * sr))
+        self.win = 4 * hop
+        self.nfft = 1 << int(np.ceil(np.log2(self.win + 0.064 * sr)))
+        self._w = np.hanning(self.win + 1)[:-1] * 0.5  # periodic Hann at 1/4 overlap sums to 2
+        freqs = np.fft.rfftfreq(self.nfft, 1 / sr)
+        self._freqs = freqs
+        f = np.maximum(freqs, 20.0)
+        self._turb_shape = f ** (acoustics.turbulence_tilt / 2)
+        self._turb_shape /= np.sqrt(np.mean(self._turb_shape ** 2))
+        self._direct_shape = f ** (acoustics.direct_tilt / 2)
+        self._direct_shape /= np.sqrt(np.mean(self._direct_shape ** 2))
+        # Above 8 kHz (gone after resampling to 16 kHz) the air column is held
+        # flat at its 8 kHz value: resonances there cost the most and matter least.
+        self._n_low = int(np.searchsorted(freqs, 8000.0)) + 1
+        self._responses = {}
+        self._ir = _reverb_ir(sr, room.rt60_s, rng)
+        self._bg = background(int(background_s * sr), sr, room.noise, rng)
+        self._splash_phase = rng.uniform(0, 2 * np.pi)
+        self._splash_amount = rng.uniform(0.3, 1.0)
+        self._bubble_scale = 1.0
+        self._reset_streams()
+        # Calibrate: the pour at full flow, half full, is the 0 dB reference that
+        # the background levels and the gain refer to.
+        probe = [self.block(1.0, 0.5 * container.height, raw=True) for _ in range(40)]
+        self._pour_ref = np.sqrt(np.mean(np.concatenate(probe[8:]) ** 2)) + 1e-12
+        self._reset_streams()
+
+    def _reset_streams(self):
+        self._exc = np.zeros((3, self.win))   # turbulence (white), surface events, direct (white)
+        self._acc = np.zeros(self.nfft + self.win)
+        self._events = np.zeros(self.hop + int(0.04 * self.sr))
+        self._click_zi = np.zeros(1)
+        self._reverb = BlockConvolver(self._ir, self.hop)
+        self._n = 0  # blocks produced
+        self._bg_pos = 0
+
+    def _response(self, level):
+        key = round(level / 5e-5)
+        r = self._responses.get(key)
+        if r is None:
+            if len(self._responses) > 512:
+                self._responses.clear()
+            ac, c = self.ac, self.container
+            low = self._freqs[:self._n_low]
+            segs = c.air_column_segments(min(key * 5e-5, c.height - 1e-3))
+            pipe = air_column_response(low, segs, wall_loss=ac.wall_loss, extra_damping=ac.extra_damping)
+            fill = np.clip(level / c.height, 0, 1)
+            wall = wall_mode_response(low, ac.wall_mode_hz * (1 - ac.wall_mode_drop * fill ** 2), ac.wall_mode_q)
+            r = np.empty(len(self._freqs), complex)
+            r[:self._n_low] = pipe / (np.abs(pipe).max() + 1e-12) + 10 ** (ac.wall_mode_db / 20) * wall
+            r[self._n_low:] = abs(r[self._n_low - 1])
+            self._responses[key] = r
+        return r
+
+    def _new_events(self, rel_flow):
+        """Bubbles and splash clicks that start in the next hop."""
+        ac, sr, hop, rng = self.ac, self.sr, self.hop, self.rng
+        out = self._events
+        count = rng.poisson(ac.bubble_rate * rel_flow * hop / sr) if rel_flow > 0 else 0
+        if count:
+            starts = rng.integers(0, hop, count)
+            lo, hi = np.log(ac.bubble_radius_mm[0]), np.log(ac.bubble_radius_mm[1])
+            radii = np.exp(rng.uniform(lo, hi, count))
+            amps = radii ** 1.5 * rng.lognormal(0, 0.5, count)  # bigger bubbles are louder
+            tt = np.arange(len(out) - hop) / sr
+            for t0, r, a in zip(starts, radii, amps):
+                f0 = 3260.0 / r  # Minnaert
+                if f0 > 0.45 * sr:
+                    continue
+                damping = 0.043 * f0 + 0.0014 * f0 ** 1.5
+                chirp = 1 + 0.1 * damping * tt * rng.uniform(0, 1)  # a rising bubble sharpens
+                out[t0:t0 + len(tt)] += a * np.sin(2 * np.pi * f0 * np.cumsum(chirp) / sr) * np.exp(-damping * tt)
+        clicks = np.zeros(hop)
+        hits = rng.random(hop) < ac.splash_rate_hz * 4 * rel_flow / sr
+        clicks[hits] = rng.standard_normal(int(hits.sum())) * 30 * 10 ** (ac.click_db / 20)
+        clicks, self._click_zi = signal.lfilter([1.0], [1.0, -0.7], clicks, zi=self._click_zi)
+        head = out[:hop] * 10 ** (ac.bubble_db / 20) * 0.05 + clicks * 0.02
+        self._events = np.concatenate([out[hop:], np.zeros(hop)])
+        return head
+
+    def block(self, rel_flow: float, level: float, raw: bool = False) -> np.ndarray:
+        """One block: flow relative to full (0..~2) and liquid level (m) -> hop samples."""
+        ac, hop, rng = self.ac, self.hop, self.rng
+        rel_flow = max(0.0, float(rel_flow))
+        t = self._n * hop / self.sr
+        splash = 1 + ac.splash_depth * self._splash_amount * np.sin(2 * np.pi * ac.splash_rate_hz * t + self._splash_phase)
+        amp = np.sqrt(rel_flow)
+        self._exc = np.roll(self._exc, -hop, axis=1)
+        self._exc[0, -hop:] = rng.standard_normal(hop) * amp * splash * 10 ** (ac.turbulence_db / 20)
+        self._exc[1, -hop:] = self._new_events(rel_flow)
+        self._exc[2, -hop:] = rng.standard_normal(hop) * amp
+        spec = np.fft.rfft(self._exc * self._w, self.nfft, axis=1)
+        y = (spec[0] * self._turb_shape + spec[1]) * self._response(level) \
+            + 10 ** (ac.direct_db / 20) * 0.3 * spec[2] * self._direct_shape
+        self._acc[:self.nfft] += np.fft.irfft(y, self.nfft)
+        out = self._acc[:hop].copy()
+        self._acc = np.concatenate([self._acc[hop:], np.zeros(hop)])
+        self._n += 1
+        if raw:
+            return out
+        # Room: reverberation of the pour, then background, gain, ADC.
+        out = out + 10 ** (self.room.wet_db / 20) * self._reverb.push(out)
+        bg = np.take(self._bg, np.arange(self._bg_pos, self._bg_pos + hop), mode='wrap')
+        self._bg_pos = (self._bg_pos + hop) % len(self._bg)
+        audio = (out / self._pour_ref + bg) * 10 ** (self.room.gain_db / 20)
+        if self.room.quantise_bits:
+            q = 2.0 ** (self.room.quantise_bits - 1)
+            audio = np.round(audio * q) / q
+        return np.clip(audio, -1.0, 1.0)
+
+
 def render_pour(container: Container, profile: PourProfile, acoustics: Acoustics,
                 room: Room, length_s: float, sr: int, rng: np.random.Generator) -> Clip:
+    """A whole pour, rendered block by block by PourSynth, aligned with its truth."""
+    synth = PourSynth(container, acoustics, room, sr, rng, background_s=length_s + 0.5)
+    hop = synth.hop
     n = int(length_s * sr)
-    t = np.arange(n) / sr
+    n_blocks = -(-n // hop) + synth.LATENCY_BLOCKS
+    t = np.arange(n_blocks * hop) / sr
     flow = flow_series(profile, t, rng)
     _, air = level_series(container, profile, flow, 1 / sr)
     rel_flow = flow / max(profile.rate_m3s, 1e-12)
-
-    # Excitation at the surface.
-    splash = 1 + acoustics.splash_depth * np.sin(
-        2 * np.pi * acoustics.splash_rate_hz * t + rng.uniform(0, 6.3)) * rng.uniform(0.3, 1, n).mean()
-    turb = _colored_noise(n, acoustics.turbulence_tilt, rng, sr) * np.sqrt(rel_flow) * splash
-    turb *= 10 ** (acoustics.turbulence_db / 20)
-    bub = _bubbles(n, sr, acoustics.bubble_rate * rel_flow + 1e-9, acoustics.bubble_radius_mm, rng)
-    bub *= 10 ** (acoustics.bubble_db / 20) / (np.std(bub) + 1e-12) * np.sqrt(np.mean(rel_flow > 0.05))
-    clicks = _splash_clicks(n, sr, acoustics.splash_rate_hz * 4 * rel_flow + 1e-9, rng)
-    excitation = turb + bub + 10 ** (acoustics.click_db / 20) * clicks * np.std(turb)
-
-    # Air column + wall mode, block by block.
-    hop, n_blocks = _blocks(n, sr)
-    nfft = 1 << int(np.ceil(np.log2(4 * hop + 0.064 * sr)))
-    freqs = np.fft.rfftfreq(nfft, 1 / sr)
-    block_idx = np.minimum(np.arange(n_blocks) * hop, n - 1)
-    levels = container.height - air[block_idx]
-    fill = levels / container.height
-    resp = np.empty((n_blocks, len(freqs)), complex)
-    # Blocks at (nearly) the same level share a response: most of a clip is
-    # before or after the pour, and the level moves < 0.1 mm in many blocks.
-    q_levels = np.round(levels / 5e-5) * 5e-5
-    # Above 8 kHz (gone after resampling to 16 kHz) the response is held flat
-    # at its 8 kHz value: the resonances there do not matter and cost the most.
-    n_low = int(np.searchsorted(freqs, 8000.0)) + 1
-    cache = {}
-    for b, lvl in enumerate(q_levels):
-        if lvl not in cache:
-            segs = container.air_column_segments(min(lvl, container.height - 1e-3))
-            pipe = air_column_response(freqs[:n_low], segs, wall_loss=acoustics.wall_loss,
-                                       extra_damping=acoustics.extra_damping)
-            f_wall = acoustics.wall_mode_hz * (1 - acoustics.wall_mode_drop * fill[b] ** 2)
-            wall = wall_mode_response(freqs[:n_low], f_wall, acoustics.wall_mode_q)
-            cache[lvl] = pipe / (np.abs(pipe).max() + 1e-12) + 10 ** (acoustics.wall_mode_db / 20) * wall
-        resp[b, :n_low] = cache[lvl]
-        resp[b, n_low:] = abs(cache[lvl][-1])
-    pour = time_varying_filter(excitation, resp, hop, nfft)
-    direct = _colored_noise(n, acoustics.direct_tilt, rng, sr) * np.sqrt(rel_flow)
-    pour += 10 ** (acoustics.direct_db / 20) * direct * np.std(pour) / (np.std(direct) + 1e-12)
-
-    # Room: reverberation of the pour, then the background, at the mic.
-    wet = signal.fftconvolve(pour, _reverb_ir(sr, room.rt60_s, rng))[:n]
-    pour = pour + 10 ** (room.wet_db / 20) * wet
-    active = rel_flow > 0.3
-    pour_rms = np.sqrt(np.mean(pour[active] ** 2)) if active.any() else 1.0
-    mix = pour / pour_rms + background(n, sr, room.noise, rng)
-    audio = mix * 10 ** (room.gain_db / 20)
-    if room.quantise_bits:
-        q = 2.0 ** (room.quantise_bits - 1)
-        audio = np.round(audio * q) / q
-    audio = np.clip(audio, -1.0, 1.0).astype(np.float32)
-    return Clip(audio, sr, air.astype(np.float32), flow.astype(np.float32),
-                rel_flow > 0.05)
+    centre = np.minimum(np.arange(n_blocks) * hop, len(t) - 1)
+    levels = container.height - air[centre]
+    audio = np.concatenate([synth.block(rel_flow[c], lv) for c, lv in zip(centre, levels)])
+    # Block b is centred on sample b * hop but comes out LATENCY_BLOCKS later.
+    audio = audio[synth.LATENCY_BLOCKS * hop:][:n]
+    audio = np.pad(audio, (0, n - len(audio)))
+    return Clip(audio.astype(np.float32), sr, air[:n].astype(np.float32), flow[:n].astype(np.float32),
+                rel_flow[:n] > 0.05)
 
 
 def render_background(room: Room, length_s: float, sr: int, rng) -> Clip:
