@@ -6,11 +6,18 @@ export OMP_NUM_THREADS ?= 1
 
 .PHONY: setup test bench demo train clean
 
-$(VENV)/.installed: setup.py requirements.txt
+PKG_FILES := setup.py setup.cfg package.xml $(shell find audio_pouring config models launch -type f -not -name '*.pyc' 2>/dev/null)
+
+$(VENV)/.deps: requirements.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade 'pip<26' 'setuptools<80' wheel
 	$(PY) -m pip install --quiet -r requirements.txt
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $@
+
+# A real (not editable) install: it puts share/ and the lib/audio_pouring
+# launchers that `ros2 run` needs in the venv. Tests import the source tree.
+$(VENV)/.installed: $(VENV)/.deps $(PKG_FILES)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
 	touch $@
 
 setup: $(VENV)/.installed

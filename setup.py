@@ -4,6 +4,28 @@ from glob import glob
 from setuptools import find_packages, setup
 
 package_name = 'audio_pouring'
+NODES = ['spectrogram_node', 'inference_node', 'pour_controller_node', 'fake_arm_node',
+         'fake_mic_node', 'bag_replay_node']
+
+
+def ros2_run_launchers():
+    """lib/audio_pouring/<node> launchers for a pip install (colcon installs the
+    console scripts there itself): `ros2 run` looks only in lib/<package>/."""
+    out = os.path.join('build', 'ros2_run_launchers')
+    os.makedirs(out, exist_ok=True)
+    paths = []
+    for node in NODES:
+        path = os.path.join(out, node)
+        with open(path, 'w') as fh:
+            fh.write('#!/bin/sh\n'
+                     '# ros2 run launcher: the interpreter of this prefix, else python3 on PATH\n'
+                     'py="$(dirname "$0")/../../bin/python3"\n'
+                     '[ -x "$py" ] || py=python3\n'
+                     f'exec "$py" -m audio_pouring.nodes.{node} "$@"\n')
+        os.chmod(path, 0o755)
+        paths.append(path)
+    return paths
+
 
 setup(
     name=package_name,
@@ -14,8 +36,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
         (os.path.join('share', package_name, 'models'), glob('models/*')),
+        (os.path.join('share', package_name, 'launch'), glob('launch/*.py')),
+        (os.path.join('lib', package_name), ros2_run_launchers()),
     ],
-    package_data={package_name: ['models/*']},
     install_requires=['setuptools', 'numpy', 'scipy', 'soundfile', 'PyYAML', 'tqdm', 'matplotlib', 'torch'],
     zip_safe=True,
     maintainer='audio_pouring team',
@@ -24,8 +47,7 @@ setup(
     license='MIT',
     extras_require={'test': ['pytest']},
     entry_points={
-        'console_scripts': [
-            'audio-pouring = audio_pouring.cli:main',
-        ],
+        'console_scripts': ['audio-pouring = audio_pouring.cli:main']
+        + [f'{node} = audio_pouring.nodes.{node}:main' for node in NODES],
     },
 )

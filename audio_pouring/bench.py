@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from scipy import signal  # noqa: E402
 
-from .cli import default_model_path  # noqa: E402
+from .config_paths import default_model_path  # noqa: E402
 from .core.dsp import DspConfig, Resampler, StftFramer, spectrogram_db  # noqa: E402
 from .core.model import StreamingModel, load_model  # noqa: E402
 

@@ -4,21 +4,7 @@ import os
 import sys
 from pathlib import Path
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-
-
-def default_model_path() -> Path:
-    """The shipped model: in the source tree, or in share/ of an install."""
-    for candidate in (PACKAGE_DIR.parent / 'models' / 'pouringnet_lstm.pt',
-                      Path(sys.prefix) / 'share' / 'audio_pouring' / 'models' / 'pouringnet_lstm.pt'):
-        if candidate.is_file():
-            return candidate
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return Path(get_package_share_directory('audio_pouring')) / 'models' / 'pouringnet_lstm.pt'
-    except Exception:  # no ament index: say where we looked
-        return PACKAGE_DIR.parent / 'models' / 'pouringnet_lstm.pt'
-
+from .config_paths import default_model_path
 
 def _threads(n):
     # torch and OpenBLAS each default to all cores and fight over two.

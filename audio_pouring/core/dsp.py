@@ -82,6 +82,11 @@ class StftFramer:
         self._buf = np.zeros(0, np.float64)
         self.samples_in = 0
 
+    @property
+    def samples_since_last_frame(self) -> int:
+        """How many samples arrived after the last sample of the newest frame."""
+        return len(self._buf) - (self.cfg.n_fft - self.cfg.hop)
+
     def push(self, samples: np.ndarray) -> np.ndarray:
         self._buf = np.concatenate([self._buf, np.asarray(samples, np.float64)])
         self.samples_in += len(samples)

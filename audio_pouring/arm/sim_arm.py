@@ -1,0 +1,69 @@
+"""A simulated UR5-like arm: joint speed and acceleration limits and a deadman.
+
+It executes the same two commands as the real arm node: move to a goal,
+arriving after a duration (re-sent every control tick as a heartbeat), and
+stop with a set deceleration. Without a fresh command for `deadman_timeout`
+while it moves, it stops on its own.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+# UR5 (CB3/e-Series) joint speed limit; accelerations are the arm node's choice.
+UR5_MAX_SPEED = (3.15, 3.15, 3.15, 3.2, 3.2, 3.2)
+
+
+@dataclass(frozen=True)
+class ArmLimits:
+    max_speed: tuple = UR5_MAX_SPEED   # rad/s
+    acceleration: float = 3.0          # rad/s^2 while following goals
+    stop_deceleration: float = 4.0     # rad/s^2 for a stop
+    deadman_timeout: float = 0.2       # s
+    lower: tuple = (-6.28,) * 6        # rad
+    upper: tuple = (6.28,) * 6
+
+
+class SimArm:
+    def __init__(self, positions, limits: ArmLimits = ArmLimits()):
+        self.limits = limits
+        self.pos = np.array(positions, float)
+        self.vel = np.zeros_like(self.pos)
+        self._goal = None
+        self._deadline = None
+        self._last_command = None
+        self.deadman_stops = 0
+
+    @property
+    def moving(self) -> bool:
+        return bool(np.any(np.abs(self.vel) > 1e-4))
+
+    def move(self, now, goal, duration) -> None:
+        goal = np.asarray(goal, float)
+        if goal.shape != self.pos.shape or not np.all(np.isfinite(goal)):
+            raise ValueError(f'goal must be {len(self.pos)} finite joint positions')
+        if np.any(goal < self.limits.lower) or np.any(goal > self.limits.upper):
+            raise ValueError('goal outside the joint limits')
+        self._goal = goal
+        self._deadline = now + max(float(duration), 1e-3)
+        self._last_command = now
+
+    def stop(self, now) -> None:
+        self._goal = None
+        self._last_command = now
+
+    def step(self, now, dt) -> None:
+        lim = self.limits
+        if self._goal is not None and now - self._last_command > lim.deadman_timeout:
+            self._goal = None
+            self.deadman_stops += 1
+        if self._goal is None:
+            want, accel = np.zeros_like(self.vel), lim.stop_deceleration
+        else:
+            remaining = max(self._deadline - now, dt)
+            want = np.clip((self._goal - self.pos) / remaining, -np.asarray(lim.max_speed), lim.max_speed)
+            # Brake in time to arrive with zero speed.
+            brake = np.sqrt(2 * lim.acceleration * np.abs(self._goal - self.pos))
+            want = np.clip(want, -brake, brake)
+            accel = lim.acceleration
+        self.vel += np.clip(want - self.vel, -accel * dt, accel * dt)
+        self.pos += self.vel * dt

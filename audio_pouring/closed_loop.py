@@ -1,0 +1,97 @@
+"""The simulated pour loop in one process, in lockstep, without DDS.
+
+The same parts as the node graph (LiquidWorld + PourSynth as fake_mic_node,
+the streaming estimator as spectrogram_node + inference_node, PourController,
+SimArm as fake_arm_node), stepped one audio block at a time, so hundreds of
+pours run faster than real time for the benchmark. The node graph itself is
+exercised as separate processes by the closed-loop tests and `make demo`.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arm.sim_arm import ArmLimits, SimArm
+from .core.containers import Container
+from .core.control import PourConfig, PourController, PourState
+from .core.estimator import StreamingEstimator
+from .core.model import PouringNet
+from .sim.synth import PourSynth, Room
+from .sim.world import LiquidWorld, SourceConfig
+
+FULL_FLOW = 30e-6     # m^3/s that the synth renders as its "full" pour
+ARM_DT = 0.004        # s, as fake_arm_node's 250 Hz
+SETTLE_S = 1.0        # after the arm is back, let the last drops land
+
+
+@dataclass
+class PourOutcome:
+    container: str
+    target_m: float
+    final_m: float            # true H_a once everything has landed
+    state: str
+    reason: str
+    stop_time_s: float        # from start
+    spilled_m3: float
+    error_m: float
+    error_m3: float           # volume error (+: too much liquid)
+    trace: dict               # time series for plots
+
+
+def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
+                  compensation=True, pour_cfg: PourConfig = None, source=SourceConfig(),
+                  acoustics=None, room: Room = Room(noise={'fan': -35.0, 'hum': -40.0}),
+                  sr=44100, seed=0, max_s=60.0, record=False) -> PourOutcome:
+    from .sim.dataset import random_acoustics
+    rng = np.random.default_rng(seed)
+    base = pour_cfg or PourConfig()
+    cfg = PourConfig(**{**base.__dict__, 'target_air_column': target_m, 'stop_compensation': compensation})
+    synth = PourSynth(container, acoustics or random_acoustics(rng), room, sr, rng)
+    block_s = synth.hop / sr
+    world = LiquidWorld(source, container)
+    arm = SimArm(cfg.start_pose, ArmLimits())
+    est = StreamingEstimator(model, sr)
+    ctl = PourController(cfg)
+    t = 0.0
+    ctl.on_joints(t, arm.pos, arm.vel)
+    ctl.start(t)
+    est.reset()
+    trace = {k: [] for k in ('t', 'true', 'pred', 'flow', 'tilt')}
+    done_at = None
+    while t < max_s:
+        # the arm, at its own rate, following the controller's latest command
+        for _ in range(int(round(block_s / ARM_DT))):
+            arm.step(t, ARM_DT)
+            t += ARM_DT
+            ctl.on_joints(t, arm.pos, arm.vel)
+        tilt = arm.pos[cfg.tilt_joint]
+        world.advance(block_s, tilt)
+        audio = synth.block(world.flow_in / FULL_FLOW, world.level)
+        for r in est.push(audio):
+            ha = None if r.air_column_mm is None else r.air_column_mm / 1000.0
+            ctl.on_air_column(t, ha)
+            _send(ctl.tick(t), arm, t)
+            if record:
+                trace['pred'].append((t, np.nan if ha is None else ha))
+        _send(ctl.tick(t), arm, t)
+        if record:
+            for k, v in (('t', t), ('true', world.air_column), ('flow', world.flow_in), ('tilt', tilt)):
+                trace[k].append(v)
+        if ctl.state in (PourState.DONE, PourState.ABORTED) and not arm.moving:
+            done_at = done_at or t
+            if t - done_at > SETTLE_S and world.flow_in == 0.0:
+                break
+    r = ctl.result
+    final = world.air_column
+    err_v = float(container.volume_for_air_column(final) - container.volume_for_air_column(target_m))
+    return PourOutcome(container.name, target_m, final, ctl.state.value, r.reason,
+                       (r.stop_time or t) - (r.start_time or 0.0), world.spilled, final - target_m,
+                       err_v, trace)
+
+
+def _send(cmd, arm, t):
+    if cmd is None:
+        return
+    if cmd.kind == 'stop':
+        arm.stop(t)
+    else:
+        arm.move(t, cmd.positions, cmd.duration)

@@ -1,0 +1,26 @@
+"""Where the shipped config and models are: the source tree, or share/ of an install."""
+import sys
+from pathlib import Path
+
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def share_file(*parts) -> Path:
+    candidates = [SOURCE_ROOT.joinpath(*parts), Path(sys.prefix, 'share', 'audio_pouring', *parts)]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('audio_pouring'), *parts))
+    except Exception:  # no ament index (a plain venv): the other candidates decide
+        pass
+    for c in candidates:
+        if c.is_file():
+            return c
+    return candidates[0]
+
+
+def default_model_path() -> Path:
+    return share_file('models', 'pouringnet_lstm.pt')
+
+
+def default_containers_file() -> Path:
+    return share_file('config', 'containers.yaml')

@@ -1,0 +1,232 @@
+"""The pour state machine: IDLE -> POURING -> STOPPING -> RETURNING -> DONE,
+or ABORTED (and tilted back) on stale perception, a timeout, "no reading"
+during a pour, or an arm fault. ROS-free: the node feeds it readings and
+joint states with their times and sends the commands it returns.
+
+Every tick while the arm moves, the controller emits a fresh command (the
+arm's deadman stops it when they stop coming): a move toward the goal at the
+configured speed, or a stop.
+
+Stop compensation: liquid in flight and the arm's deceleration keep filling
+after the stop command, and perception lags the sound. The controller measures
+the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
+when H_a + rate * stop_lead_time reaches the target, so that the final H_a
+lands on it; the paper just stops at the target and overshoots.
+"""
+import enum
+from collections import deque
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+UR5_JOINTS = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint',
+              'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint')
+
+
+class PourState(str, enum.Enum):
+    IDLE = 'IDLE'
+    POURING = 'POURING'
+    STOPPING = 'STOPPING'
+    RETURNING = 'RETURNING'
+    DONE = 'DONE'
+    ABORTED = 'ABORTED'
+
+
+@dataclass(frozen=True)
+class PourConfig:
+    target_air_column: float = 0.05         # m
+    # rad, UR5 order; the source starts tilted 0.8 rad, just short of its spill angle
+    start_pose: tuple = (0.0, -1.571, 1.571, -1.571, -1.571, 0.8)
+    tilt_joint: int = 5                     # index into UR5_JOINTS
+    max_tilt: float = 1.0                   # rad beyond the start pose
+    tilt_speed: float = 0.05                # rad/s
+    return_speed: float = 1.0               # rad/s
+    perception_timeout: float = 0.25        # s without any air_column message
+    joint_state_timeout: float = 0.1        # s without joint_states
+    max_pour_duration: float = 40.0         # s from start
+    hear_timeout: float = 20.0              # s from start until the pour must be heard
+    no_reading_timeout: float = 0.4         # s of "no reading" tolerated once heard
+    stop_compensation: bool = True
+    stop_lead_time: float = 0.35            # s of filling after the stop command
+    rate_window: float = 0.5                # s of readings for the H_a rate
+    settled_velocity: float = 0.01          # rad/s: the arm counts as stopped
+    position_tolerance: float = 0.005       # rad: the arm is back at the start pose
+
+
+@dataclass(frozen=True)
+class Command:
+    """'move': go to positions, arriving after duration s; 'stop': stop now."""
+
+    kind: str
+    positions: tuple = ()
+    duration: float = 0.0
+
+
+@dataclass
+class PourResult:
+    state: PourState
+    reason: str = ''
+    start_time: Optional[float] = None
+    stop_time: Optional[float] = None
+    air_column_at_stop: Optional[float] = None
+    rate_at_stop: Optional[float] = None    # m/s (negative while filling)
+    last_reading: Optional[float] = None
+
+
+class PourError(RuntimeError):
+    """A request the controller cannot honour in its current state."""
+
+
+class PourController:
+    def __init__(self, cfg: PourConfig):
+        self.cfg = cfg
+        self.state = PourState.IDLE
+        self.result = PourResult(PourState.IDLE)
+        self._readings = deque()
+        self._joints = None       # (time, positions, velocities)
+        self._last_message = None
+        self._heard_at = None
+        self._last_reading_at = None
+        self._phase = 'rest'      # motion: 'tilt', 'stop', 'return', 'rest'
+
+    # --- inputs -----------------------------------------------------------
+    def configure(self, cfg: PourConfig) -> None:
+        """New parameters; a new target applies at once, even mid-pour."""
+        self.cfg = cfg
+
+    def on_joints(self, now, positions, velocities) -> None:
+        self._joints = (now, tuple(positions), tuple(velocities))
+
+    def on_air_column(self, now, air_column: Optional[float]) -> None:
+        """A reading in metres, or None for 'no reading'."""
+        self._last_message = now
+        if air_column is None:
+            return
+        self._last_reading_at = now
+        if self._heard_at is None:
+            self._heard_at = now
+        self.result.last_reading = air_column
+        self._readings.append((now, air_column))
+        while self._readings and self._readings[0][0] < now - self.cfg.rate_window:
+            self._readings.popleft()
+
+    def start(self, now) -> None:
+        if self.state in (PourState.POURING, PourState.STOPPING, PourState.RETURNING):
+            raise PourError(f'a pour is already running ({self.state.value})')
+        if self._phase != 'rest':
+            raise PourError('the arm is still returning from the last pour')
+        if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
+            raise PourError('no fresh joint_states from the arm')
+        self._readings.clear()
+        self._heard_at = self._last_reading_at = None
+        self._last_message = now
+        self.result = PourResult(PourState.POURING, start_time=now)
+        self.state = PourState.POURING
+        self._phase = 'tilt'
+
+    def abort(self, now, reason: str) -> None:
+        if self.state in (PourState.IDLE, PourState.DONE, PourState.ABORTED) and self._phase == 'rest':
+            return
+        self.state = PourState.ABORTED
+        self.result.state = PourState.ABORTED
+        self.result.reason = reason
+        if self.result.stop_time is None:
+            self.result.stop_time = now
+        if self._phase == 'tilt':
+            self._phase = 'stop'
+
+    # --- the loop ---------------------------------------------------------
+    def rate(self) -> Optional[float]:
+        """dH_a/dt (m/s) over the rate window, or None with too few readings."""
+        if len(self._readings) < 5:
+            return None
+        t, h = np.array(self._readings).T
+        t = t - t.mean()
+        denom = float(np.dot(t, t))
+        return float(np.dot(t, h - h.mean()) / denom) if denom > 0 else None
+
+    def _should_stop(self) -> bool:
+        if not self._readings:
+            return False
+        h = self._readings[-1][1]
+        target = self.cfg.target_air_column
+        if h <= target:
+            return True
+        if self.cfg.stop_compensation:
+            r = self.rate()
+            if r is not None and r < 0 and h + r * self.cfg.stop_lead_time <= target:
+                return True
+        return False
+
+    def _fault(self, now) -> Optional[str]:
+        cfg = self.cfg
+        if self._joints is None or now - self._joints[0] > cfg.joint_state_timeout:
+            return f'arm fault: no joint_states for more than {cfg.joint_state_timeout:.3f} s'
+        if self.state != PourState.POURING:
+            return None
+        if now - self.result.start_time > cfg.max_pour_duration:
+            return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
+        if self._last_message is None or now - self._last_message > cfg.perception_timeout:
+            return f'stale perception: no air_column for more than {cfg.perception_timeout:.3f} s'
+        if self._heard_at is None and now - self.result.start_time > cfg.hear_timeout:
+            return f'no pour heard within hear_timeout {cfg.hear_timeout:.1f} s'
+        if self._heard_at is not None and now - self._last_reading_at > cfg.no_reading_timeout:
+            return f'no reading for more than {cfg.no_reading_timeout:.2f} s during the pour'
+        return None
+
+    def tick(self, now) -> Optional[Command]:
+        """Advance the state machine; the command to send now (None: nothing)."""
+        fault = self._fault(now) if self._phase != 'rest' else None
+        if fault:
+            self.abort(now, fault)
+        cfg = self.cfg
+        if self.state == PourState.POURING and self._should_stop():
+            self.state = self.result.state = PourState.STOPPING
+            self.result.stop_time = now
+            self.result.air_column_at_stop = self._readings[-1][1]
+            self.result.rate_at_stop = self.rate()
+            self._phase = 'stop'
+        if self._phase == 'tilt':
+            return self._move_toward(self._tilt_goal(), cfg.tilt_speed)
+        if self._phase == 'stop':
+            if self._joints and max(map(abs, self._joints[2])) < cfg.settled_velocity:
+                self._phase = 'return'
+                if self.state == PourState.STOPPING:
+                    self.state = self.result.state = PourState.RETURNING
+            else:
+                return Command('stop')
+        if self._phase == 'return':
+            if self._joints is None:
+                return Command('stop')
+            err = max(abs(a - b) for a, b in zip(self._joints[1], cfg.start_pose))
+            if err <= cfg.position_tolerance and max(map(abs, self._joints[2])) < cfg.settled_velocity:
+                self._phase = 'rest'
+                if self.state == PourState.RETURNING:
+                    self.state = self.result.state = PourState.DONE
+                return Command('stop')
+            return self._move_toward(cfg.start_pose, cfg.return_speed)
+        return None
+
+    def _tilt_goal(self):
+        goal = list(self.cfg.start_pose)
+        goal[self.cfg.tilt_joint] += self.cfg.max_tilt
+        return tuple(goal)
+
+    def _move_toward(self, goal, speed) -> Command:
+        here = self._joints[1] if self._joints else goal
+        dist = max(abs(a - b) for a, b in zip(goal, here))
+        return Command('move', tuple(goal), max(dist / speed, 0.05))
+
+
+def validate_target(target_m, span_m, container_height_m=None) -> Optional[str]:
+    """None if the target is usable, else the reason it is not."""
+    if not isinstance(target_m, float) or not np.isfinite(target_m):
+        return f'target_air_column must be a finite number of metres, got {target_m!r}'
+    lo, hi = span_m
+    if not lo <= target_m <= hi:
+        return f'target_air_column {target_m:.4f} m is outside the model span [{lo:.3f}, {hi:.3f}] m'
+    if container_height_m is not None and target_m >= container_height_m:
+        return (f'target_air_column {target_m:.4f} m is not below the container height '
+                f'{container_height_m:.3f} m')
+    return None

@@ -1,0 +1,1 @@
+"""One module per node, one Node subclass each, and a main()."""

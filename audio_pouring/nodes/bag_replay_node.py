@@ -1,0 +1,68 @@
+"""bag_replay_node: replays topics of any Jazzy bag, in real time or faster.
+
+The recorded CDR bytes are published as they are (no decode/encode), on the
+recorded topic names (remap to publish elsewhere). Timing follows the bag's
+timestamps scaled by `rate`, driven by a 1 ms timer on the node clock. When
+the bag is done the node shuts down.
+"""
+import importlib
+
+import rclpy
+from rclpy.node import Node
+
+from ..bags import read_messages
+from ..params import REPLAY
+from .common import RELIABLE_QOS, STREAM_QOS, declare, run
+
+
+def message_class(msgtype: str):
+    pkg, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+class BagReplayNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('bag_replay_node', **node_kwargs)
+        self.p = declare(self, REPLAY)
+        if not self.p['bag']:
+            raise ValueError('parameter "bag" is required: the path of a Jazzy bag')
+        if self.p['rate'] <= 0:
+            raise ValueError('parameter "rate" must be > 0')
+        self.msgs = read_messages(self.p['bag'], list(self.p['topics']))
+        if not self.msgs:
+            raise ValueError(f'{self.p["bag"]}: nothing to replay on {list(self.p["topics"])}')
+        self.pubs = {}
+        for topic, msgtype, _, _ in self.msgs:
+            if topic not in self.pubs:
+                qos = STREAM_QOS if msgtype == 'std_msgs/msg/Float32MultiArray' else RELIABLE_QOS
+                self.pubs[topic] = self.create_publisher(message_class(msgtype), topic.lstrip('/'), qos)
+        self.t0_bag = self.msgs[0][2]
+        self.t0 = None
+        self.next = 0
+        self.create_timer(0.001, self.on_timer)
+        self.get_logger().info(f'replaying {len(self.msgs)} messages from {self.p["bag"]} at x{self.p["rate"]}')
+
+    def wait_for_subscribers(self) -> bool:
+        return all(p.get_subscription_count() > 0 for p in self.pubs.values())
+
+    def on_timer(self):
+        if self.t0 is None:
+            if self.p['wait_for_subscribers'] and not self.wait_for_subscribers():
+                return  # replay to an empty graph would lose the start of the bag
+            self.t0 = self.get_clock().now().nanoseconds
+        elapsed = (self.get_clock().now().nanoseconds - self.t0) * self.p['rate']
+        while self.next < len(self.msgs) and self.msgs[self.next][2] - self.t0_bag <= elapsed:
+            topic, _, _, raw = self.msgs[self.next]
+            self.pubs[topic].publish(raw)
+            self.next += 1
+        if self.next == len(self.msgs):
+            self.get_logger().info('replay finished')
+            rclpy.try_shutdown()
+
+
+def main(args=None):
+    run(BagReplayNode, args)
+
+
+if __name__ == '__main__':
+    main()

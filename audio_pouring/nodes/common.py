@@ -1,0 +1,98 @@
+"""What every node shares: declaring parameters from params.py, validating
+them without side effects, QoS profiles, /diagnostics and the Jazzy main()."""
+import math
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+# QoS per topic (README "Topics"): streams are sensor data, best effort, so a
+# slow subscriber drops old chunks instead of stalling the publisher; readings
+# and commands are reliable; the pour state is latched for late joiners.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                        reliability=ReliabilityPolicy.BEST_EFFORT)
+RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                          reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SENSOR_QOS = qos_profile_sensor_data
+
+
+def declare(node, specs) -> dict:
+    """Declare every parameter of a spec table; returns {name: value}."""
+    for p in specs:
+        d = ParameterDescriptor(description=p.description, read_only=p.read_only)
+        if p.range is not None and isinstance(p.default, bool) is False:
+            if isinstance(p.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(p.range[0]),
+                                                             to_value=float(p.range[1]))]
+            elif isinstance(p.default, int):
+                d.integer_range = [IntegerRange(from_value=int(p.range[0]), to_value=int(p.range[1]))]
+        node.declare_parameter(p.name, p.default, d)
+    return {p.name: node.get_parameter(p.name).value for p in specs}
+
+
+def on_set(node, validate, apply):
+    """Validate proposed values without side effects, then apply them.
+
+    validate(new_values: dict) -> reason or None; apply(new_values) runs only
+    after the set succeeded (from a post-set callback), so a rejected set
+    changes nothing.
+    """
+    def check(params):
+        values = {p.name: p.value for p in params}
+        reason = validate(values)
+        return SetParametersResult(successful=reason is None, reason=reason or '')
+
+    def post(params):
+        apply({p.name: p.value for p in params})
+
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(post)
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz."""
+
+    def __init__(self, node, values_fn, period=1.0):
+        self._node, self._values = node, values_fn
+        self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        node.create_timer(period, self.publish)
+
+    def publish(self):
+        level, message, values = self._values()
+        status = DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(),
+                                  message=message, hardware_id=self._node.get_name())
+        status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(arr)
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return 'nan' if math.isnan(v) else f'{v:.6g}'
+    return str(v)
+
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+def run(node_cls, args=None):
+    """The Jazzy main(): spin until Ctrl-C or shutdown, then clean up."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_cls()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,81 @@
+"""fake_arm_node: the arm interface of ur5_arm_node on a simulated UR5.
+
+JointTrajectory in (the last point is the goal, its time_from_start the
+arrival time; no points = stop now with stop_deceleration), JointState out at
+publish_rate. A deadman stops the arm when commands stop arriving.
+"""
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..arm.sim_arm import ArmLimits, SimArm
+from ..params import FAKE_ARM
+from .common import OK, RELIABLE_QOS, SENSOR_QOS, WARN, Diagnostics, declare, on_set, run
+
+
+class FakeArmNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('fake_arm_node', **node_kwargs)
+        self.p = declare(self, FAKE_ARM)
+        self.names = list(self.p['joint_names'])
+        self.arm = SimArm(self.p['initial_positions'], self.limits(self.p))
+        on_set(self, lambda _changes: None, self.apply)
+        self.rejected = 0
+        self.last_error = ''
+        self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.create_subscription(JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS)
+        self.dt = 1.0 / self.p['publish_rate']
+        self.create_timer(self.dt, self.on_timer)
+        Diagnostics(self, self.diagnostics)
+
+    @staticmethod
+    def limits(p) -> ArmLimits:
+        return ArmLimits(acceleration=p['acceleration'], stop_deceleration=p['stop_deceleration'],
+                         deadman_timeout=p['deadman_timeout'])
+
+    def apply(self, changes):
+        self.p.update(changes)
+        self.arm.limits = self.limits(self.p)
+
+    def now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_trajectory(self, msg):
+        now = self.now()
+        if not msg.points:
+            self.arm.stop(now)
+            return
+        try:
+            order = [list(msg.joint_names).index(n) for n in self.names]
+            pt = msg.points[-1]
+            goal = [pt.positions[i] for i in order]
+            self.arm.move(now, goal, pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
+        except (ValueError, IndexError) as exc:
+            # A command we cannot follow must not leave the arm on an old one.
+            self.arm.stop(now)
+            self.rejected += 1
+            self.last_error = f'rejected trajectory ({exc}); stopping'
+            self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
+
+    def on_timer(self):
+        self.arm.step(self.now(), self.dt)
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = self.names
+        msg.position = self.arm.pos.tolist()
+        msg.velocity = self.arm.vel.tolist()
+        self.pub.publish(msg)
+
+    def diagnostics(self):
+        level = WARN if self.rejected else OK
+        return level, self.last_error or ('moving' if self.arm.moving else 'still'), {
+            'deadman_stops': self.arm.deadman_stops, 'rejected_commands': self.rejected,
+            'max_speed_rad_s': float(abs(self.arm.vel).max())}
+
+
+def main(args=None):
+    run(FakeArmNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,81 @@
+"""inference_node: one PouringNet step per spectrogram frame -> air_column.
+
+The LSTM state is kept between frames and cleared by the `reset` service
+(the controller calls it at each pour start). A frame where the model hears
+no pour is published as REP 117 "no detection" (+inf); a malformed image as
+"invalid" (nan), so a subscriber always sees that the node is alive.
+"""
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from sensor_msgs.msg import Image, Range
+from std_srvs.srv import Trigger
+
+from ..config_paths import default_model_path
+from ..core.dsp import DspConfig
+from ..core.model import StreamingModel, load_model
+from ..messages import INVALID, NO_READING, air_column_range, unpack_spectrogram
+from ..params import INFERENCE
+from .common import OK, RELIABLE_QOS, STREAM_QOS, WARN, Diagnostics, declare, on_set, run
+
+
+class InferenceNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('inference_node', **node_kwargs)
+        self.p = declare(self, INFERENCE)
+        on_set(self, lambda _changes: None, self.p.update)
+        path = Path(self.p['model_path'] or default_model_path())
+        model = load_model(path, DspConfig())  # a wrong file fails here, loudly
+        self.cfg = model.cfg
+        self.net = StreamingModel(model)
+        self.span_m = tuple(v / 1000.0 for v in self.cfg.span_mm)
+        self.counts = {'frames': 0, 'readings': 0, 'no_reading': 0, 'invalid': 0, 'resets': 0}
+        self.step_ms = 0.0
+        self.last_presence = 0.0
+        self.pub = self.create_publisher(Range, 'air_column', RELIABLE_QOS)
+        self.create_subscription(Image, 'spectrogram', self.on_spectrogram, STREAM_QOS)
+        self.create_service(Trigger, 'reset', self.on_reset)
+        Diagnostics(self, self.diagnostics)
+        self.get_logger().info(f'model {path} ({self.cfg.kind}, span {self.cfg.span_mm} mm)')
+
+    def on_spectrogram(self, msg):
+        try:
+            frames = unpack_spectrogram(msg, self.cfg.dsp.n_bins)
+        except ValueError as exc:
+            self.counts['invalid'] += 1
+            self.get_logger().warn(f'dropped a spectrogram: {exc}', throttle_duration_sec=2.0)
+            self.pub.publish(air_column_range(msg.header.stamp, INVALID, self.span_m, self.p['frame_id']))
+            return
+        for frame in frames:
+            t0 = time.perf_counter()
+            ha_mm, presence = self.net.step(frame)
+            self.step_ms = 1e3 * (time.perf_counter() - t0)
+            self.last_presence = presence
+            self.counts['frames'] += 1
+            if presence >= self.cfg.presence_threshold:
+                self.counts['readings'] += 1
+                value = ha_mm / 1000.0
+            else:
+                self.counts['no_reading'] += 1
+                value = NO_READING
+            self.pub.publish(air_column_range(msg.header.stamp, value, self.span_m, self.p['frame_id']))
+
+    def on_reset(self, request, response):
+        self.net.reset()
+        self.counts['resets'] += 1
+        response.success, response.message = True, 'PouringNet state cleared'
+        return response
+
+    def diagnostics(self):
+        level = OK if self.counts['frames'] else WARN
+        return level, 'running' if self.counts['frames'] else 'no spectrogram yet', {
+            **self.counts, 'presence': self.last_presence, 'step_ms': self.step_ms}
+
+
+def main(args=None):
+    run(InferenceNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,177 @@
+"""pour_controller_node: tilts the source, stops when H_a reaches the target.
+
+A thin adapter over core.control.PourController: parameters become a
+PourConfig, messages become times and numbers, the commands it returns become
+JointTrajectory messages (an empty one = stop). The stop decision runs in the
+air_column callback itself, so a stop leaves within the callback that saw the
+reading; the timer keeps the heartbeat and the timeouts going.
+"""
+import dataclasses
+from pathlib import Path
+
+from builtin_interfaces.msg import Duration as DurationMsg
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..config_paths import default_containers_file, default_model_path
+from ..core.containers import load_containers
+from ..core.control import UR5_JOINTS, PourConfig, PourController, PourError, PourState, validate_target
+from ..messages import reading_of
+from ..params import CONTROLLER
+from .common import ERROR, LATCHED_QOS, OK, RELIABLE_QOS, SENSOR_QOS, WARN, Diagnostics, declare, on_set, run
+
+CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
+
+
+def model_span_m(path) -> tuple:
+    from ..core.model import load_model
+    return tuple(v / 1000.0 for v in load_model(path).cfg.span_mm)
+
+
+class PourControllerNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('pour_controller_node', **node_kwargs)
+        self.p = declare(self, CONTROLLER)
+        self.span_m = model_span_m(Path(self.p['model_path'] or default_model_path()))
+        self.containers = load_containers(self.p['containers_file'] or default_containers_file())
+        reason = self.validate(self.p)
+        if reason:
+            raise ValueError(reason)  # at start-up a bad value is fatal and says why
+        self.ctl = PourController(self.pour_config(self.p))
+        on_set(self, self.validate_update, self.apply_update)
+        self.joint_index = None
+        self.traj_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', RELIABLE_QOS)
+        self.state_pub = self.create_publisher(String, 'pour_state', LATCHED_QOS)
+        self.create_subscription(Range, 'air_column', self.on_air_column, RELIABLE_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
+        self.create_service(Trigger, 'start', self.on_start)
+        self.create_service(Trigger, 'abort', self.on_abort)
+        self.reset_client = self.create_client(Trigger, 'reset')
+        self.create_timer(1.0 / self.p['control_rate'], self.on_timer)
+        Diagnostics(self, self.diagnostics)
+        self.published_state = None
+        self.publish_state()
+
+    # --- parameters -------------------------------------------------------
+    def validate(self, values) -> str:
+        name = values['container']
+        if name and name not in self.containers:
+            return f'container {name!r} is not in the containers file (known: {sorted(self.containers)})'
+        height = self.containers[name].height if name else None
+        reason = validate_target(values['target_air_column'], self.span_m, height)
+        if reason:
+            return reason
+        if len(values['start_pose']) != len(UR5_JOINTS):
+            return f'start_pose needs {len(UR5_JOINTS)} joint positions'
+        return None
+
+    def validate_update(self, changes):
+        return self.validate({**self.p, **changes})
+
+    def apply_update(self, changes):
+        self.p.update(changes)
+        self.ctl.configure(self.pour_config(self.p))
+        if 'target_air_column' in changes:
+            self.get_logger().info(f'target_air_column = {self.p["target_air_column"]:.4f} m')
+
+    @staticmethod
+    def pour_config(values) -> PourConfig:
+        kw = {k: v for k, v in values.items() if k in CONFIG_FIELDS}
+        kw['start_pose'] = tuple(float(v) for v in kw['start_pose'])
+        return PourConfig(**kw)
+
+    # --- inputs -----------------------------------------------------------
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_joint_states(self, msg):
+        if self.joint_index is None or len(msg.name) != len(self.joint_index):
+            try:
+                self.joint_index = [list(msg.name).index(n) for n in UR5_JOINTS]
+            except ValueError:
+                self.get_logger().error(f'joint_states lacks UR5 joints: {list(msg.name)}',
+                                        throttle_duration_sec=5.0)
+                return
+        pos = [msg.position[i] for i in self.joint_index]
+        vel = [msg.velocity[i] for i in self.joint_index] if len(msg.velocity) == len(msg.name) \
+            else [0.0] * len(pos)
+        self.ctl.on_joints(self.now(), pos, vel)
+
+    def on_air_column(self, msg):
+        self.ctl.on_air_column(self.now(), reading_of(msg))
+        if self.ctl.state == PourState.POURING:
+            self.step()
+
+    def on_start(self, request, response):
+        try:
+            self.ctl.start(self.now())
+        except PourError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        if self.reset_client.service_is_ready():
+            self.reset_client.call_async(Trigger.Request())
+        else:
+            self.get_logger().warn('inference reset service not available; its state is not cleared')
+        self.get_logger().info(f'pour started, target {self.ctl.cfg.target_air_column:.4f} m')
+        self.step()
+        response.success, response.message = True, 'pouring'
+        return response
+
+    def on_abort(self, request, response):
+        was = self.ctl.state
+        self.ctl.abort(self.now(), 'abort requested')
+        self.step()
+        response.success = self.ctl.state == PourState.ABORTED or was in (PourState.IDLE, PourState.DONE)
+        response.message = self.ctl.state.value
+        return response
+
+    # --- outputs ----------------------------------------------------------
+    def on_timer(self):
+        self.step()
+
+    def step(self):
+        cmd = self.ctl.tick(self.now())
+        if cmd is not None:
+            self.traj_pub.publish(self.trajectory(cmd))
+        self.publish_state()
+
+    def trajectory(self, cmd) -> JointTrajectory:
+        msg = JointTrajectory()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.joint_names = list(UR5_JOINTS)
+        if cmd.kind == 'move':
+            secs = int(cmd.duration)
+            pt = JointTrajectoryPoint(positions=list(cmd.positions),
+                                      time_from_start=DurationMsg(sec=secs, nanosec=int((cmd.duration - secs) * 1e9)))
+            msg.points = [pt]
+        return msg  # no points: stop now
+
+    def publish_state(self):
+        r = self.ctl.result
+        text = self.ctl.state.value + (f': {r.reason}' if r.reason else '')
+        if text != self.published_state:
+            self.published_state = text
+            self.state_pub.publish(String(data=text))
+            log = self.get_logger().error if self.ctl.state == PourState.ABORTED else self.get_logger().info
+            log(f'state {text}')
+
+    def diagnostics(self):
+        r = self.ctl.result
+        level = ERROR if self.ctl.state == PourState.ABORTED else OK
+        if self.ctl.state == PourState.IDLE and not self.ctl._joints:
+            level = WARN
+        return level, self.published_state or '', {
+            'state': self.ctl.state.value, 'target_air_column': self.ctl.cfg.target_air_column,
+            'last_reading': r.last_reading if r.last_reading is not None else float('nan'),
+            'rate_m_s': self.ctl.rate() or 0.0, 'reason': r.reason}
+
+
+def main(args=None):
+    run(PourControllerNode, args)
+
+
+if __name__ == '__main__':
+    main()

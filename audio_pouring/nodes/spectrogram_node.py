@@ -1,0 +1,84 @@
+"""spectrogram_node: audio (any rate) -> 16 kHz -> one dB STFT frame per hop.
+
+Bad chunks (NaN/inf, empty, no or a wrong sample rate) are dropped, counted
+in /diagnostics and logged (throttled); they never reach the framer, so they
+produce no frame and therefore no reading downstream.
+"""
+import time
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float32MultiArray
+
+from ..core.dsp import DspConfig, Resampler, StftFramer
+from ..messages import AudioMessageError, pack_spectrogram, unpack_audio
+from ..params import SPECTROGRAM
+from .common import ERROR, OK, STREAM_QOS, WARN, Diagnostics, declare, on_set, run
+
+
+class SpectrogramNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('spectrogram_node', **node_kwargs)
+        self.p = declare(self, SPECTROGRAM)
+        on_set(self, lambda _changes: None, self.p.update)  # descriptor ranges suffice
+        self.dsp = DspConfig()
+        self.framer = StftFramer(self.dsp)
+        self.resampler = None
+        self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
+        self.last_error = ''
+        self.proc_ms = 0.0
+        self.pub = self.create_publisher(Image, 'spectrogram', STREAM_QOS)
+        self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
+        Diagnostics(self, self.diagnostics)
+
+    def on_audio(self, msg):
+        t0 = time.perf_counter()
+        now = self.get_clock().now()
+        try:
+            samples, rate = unpack_audio(msg)
+            expected = self.p['expected_sample_rate']
+            if expected and rate != expected:
+                raise AudioMessageError(f'audio at {rate} Hz, expected_sample_rate is {expected} Hz')
+        except AudioMessageError as exc:
+            self.counts['rejected'] += 1
+            self.last_error = str(exc)
+            self.get_logger().warn(f'dropped an audio chunk: {exc}', throttle_duration_sec=2.0)
+            return
+        if self.resampler is None or self.resampler.rate_in != rate:
+            if self.resampler is not None:
+                # A new stream: what is buffered belongs to the old rate.
+                self.counts['rate_changes'] += 1
+                self.get_logger().warn(f'audio rate changed {self.resampler.rate_in} -> {rate} Hz; '
+                                       'restarting the spectrogram')
+                self.framer.reset()
+            self.resampler = Resampler(rate, self.dsp.sample_rate)
+        self.counts['chunks'] += 1
+        frames = self.framer.push(self.resampler.push(samples))
+        # The newest 16 kHz sample is "now"; frame k ends `behind` samples earlier.
+        pending = self.framer.samples_since_last_frame
+        for k, frame in enumerate(frames):
+            behind = pending + (len(frames) - 1 - k) * self.dsp.hop
+            stamp = now - Duration(nanoseconds=int(1e9 * (behind / self.dsp.sample_rate
+                                                          + self.resampler.delay_s)))
+            self.pub.publish(pack_spectrogram(frame[None], stamp.to_msg(), self.p['frame_id']))
+        self.counts['frames'] += len(frames)
+        self.proc_ms = 1e3 * (time.perf_counter() - t0)
+
+    def diagnostics(self):
+        if self.counts['chunks'] == 0:
+            level, msg = (ERROR, self.last_error) if self.counts['rejected'] else (WARN, 'no audio yet')
+        elif self.counts['rejected']:
+            level, msg = WARN, f'{self.counts["rejected"]} chunks rejected; last: {self.last_error}'
+        else:
+            level, msg = OK, 'streaming'
+        rate = self.resampler.rate_in if self.resampler else 0
+        return level, msg, {**self.counts, 'input_rate_hz': rate, 'last_chunk_ms': self.proc_ms}
+
+
+def main(args=None):
+    run(SpectrogramNode, args)
+
+
+if __name__ == '__main__':
+    main()

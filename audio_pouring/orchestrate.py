@@ -1,0 +1,328 @@
+"""Start the node graph as separate processes, run pours, collect, stop.
+
+There is no `launch` on a PyPI ROS install, so this small orchestrator does
+what a launch file would: start each node as its own process (with the same
+`--ros-args` a user would pass), wait until they are connected (services
+ready, topics flowing), start pours through the `start` service, record what
+happens, and stop everything it started, also on errors. `make demo`, the
+closed-loop tests and the latency benchmark use it.
+"""
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .rosenv import apply_to_this_process, ros_env
+
+NODE_MODULES = {
+    'spectrogram_node': 'audio_pouring.nodes.spectrogram_node',
+    'inference_node': 'audio_pouring.nodes.inference_node',
+    'pour_controller_node': 'audio_pouring.nodes.pour_controller_node',
+    'fake_arm_node': 'audio_pouring.nodes.fake_arm_node',
+    'fake_mic_node': 'audio_pouring.nodes.fake_mic_node',
+    'bag_replay_node': 'audio_pouring.nodes.bag_replay_node',
+}
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def ros_arg(value) -> str:
+    """A Python value as a `-p name:=value` literal of the right ROS type."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value) if ('.' in repr(value) or 'e' in repr(value)) else f'{value}.0'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(ros_arg(v) for v in value) + ']'
+    return str(value)
+
+
+class NodeProcesses:
+    """Node processes of one isolated ROS graph; a context manager that kills them."""
+
+    def __init__(self, domain_id=None, workdir=None):
+        self.workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_graph_'))
+        self.env = ros_env(domain_id, self.workdir)
+        self.procs = {}
+
+    def start(self, exe, params=None, remaps=None, name=None):
+        name = name or exe
+        args = [sys.executable, '-m', NODE_MODULES[exe], '--ros-args', '-r', f'__node:={name}']
+        for k, v in (params or {}).items():
+            args += ['-p', f'{k}:={ros_arg(v)}']
+        for a, b in (remaps or {}).items():
+            args += ['-r', f'{a}:={b}']
+        log = open(self.workdir / f'{name}.log', 'w')
+        self.procs[name] = subprocess.Popen(args, env=self.env, cwd=SOURCE_ROOT, stdout=log,
+                                            stderr=subprocess.STDOUT)
+        return self.procs[name]
+
+    def log(self, name) -> str:
+        p = self.workdir / f'{name}.log'
+        return p.read_text() if p.exists() else ''
+
+    def check_alive(self):
+        dead = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+        if dead:
+            details = '\n'.join(f'--- {n} exited {rc}:\n{self.log(n)[-3000:]}' for n, rc in dead.items())
+            raise RuntimeError(f'node processes died: {sorted(dead)}\n{details}')
+
+    def kill(self, name, sig=signal.SIGKILL):
+        p = self.procs[name]
+        p.send_signal(sig)
+        p.wait(timeout=10)
+
+    def stop_all(self, timeout=5.0):
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def __enter__(self):
+        apply_to_this_process(self.env)  # the in-process monitor joins the same graph
+        return self
+
+    def __exit__(self, *exc):
+        self.stop_all()
+
+
+def pour_graph(procs: NodeProcesses, container='glass', controller=None, mic=None, arm=None):
+    """Start the five nodes of the simulated pour loop."""
+    from .core.control import PourConfig
+    start_pose = list(PourConfig().start_pose)
+    procs.start('fake_arm_node', {'initial_positions': start_pose, **(arm or {})})
+    procs.start('fake_mic_node', {'container': container, **(mic or {})})
+    procs.start('spectrogram_node')
+    procs.start('inference_node')
+    procs.start('pour_controller_node', {'container': container, 'start_pose': start_pose,
+                                         **(controller or {})})
+
+
+@dataclass
+class Record:
+    """What the monitor saw of one pour."""
+
+    target_m: float
+    states: list = field(default_factory=list)        # (t, text)
+    truth: list = field(default_factory=list)         # (t, H_a m)
+    readings: list = field(default_factory=list)      # (t, H_a m or nan)
+    stop_commands: list = field(default_factory=list)  # t
+    flow: list = field(default_factory=list)
+    spilled_m3: float = 0.0
+    start_t: float = 0.0
+
+    @property
+    def final_state(self) -> str:
+        return self.states[-1][1] if self.states else ''
+
+    @property
+    def final_m(self) -> float:
+        return self.truth[-1][1] if self.truth else float('nan')
+
+
+def make_monitor():
+    """An rclpy node in this process that watches the graph (import-time free of DDS)."""
+    import rclpy
+    from rclpy.node import Node
+    from rcl_interfaces.srv import SetParameters
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import Float32MultiArray, Float64, String
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory
+
+    from .core.dsp import DspConfig, Resampler, StftFramer
+    from .messages import reading_of, unpack_audio
+    from .nodes.common import LATCHED_QOS, RELIABLE_QOS, STREAM_QOS
+
+    class Monitor(Node):
+        def __init__(self, context=None):
+            super().__init__('pour_monitor', context=context)
+            self.record = None
+            self.state = ''
+            self.truth = None
+            self.flow = 0.0
+            self.spilled = 0.0
+            self.counts = {'audio': 0, 'air_column': 0, 'truth': 0}
+            # Latency: which audio chunk completed each frame, as the graph's
+            # spectrogram_node sees it (same resampler, same framer).
+            self._rs = None
+            self._framer = StftFramer(DspConfig())
+            self.frame_chunk_t = []       # per frame: receipt time of the completing chunk
+            self.reading_t = []           # per air_column message: receipt time
+            self.stop_latency = []        # audio chunk -> stop command (s)
+            self.create_subscription(String, 'pour_state', self.on_state, LATCHED_QOS)
+            self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
+            self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
+            self.create_subscription(Float64, 'sim/spilled', self.on_spilled, RELIABLE_QOS)
+            self.create_subscription(Range, 'air_column', self.on_reading, RELIABLE_QOS)
+            self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
+            self.create_subscription(JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS)
+            self.start_client = self.create_client(Trigger, 'start')
+            self.abort_client = self.create_client(Trigger, 'abort')
+            self.sim_reset_client = self.create_client(Trigger, 'sim/reset')
+            self.param_client = self.create_client(SetParameters, 'pour_controller_node/set_parameters')
+
+        def t(self):
+            return time.monotonic()
+
+        def on_state(self, msg):
+            self.state = msg.data
+            if self.record is not None:
+                self.record.states.append((self.t(), msg.data))
+
+        def on_truth(self, msg):
+            self.truth = msg.range
+            self.counts['truth'] += 1
+            if self.record is not None:
+                self.record.truth.append((self.t(), msg.range))
+
+        def on_flow(self, msg):
+            self.flow = msg.data
+            if self.record is not None:
+                self.record.flow.append((self.t(), msg.data))
+
+        def on_spilled(self, msg):
+            self.spilled = msg.data
+
+        def on_audio(self, msg):
+            now = self.t()
+            self.counts['audio'] += 1
+            samples, rate = unpack_audio(msg)
+            if self._rs is None or self._rs.rate_in != rate:
+                self._rs = Resampler(rate)
+            n = len(self._framer.push(self._rs.push(samples)))
+            self.frame_chunk_t += [now] * n
+
+        def on_reading(self, msg):
+            self.counts['air_column'] += 1
+            self.reading_t.append(self.t())
+            if self.record is not None:
+                v = reading_of(msg)
+                self.record.readings.append((self.t(), np.nan if v is None else v))
+
+        def on_traj(self, msg):
+            if not msg.points and self.record is not None:
+                now = self.t()
+                if not self.record.stop_commands and self.reading_t:
+                    k = len(self.reading_t) - 1  # the reading that made the controller stop
+                    if k < len(self.frame_chunk_t):
+                        self.stop_latency.append(now - self.frame_chunk_t[k])
+                self.record.stop_commands.append(now)
+
+        def frame_latencies(self):
+            """audio chunk received -> its frame's air_column received, per frame (s)."""
+            n = min(len(self.frame_chunk_t), len(self.reading_t))
+            return np.array(self.reading_t[:n]) - np.array(self.frame_chunk_t[:n])
+
+    return rclpy, Monitor
+
+
+class Session:
+    """An in-process monitor node on the graph of a NodeProcesses, with the
+    waits and calls a test or the demo needs. Every wait has a timeout."""
+
+    def __init__(self, procs: NodeProcesses):
+        self.procs = procs
+        self.rclpy, monitor_cls = make_monitor()
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = self.rclpy.Context()
+        self.rclpy.init(context=self.context)
+        self.node = monitor_cls(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def spin_until(self, predicate, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'timed out after {timeout:.0f} s waiting for {what}')
+            self.procs.check_alive()
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_connected(self, timeout=60.0, need_controller=True):
+        n = self.node
+        self.spin_until(lambda: n.counts['audio'] > 5 and n.counts['air_column'] > 5, timeout,
+                        'audio and air_column to flow')
+        if need_controller:
+            self.spin_until(lambda: n.start_client.service_is_ready() and n.state
+                            and n.param_client.service_is_ready(), timeout,
+                            'the controller (start service, pour_state)')
+
+    def call(self, client, request, timeout=10.0):
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout, f'a reply from {client.srv_name}')
+        return future.result()
+
+    def set_controller_params(self, **values):
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+        req = SetParameters.Request()
+        for k, v in values.items():
+            pv = ParameterValue()
+            if isinstance(v, bool):
+                pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, v
+            elif isinstance(v, float):
+                pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, v
+            elif isinstance(v, int):
+                pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, v
+            else:
+                pv.type, pv.string_value = ParameterType.PARAMETER_STRING, str(v)
+            req.parameters.append(Parameter(name=k, value=pv))
+        return self.call(self.node.param_client, req).results
+
+    def reset_world(self):
+        from std_srvs.srv import Trigger
+        n = self.node
+        self.spin_until(n.sim_reset_client.service_is_ready, 10.0, 'sim/reset')
+        self.call(n.sim_reset_client, Trigger.Request())
+        self.spin_until(lambda: n.truth is not None and n.flow == 0.0, 10.0, 'an empty world')
+
+    def pour(self, target_m, timeout=90.0, settle_s=1.0) -> Record:
+        """One pour to target_m: start, wait for DONE/ABORTED and the last drop."""
+        from std_srvs.srv import Trigger
+        n = self.node
+        results = self.set_controller_params(target_air_column=float(target_m))
+        if not all(r.successful for r in results):
+            raise ValueError('; '.join(r.reason for r in results))
+        n.record = rec = Record(target_m, start_t=time.monotonic())
+        reply = self.call(n.start_client, Trigger.Request())
+        if not reply.success:
+            raise RuntimeError(f'start refused: {reply.message}')
+        self.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), timeout, 'the pour to end')
+        quiet = time.monotonic()
+
+        def settled():
+            nonlocal quiet
+            if n.flow > 0.0:
+                quiet = time.monotonic()
+            return time.monotonic() - quiet > settle_s
+        self.spin_until(settled, 30.0, 'the stream to stop')
+        rec.spilled_m3 = n.spilled
+        n.record = None
+        return rec

@@ -1,0 +1,43 @@
+"""The environment every ROS process of a test, demo or benchmark gets.
+
+Loopback-only discovery, a private domain and log folder per run, and a
+Fast DDS profile that announces a new participant 20 times in its first
+2 s, so two fresh processes find each other in < 1 s instead of ~2.5 s a third
+of the time (ros2-wheels-facts.md).
+"""
+import os
+import tempfile
+from pathlib import Path
+
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="default_participant" is_default_profile="true"><rtps><builtin>
+    <discovery_config><initialAnnouncements><count>20</count>
+      <period><nanosec>100000000</nanosec></period></initialAnnouncements></discovery_config>
+  </builtin></rtps></participant>
+</profiles>
+"""
+
+
+def ros_env(domain_id: int = None, workdir: Path = None) -> dict:
+    """A copy of os.environ set up for an isolated ROS graph on this machine."""
+    workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_ros_'))
+    workdir.mkdir(parents=True, exist_ok=True)
+    profile = workdir / 'fastdds.xml'
+    profile.write_text(FASTDDS_PROFILE)
+    env = dict(os.environ)  # whole: the wheels' bootstrap needs LD_LIBRARY_PATH with it
+    env.update({
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'ROS_DOMAIN_ID': str(domain_id if domain_id is not None else 1 + os.getpid() % 200),
+        'ROS_LOG_DIR': str(workdir / 'log'),
+        'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile),
+        'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1',
+        'PYTHONUNBUFFERED': '1',
+    })
+    return env
+
+
+def apply_to_this_process(env: dict) -> None:
+    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'ROS_LOG_DIR',
+              'FASTRTPS_DEFAULT_PROFILES_FILE'):
+        os.environ[k] = env[k]

@@ -1,0 +1,132 @@
+"""Node tests: one node in this process, a fresh context, real DDS loopback."""
+import array
+import math
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Image, Range
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension
+
+from audio_pouring.core.dsp import Resampler, spectrogram_db
+from audio_pouring.messages import pack_audio, unpack_spectrogram
+from audio_pouring.nodes.common import RELIABLE_QOS, STREAM_QOS
+
+
+def spin_until(executor, predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, 'timed out'
+        executor.spin_once(timeout_sec=0.01)
+
+
+def wait_matched(executor, pub, timeout=10.0):
+    spin_until(executor, lambda: pub.get_subscription_count() > 0, timeout)
+
+
+class Probe(Node):
+    def __init__(self):
+        super().__init__('probe')
+        self.frames, self.ranges, self.diag = [], [], {}
+        self.audio = self.create_publisher(Float32MultiArray, 'audio', STREAM_QOS)
+        self.spec_pub = self.create_publisher(Image, 'spectrogram', STREAM_QOS)
+        self.create_subscription(Image, 'spectrogram', lambda m: self.frames.append(m), STREAM_QOS)
+        self.create_subscription(Range, 'air_column', lambda m: self.ranges.append(m), RELIABLE_QOS)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 10)
+
+    def on_diag(self, msg):
+        for s in msg.status:
+            self.diag[s.hardware_id] = {kv.key: kv.value for kv in s.values}
+
+
+@pytest.fixture
+def graph(ros):
+    ex = SingleThreadedExecutor()
+    probe = Probe()
+    ex.add_node(probe)
+    yield ex, probe
+    ex.shutdown()
+    probe.destroy_node()
+
+
+def test_spectrogram_node_streams_what_the_batch_dsp_computes(graph):
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+    ex, probe = graph
+    node = SpectrogramNode()
+    ex.add_node(node)
+    wait_matched(ex, probe.audio)
+    x = np.random.default_rng(0).standard_normal(44100 // 2).astype(np.float32) * 0.1
+    for i in range(0, len(x), 706):
+        probe.audio.publish(pack_audio(x[i:i + 706], 44100))
+        ex.spin_once(timeout_sec=0.001)
+    ref = spectrogram_db(Resampler(44100).push(x))
+    spin_until(ex, lambda: len(probe.frames) >= len(ref))
+    got = np.concatenate([unpack_spectrogram(m, 257) for m in probe.frames])
+    np.testing.assert_allclose(got, ref, atol=1e-3)
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in probe.frames]
+    assert np.all(np.diff(stamps) >= 0)
+    node.destroy_node()
+
+
+def _bad_audio():
+    def msg(data, label='mono@44100Hz', size=None):
+        m = Float32MultiArray()
+        m.layout.dim = [MultiArrayDimension(label=label, size=len(data) if size is None else size,
+                                            stride=len(data))]
+        m.data = array.array('f', np.asarray(data, np.float32).tobytes())
+        return m
+    return [msg([0.1, float('nan')] * 300), msg([float('inf')] * 600), msg([]),
+            msg(np.zeros(600), label='mono'), msg(np.zeros(600), label='mono@48000Hz'),
+            msg(np.zeros(600), size=5)]
+
+
+def test_spectrogram_node_survives_and_counts_bad_audio(graph):
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+    ex, probe = graph
+    node = SpectrogramNode()
+    node.set_parameters([Parameter('expected_sample_rate', value=44100)])
+    ex.add_node(node)
+    wait_matched(ex, probe.audio)
+    bad = _bad_audio()
+    for m in bad:
+        probe.audio.publish(m)
+    spin_until(ex, lambda: node.counts['rejected'] == len(bad), timeout=3)
+    ex.spin_once(timeout_sec=0.1)
+    assert probe.frames == [] and node.counts['frames'] == 0
+    # and it still works afterwards
+    probe.audio.publish(pack_audio(np.zeros(2000, np.float32), 44100))
+    spin_until(ex, lambda: len(probe.frames) > 0)
+    spin_until(ex, lambda: 'spectrogram_node' in probe.diag, timeout=3.0)
+    assert probe.diag['spectrogram_node']['rejected'] == str(len(bad))
+    node.destroy_node()
+
+
+def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
+    from std_srvs.srv import Trigger
+
+    from audio_pouring.messages import pack_spectrogram
+    from audio_pouring.nodes.inference_node import InferenceNode
+    ex, probe = graph
+    node = InferenceNode(parameter_overrides=[Parameter('model_path', value=str(tiny_model))])
+    ex.add_node(node)
+    wait_matched(ex, probe.spec_pub)
+    frames = np.random.default_rng(1).normal(-60, 20, (12, 257)).astype(np.float32)
+    for f in frames:
+        probe.spec_pub.publish(pack_spectrogram(f[None], node.get_clock().now().to_msg()))
+    bad = Image(encoding='mono8', height=3, width=1, data=b'abc')
+    probe.spec_pub.publish(bad)
+    spin_until(ex, lambda: len(probe.ranges) == 13)
+    values = [m.range for m in probe.ranges]
+    assert sum(math.isnan(v) for v in values) == 1          # the malformed image: REP 117 invalid
+    assert node.counts['frames'] == 12
+    assert all(m.radiation_type == Range.ULTRASOUND for m in probe.ranges)
+    cli = probe.create_client(Trigger, 'reset')
+    spin_until(ex, cli.service_is_ready)
+    fut = cli.call_async(Trigger.Request())
+    spin_until(ex, fut.done)
+    assert fut.result().success and node.counts['resets'] == 1
+    node.destroy_node()
