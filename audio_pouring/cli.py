@@ -1,4 +1,4 @@
-"""The `audio-pouring` command: train, evaluate, estimate."""
+"""The `audio-pouring` command: train, evaluate, estimate, demo."""
 import argparse
 import os
 import sys
@@ -38,6 +38,14 @@ def cmd_estimate(a):
         print(f'plot -> {a.plot}')
 
 
+def cmd_demo(a):
+    _threads(1)
+    from .demo import run_demo
+    rec = run_demo(a.container, a.target, a.png)
+    if not rec.final_state.startswith('DONE'):
+        raise RuntimeError(f'the pour ended {rec.final_state}')
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog='audio-pouring', description=__doc__)
     sub = p.add_subparsers(dest='command', required=True)
@@ -62,6 +70,11 @@ def build_parser():
     s.add_argument('--model', default=str(default_model_path()))
     s.add_argument('--mouth-radius', type=float, help='container mouth radius (m): adds the physics estimate')
     s.set_defaults(func=cmd_estimate)
+    d = sub.add_parser('demo', help='the simulated closed-loop pour, every node its own process')
+    d.add_argument('--container', default='glass')
+    d.add_argument('--target', type=float, default=0.05, help='target air column H_a (m)')
+    d.add_argument('--png', default='pour_demo.png')
+    d.set_defaults(func=cmd_demo)
     return p
 
 
@@ -69,7 +82,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, RuntimeError, TimeoutError) as exc:
         print(f'audio-pouring {args.command}: error: {exc}', file=sys.stderr)
         return 2
     return 0

@@ -13,8 +13,9 @@ import numpy as np
 from .core.dsp import DspConfig
 from .sim import dataset as simdata
 
-SIM_VERSION = 2
+SIM_VERSION = 3
 DEFAULT_CACHE = Path.home() / '.cache' / 'audio_pouring'
+FIELDS = ('frames', 'air_mm', 'pouring', 'offsets', 'names', 'radii')
 
 
 @dataclass
@@ -26,11 +27,13 @@ class FrameSet:
     pouring: np.ndarray   # (N,) bool
     offsets: np.ndarray   # (n_examples + 1,) int64
     names: np.ndarray     # (n_examples,) container names
+    radii: np.ndarray     # (n_examples,) mouth radius, m (nan: no container)
 
     def __len__(self):
         return len(self.offsets) - 1
 
     def example(self, i):
+        """(frames dB float32, H_a mm, pouring) of example i."""
         a, b = self.offsets[i], self.offsets[i + 1]
         return self.frames[a:b].astype(np.float32), self.air_mm[a:b], self.pouring[a:b]
 
@@ -41,7 +44,8 @@ class FrameSet:
                    np.concatenate([e.air_mm for e in examples]).astype(np.float32),
                    np.concatenate([e.pouring for e in examples]),
                    np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
-                   np.array([e.container for e in examples]))
+                   np.array([e.container for e in examples]),
+                   np.array([e.mouth_radius for e in examples], np.float32))
 
 
 def cached(name, seeds, cache_dir=DEFAULT_CACHE, workers=2, dsp=DspConfig(), **kwargs) -> FrameSet:
@@ -51,10 +55,10 @@ def cached(name, seeds, cache_dir=DEFAULT_CACHE, workers=2, dsp=DspConfig(), **k
     path = Path(cache_dir) / f'{name}-{hashlib.sha1(key.encode()).hexdigest()[:10]}.npz'
     if path.is_file():
         with np.load(path) as z:
-            return FrameSet(*(z[k] for k in ('frames', 'air_mm', 'pouring', 'offsets', 'names')))
+            return FrameSet(*(z[k] for k in FIELDS))
     fs = FrameSet.from_examples(simdata.build(seeds, workers=workers, desc=name, **kwargs))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix('.tmp.npz')
-    np.savez(tmp, frames=fs.frames, air_mm=fs.air_mm, pouring=fs.pouring, offsets=fs.offsets, names=fs.names)
+    np.savez(tmp, **{k: getattr(fs, k) for k in FIELDS})
     tmp.rename(path)
     return fs

@@ -6,7 +6,6 @@ the pour becomes audible. The seeds (1_000_000+) and the container geometries
 (sim.dataset.held_out_containers) are never used in training.
 """
 import json
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +23,7 @@ PAPER_RANGE_MM = (10.0, 150.0)
 TALL_RANGE_MM = (150.0, 250.0)
 GAIN_SHIFTS_DB = (-20.0, -10.0, 6.0)
 SNR_DB = 10.0
+ROBUSTNESS_CONTAINER = 'glass_r33'  # an ordinary glass for the gain sets
 
 
 def _seeds(block, n):
@@ -37,7 +37,7 @@ def test_sets(cache_dir=None):
     sets = {}
     for j, c in enumerate(held_out_containers()):
         sets[f'acc/{c.name}'] = cached(f'test-{c.name}', _seeds(j, POURS_PER_CONTAINER), container=c, **kw)
-    base = held_out_containers()[5]  # an ordinary glass for the robustness sets
+    base = next(c for c in held_out_containers() if c.name == ROBUSTNESS_CONTAINER)
     sets['gain/0'] = cached('test-gain0', _seeds(20, 16), container=base, gain_db=-30.0, **kw)
     for g in GAIN_SHIFTS_DB:
         sets[f'gain/{g:+.0f}'] = cached(f'test-gain{g:+.0f}', _seeds(20, 16), container=base,
@@ -83,71 +83,62 @@ def _stats(err, truth):
             'frames': int(paper.sum() + tall.sum())}
 
 
-def evaluate_estimator(make, sets, radius_of=None):
-    """Accuracy over the acc/* sets; make(container_name) gives a fresh estimator."""
-    per = defaultdict(lambda: ([], []))
-    for name, fs in sets.items():
-        if not name.startswith('acc/'):
-            continue
-        cname = name.split('/', 1)[1]
-        est = make(cname)
-        for i in range(len(fs)):
-            frames, air, pouring = fs.example(i)
-            m = scored_mask(pouring)
-            pred = run_stream(est, frames)
-            per[cname][0].append(pred[m] - air[m])
-            per[cname][1].append(air[m])
-    table = {c: _stats(np.concatenate(e), np.concatenate(t)) for c, (e, t) in per.items()}
-    overall = _stats(np.concatenate([np.concatenate(e) for e, _ in per.values()]),
-                     np.concatenate([np.concatenate(t) for _, t in per.values()]))
-    return overall, table
+def streamed(make, fs):
+    """[(prediction, truth)] on the scored frames of every example of fs.
+
+    make(mouth_radius_m) builds a fresh streaming estimator for one clip."""
+    out = []
+    for i in range(len(fs)):
+        frames, air, pouring = fs.example(i)
+        m = scored_mask(pouring)
+        out.append((run_stream(make(float(fs.radii[i])), frames)[m], air[m]))
+    return out
+
+
+def evaluate_estimator(make, sets):
+    """Accuracy over the acc/* sets, overall and per container."""
+    per = {name.split('/', 1)[1]: streamed(make, fs) for name, fs in sets.items() if name.startswith('acc/')}
+
+    def stats(pairs):
+        return _stats(np.concatenate([p - a for p, a in pairs]), np.concatenate([a for _, a in pairs]))
+    return stats([pa for pairs in per.values() for pa in pairs]), {c: stats(p) for c, p in per.items()}
 
 
 def robustness(model, sets):
-    est = StreamingModel(model)
+    def make(r):
+        return StreamingModel(model, r)
 
-    def preds(fs):
-        out = []
-        for i in range(len(fs)):
-            frames, air, pouring = fs.example(i)
-            m = scored_mask(pouring)
-            out.append((run_stream(est, frames)[m], air[m]))
-        return out
-
-    base = preds(sets['gain/0'])
-    shifts = []
-    for g in GAIN_SHIFTS_DB:
-        for (p0, _), (p1, _) in zip(base, preds(sets[f'gain/{g:+.0f}'])):
-            shifts.append(np.abs(p1 - p0))
-    shifts = np.concatenate(shifts)
-    snr = [np.abs(p - a) for k in sets if k.startswith('snr10/') for p, a in preds(sets[k])]
-    snr = np.concatenate(snr)
-    nopour = [run_stream(est, sets['nopour'].example(i)[0]) for i in range(len(sets['nopour']))]
-    nopour = np.concatenate(nopour)
-    during = np.concatenate([p for k in sets if k.startswith('acc/') for p, _ in preds(sets[k])])
+    base = streamed(make, sets['gain/0'])
+    shifts = np.concatenate([np.abs(p1 - p0) for g in GAIN_SHIFTS_DB
+                             for (p0, _), (p1, _) in zip(base, streamed(make, sets[f'gain/{g:+.0f}']))])
+    snr = np.concatenate([np.abs(p - a) for k in sets if k.startswith('snr10/') for p, a in streamed(make, sets[k])])
+    nopour = sets['nopour']
+    silent = np.concatenate([run_stream(make(None), nopour.example(i)[0]) for i in range(len(nopour))])
+    during = np.concatenate([p for k in sets if k.startswith('acc/') for p, _ in streamed(make, sets[k])])
     return {'gain_shift_mm': float(np.nanmedian(shifts)),
             'snr10_mae_mm': float(np.nanmean(snr)),
-            'no_reading_on_non_pour': float(np.isnan(nopour).mean()),
+            'no_reading_on_non_pour': float(np.isnan(silent).mean()),
             'no_reading_during_pour': float(np.isnan(during).mean())}
 
 
 def evaluate(models: dict, out=None, cache_dir=None, log=print):
     """models: {'lstm': path, 'gru': path, 'fc': path}; writes accuracy.json."""
     sets = test_sets(cache_dir)
-    radius = {c.name: c.mouth_radius for c in held_out_containers()}
-    result, tables = {}, {}
-    loaded = {}
+    result, tables, loaded = {}, {}, {}
     for kind, path in models.items():
         model = loaded[kind] = load_model(path, DspConfig())
-        result[kind], tables[kind] = evaluate_estimator(lambda _c, m=model: StreamingModel(m), sets)
+        result[kind], tables[kind] = evaluate_estimator(lambda r, m=model: StreamingModel(m, r), sets)
     if 'lstm' in loaded:
-        gate = loaded['lstm']
+        lstm = loaded['lstm']
+        # the same model, not told the mouth radius
+        result['lstm_no_radius'], tables['lstm_no_radius'] = evaluate_estimator(
+            lambda _r: StreamingModel(lstm), sets)
 
         class GatedPhysics:
             """The tracker, reporting only where the network hears a pour."""
 
-            def __init__(self, cname):
-                self.net, self.tracker = StreamingModel(gate), ResonanceTracker(radius[cname])
+            def __init__(self, r):
+                self.net, self.tracker = StreamingModel(lstm, r), ResonanceTracker(r)
 
             def reset(self):
                 self.net.reset()
@@ -157,8 +148,8 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
                 return self.tracker.step(f), self.net.step(f)[1]
 
         result['physics'], tables['physics'] = evaluate_estimator(GatedPhysics, sets)
-        result['robustness'] = robustness(loaded['lstm'], sets)
-    result['per_container'] = {k: t for k, t in tables.items()}
+        result['robustness'] = robustness(lstm, sets)
+    result['per_container'] = tables
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(result, indent=2))
@@ -167,7 +158,7 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
 
 
 def format_table(result) -> str:
-    kinds = [k for k in ('fc', 'gru', 'lstm', 'physics') if k in result]
+    kinds = [k for k in ('fc', 'gru', 'lstm', 'lstm_no_radius', 'physics') if k in result]
     lines = ['| container | ' + ' | '.join(f'{k} MAE mm (<=2 mm)' for k in kinds) + ' |',
              '|---|' + '---|' * len(kinds)]
     names = list(result['per_container'][kinds[0]])

@@ -103,7 +103,7 @@ def pour_graph(procs: NodeProcesses, container='glass', controller=None, mic=Non
     procs.start('fake_arm_node', {'initial_positions': start_pose, **(arm or {})})
     procs.start('fake_mic_node', {'container': container, **(mic or {})})
     procs.start('spectrogram_node')
-    procs.start('inference_node')
+    procs.start('inference_node', {'container': container})
     procs.start('pour_controller_node', {'container': container, 'start_pose': start_pose,
                                          **(controller or {})})
 
@@ -135,14 +135,14 @@ def make_monitor():
     import rclpy
     from rclpy.node import Node
     from rcl_interfaces.srv import SetParameters
-    from sensor_msgs.msg import Range
+    from sensor_msgs.msg import JointState, Range
     from std_msgs.msg import Float32MultiArray, Float64, String
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
     from .core.dsp import DspConfig, Resampler, StftFramer
     from .messages import reading_of, unpack_audio
-    from .nodes.common import LATCHED_QOS, RELIABLE_QOS, STREAM_QOS
+    from .nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, STREAM_QOS
 
     class Monitor(Node):
         def __init__(self, context=None):
@@ -167,6 +167,8 @@ def make_monitor():
             self.create_subscription(Range, 'air_column', self.on_reading, RELIABLE_QOS)
             self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
             self.create_subscription(JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS)
+            self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
+            self.joint_speed = []         # (t, max |joint velocity|)
             self.start_client = self.create_client(Trigger, 'start')
             self.abort_client = self.create_client(Trigger, 'abort')
             self.sim_reset_client = self.create_client(Trigger, 'sim/reset')
@@ -218,6 +220,11 @@ def make_monitor():
                     if k < len(self.frame_chunk_t):
                         self.stop_latency.append(now - self.frame_chunk_t[k])
                 self.record.stop_commands.append(now)
+
+        def on_joints(self, msg):
+            self.joint_speed.append((self.t(), max(map(abs, msg.velocity), default=0.0)))
+            if len(self.joint_speed) > 20000:
+                del self.joint_speed[:10000]
 
         def frame_latencies(self):
             """audio chunk received -> its frame's air_column received, per frame (s)."""

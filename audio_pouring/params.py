@@ -31,6 +31,9 @@ SPECTROGRAM = (
 
 INFERENCE = (
     Param('model_path', '', 'model file (.pt); empty: the shipped PouringNet', read_only=True),
+    Param('container', '', 'target container profile from containers_file: tells the model the '
+          'mouth radius; empty: unknown (less accurate)'),
+    Param('containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True),
     Param('frame_id', 'container_mouth', 'frame_id of the air_column Range'),
 )
 

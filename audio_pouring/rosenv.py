@@ -5,9 +5,14 @@ Fast DDS profile that announces a new participant 20 times in its first
 2 s, so two fresh processes find each other in < 1 s instead of ~2.5 s a third
 of the time (ros2-wheels-facts.md).
 """
+import itertools
 import os
 import tempfile
 from pathlib import Path
+
+# Each graph of a run gets its own domain: a process left over by one test
+# cannot talk to the next one's nodes. 1..230 are valid on any host.
+_domains = (1 + (os.getpid() * 7 + k) % 230 for k in itertools.count())
 
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -28,7 +33,7 @@ def ros_env(domain_id: int = None, workdir: Path = None) -> dict:
     env = dict(os.environ)  # whole: the wheels' bootstrap needs LD_LIBRARY_PATH with it
     env.update({
         'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'ROS_DOMAIN_ID': str(domain_id if domain_id is not None else 1 + os.getpid() % 200),
+        'ROS_DOMAIN_ID': str(domain_id if domain_id is not None else next(_domains)),
         'ROS_LOG_DIR': str(workdir / 'log'),
         'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile),
         'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1',

@@ -5,7 +5,8 @@ monotonicity term, both on the normalised H_a and over frames where the pour
 is audible) + BCE of the "pour audible" output on every frame. Windows of 4 s
 (251 frames, as the paper's clips) are drawn half from a clip's start (so the
 model learns to lock on from silence) and half from anywhere; each window gets
-a random gain shift in dB, which is what makes the model gain-invariant.
+a random gain shift in dB, which is what makes the model gain-invariant, and
+is told the container's mouth radius three times in four (core.model).
 """
 import datetime
 import time
@@ -23,6 +24,7 @@ from .datasets import FrameSet, cached
 WINDOW = 251
 MONO_WEIGHT = 0.01
 GAIN_AUG_DB = (-24.0, 10.0)
+RADIUS_KNOWN = 0.75  # fraction of windows that are told the mouth radius
 TRAIN_SEEDS = range(0, 3000)
 VAL_SEEDS = range(500000, 500200)
 
@@ -41,8 +43,13 @@ class WindowSampler:
         x = np.full((size, window, bins), self.dsp.db_floor, np.float32)
         ha = np.zeros((size, window), np.float32)
         pour = np.zeros((size, window), bool)
+        radius = np.full(size, np.nan, np.float32)
         for j in range(size):
             i = self.rng.integers(len(self.fs))
+            if self.rng.random() < RADIUS_KNOWN:
+                r = self.fs.radii[i]
+                # no-pour clips get some radius too: "no pour" must not depend on it
+                radius[j] = r if np.isfinite(r) else self.rng.uniform(0.012, 0.05)
             a, b = self.fs.offsets[i], self.fs.offsets[i + 1]
             n = b - a
             start = 0 if (self.rng.random() < 0.5 or n <= window) else self.rng.integers(0, n - window)
@@ -52,11 +59,11 @@ class WindowSampler:
             x[j, :m] = np.maximum(self.fs.frames[sl].astype(np.float32) + gain, self.dsp.db_floor)
             ha[j, :m] = np.nan_to_num(self.fs.air_mm[sl])
             pour[j, :m] = self.fs.pouring[sl]
-        return torch.from_numpy(x), torch.from_numpy(ha), torch.from_numpy(pour)
+        return torch.from_numpy(x), torch.from_numpy(ha), torch.from_numpy(pour), torch.from_numpy(radius)
 
 
-def loss_fn(model: PouringNet, x, ha_mm, pour):
-    y = model(x)
+def loss_fn(model: PouringNet, x, ha_mm, pour, radius):
+    y = model(x, radius)
     cfg = model.cfg
     target = (ha_mm - cfg.ha_offset_mm) / cfg.ha_scale_mm
     mask = pour.float()
@@ -73,7 +80,7 @@ def validate(model: PouringNet, fs: FrameSet, max_examples=200):
     errs, correct, total = [], 0, 0
     for i in range(min(len(fs), max_examples)):
         x, ha, pour = fs.example(i)
-        y = model(torch.from_numpy(x)[None])[0]
+        y = model(torch.from_numpy(x)[None], torch.tensor([fs.radii[i]]))[0]
         pred = model.to_mm(y).numpy()
         present = torch.sigmoid(y[:, 1]).numpy() > model.cfg.presence_threshold
         errs.append(np.abs(pred - ha)[pour])
@@ -103,8 +110,7 @@ def train(kind='lstm', steps=5000, batch=32, lr=2e-3, seed=0, out=None, threads=
     t0 = time.time()
     bar = tqdm(range(steps), desc=f'train {kind}', mininterval=2.0)
     for step in bar:
-        x, ha, pour = sampler.batch(batch)
-        loss, (mse, mono, bce) = loss_fn(model, x, ha, pour)
+        loss, (mse, mono, bce) = loss_fn(model, *sampler.batch(batch))
         opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(model.parameters(), 1.0)

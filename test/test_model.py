@@ -17,13 +17,14 @@ def _model(kind):
     return m.eval()
 
 
+@pytest.mark.parametrize('radius', [None, 0.021])
 @pytest.mark.parametrize('kind', KINDS)
-def test_streaming_step_equals_batch_forward(kind):
+def test_streaming_step_equals_batch_forward(kind, radius):
     m = _model(kind)
     x = torch.randn(1, 120, 257) * 25 - 45
     with torch.no_grad():
-        y = m(x)[0]
-    s = StreamingModel(m)
+        y = m(x, None if radius is None else torch.tensor([radius]))[0]
+    s = StreamingModel(m, radius)
     out = np.array([s.step(f) for f in x[0].numpy()])
     np.testing.assert_allclose(out[:, 0], m.to_mm(y).numpy(), atol=1e-3)
     np.testing.assert_allclose(out[:, 1], torch.sigmoid(y[:, 1]).numpy(), atol=1e-5)
@@ -66,3 +67,13 @@ def test_pickled_module_is_refused(tmp_path):
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match='model file not found'):
         load_model(tmp_path / 'nope.pt')
+
+
+def test_the_mouth_radius_input_matters_and_unknown_is_not_zero():
+    m = _model('lstm')
+    x = torch.randn(1, 20, 257) * 25 - 45
+    with torch.no_grad():
+        unknown = m(x)
+        r30 = m(x, torch.tensor([0.03]))   # the reference radius scales to 0, flag 1
+        r45 = m(x, torch.tensor([0.045]))
+    assert not torch.allclose(unknown, r30) and not torch.allclose(r30, r45)

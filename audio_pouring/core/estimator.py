@@ -28,7 +28,7 @@ class StreamingEstimator:
         dsp = self.cfg.dsp
         self.resampler = Resampler(sample_rate, dsp.sample_rate)
         self.framer = StftFramer(dsp)
-        self.net = StreamingModel(model)
+        self.net = StreamingModel(model, mouth_radius_m)
         self.physics = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
         self._frames_out = 0
 

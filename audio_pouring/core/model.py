@@ -8,6 +8,13 @@ our addition: it is how the estimator says "no reading" on silence, room noise,
 speech or a pour that has ended, instead of inventing a number (the paper's
 model says -5 mm on silence).
 
+Our second addition: the encoder also gets the container's mouth radius when
+it is known (two extra inputs: the scaled radius and a "known" flag). The sound
+measures the effective column H_a + 0.62 R, so without R a model can only
+guess R from the resonances' damping: over mouths of 20-45 mm that guess costs
+millimetres, and the robot always knows which container it pours into. With
+the flag at 0 the model still works, on its own guess of R.
+
 The batch forward (torch) is for training and evaluation. `StreamingModel` is
 the per-hop path: one frame in, H_a out, state kept, in numpy with BatchNorm
 folded into the linear layers, because a single LSTM step is ~50 us of BLAS
@@ -43,6 +50,8 @@ class ModelConfig:
     ha_scale_mm: float = 75.0
     span_mm: tuple = (5.0, 260.0)  # H_a range the model was trained on
     presence_threshold: float = 0.5
+    radius_ref_m: float = 0.03     # mouth radius input is (R - ref) / scale
+    radius_scale_m: float = 0.01
     trained: dict = field(default_factory=dict)  # provenance: command, date, data ranges
     version: int = CONFIG_VERSION
 
@@ -75,24 +84,31 @@ class PouringNet(nn.Module):
         super().__init__()
         self.cfg = cfg
         n_bins = cfg.dsp.n_bins
+        n_in = n_bins + 2
         mean = torch.tensor(cfg.norm_mean or [0.0] * n_bins, dtype=torch.float32)
         std = torch.tensor(cfg.norm_std or [1.0] * n_bins, dtype=torch.float32)
         self.register_buffer('norm_mean', mean)
         self.register_buffer('norm_std', std)
         if cfg.kind == 'lstm':
-            self.encoder = nn.LSTM(n_bins, cfg.hidden, batch_first=True)
+            self.encoder = nn.LSTM(n_in, cfg.hidden, batch_first=True)
         elif cfg.kind == 'gru':
-            self.encoder = nn.GRU(n_bins, cfg.hidden, batch_first=True)
+            self.encoder = nn.GRU(n_in, cfg.hidden, batch_first=True)
         else:
-            self.encoder = nn.Sequential(nn.Linear(n_bins, cfg.hidden), nn.BatchNorm1d(cfg.hidden), nn.ReLU())
+            self.encoder = nn.Sequential(nn.Linear(n_in, cfg.hidden), nn.BatchNorm1d(cfg.hidden), nn.ReLU())
         self.fc = nn.Linear(cfg.hidden, cfg.head_hidden)
         self.bn = nn.BatchNorm1d(cfg.head_hidden)
         self.out = nn.Linear(cfg.head_hidden, 2)
 
-    def forward(self, frames_db: torch.Tensor) -> torch.Tensor:
-        """(batch, time, bins) dB -> (batch, time, 2): normalised H_a, presence logit."""
+    def forward(self, frames_db: torch.Tensor, mouth_radius=None) -> torch.Tensor:
+        """(batch, time, bins) dB -> (batch, time, 2): normalised H_a, presence logit.
+
+        mouth_radius: (batch,) metres, nan where unknown; None: unknown for all.
+        """
+        b, t, _ = frames_db.shape
         x = (frames_db - self.norm_mean) / self.norm_std
-        b, t, _ = x.shape
+        cond = radius_features(self.cfg, mouth_radius if mouth_radius is not None
+                               else torch.full((b,), float('nan')))
+        x = torch.cat([x, cond[:, None, :].expand(b, t, 2).to(x.dtype)], dim=2)
         if self.cfg.kind == 'fc':
             enc = self.encoder[2](self.encoder[1](self.encoder[0](x).reshape(b * t, -1)))
         else:
@@ -103,6 +119,14 @@ class PouringNet(nn.Module):
 
     def to_mm(self, y: torch.Tensor) -> torch.Tensor:
         return y[..., 0] * self.cfg.ha_scale_mm + self.cfg.ha_offset_mm
+
+
+def radius_features(cfg: ModelConfig, mouth_radius):
+    """(batch,) radii (nan = unknown) -> (batch, 2): scaled radius, known flag."""
+    r = torch.as_tensor(mouth_radius, dtype=torch.float32).reshape(-1)
+    known = torch.isfinite(r)
+    scaled = torch.where(known, (r - cfg.radius_ref_m) / cfg.radius_scale_m, torch.zeros_like(r))
+    return torch.stack([scaled, known.float()], dim=1)
 
 
 def save_model(model: PouringNet, path) -> None:
@@ -146,7 +170,7 @@ def _sigmoid(x):
 class StreamingModel:
     """One spectrogram frame in, (H_a mm, presence probability) out; state kept."""
 
-    def __init__(self, model: PouringNet):
+    def __init__(self, model: PouringNet, mouth_radius_m=None):
         cfg = self.cfg = model.cfg
         model = model.eval()
         self._mean = model.norm_mean.numpy().astype(np.float32)
@@ -168,16 +192,25 @@ class StreamingModel:
         self._w_fc, self._b_fc = _fold_bn(model.fc, model.bn)
         self._w_out = model.out.weight.detach().numpy().astype(np.float32)
         self._b_out = model.out.bias.detach().numpy().astype(np.float32)
+        self.set_mouth_radius(mouth_radius_m)
         self.reset()
+
+    def set_mouth_radius(self, mouth_radius_m=None) -> None:
+        """The target container's mouth radius (m), or None when unknown."""
+        r = float('nan') if mouth_radius_m is None else float(mouth_radius_m)
+        self._cond = radius_features(self.cfg, [r]).numpy()[0]
 
     def reset(self) -> None:
         n = self.cfg.hidden
         self._h = np.zeros(n, np.float32)
         self._c = np.zeros(n, np.float32)
-        self._xh = np.zeros(self.cfg.dsp.n_bins + n, np.float32)
+        self._xh = np.zeros(self.cfg.dsp.n_bins + 2 + n, np.float32)
 
     def step(self, frame_db: np.ndarray):
-        x = (np.asarray(frame_db, np.float32) - self._mean) * self._inv_std
+        n_bins = self.cfg.dsp.n_bins
+        x = np.empty(n_bins + 2, np.float32)
+        x[:n_bins] = (np.asarray(frame_db, np.float32) - self._mean) * self._inv_std
+        x[n_bins:] = self._cond
         n = self.cfg.hidden
         if self.cfg.kind == 'lstm':
             self._xh[:-n] = x

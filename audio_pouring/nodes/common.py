@@ -1,6 +1,7 @@
 """What every node shares: declaring parameters from params.py, validating
 them without side effects, QoS profiles, /diagnostics and the Jazzy main()."""
 import math
+import sys
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -84,7 +85,11 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 
 
 def run(node_cls, args=None):
-    """The Jazzy main(): spin until Ctrl-C or shutdown, then clean up."""
+    """The Jazzy main(): spin until Ctrl-C or shutdown, then clean up.
+
+    A node that cannot start (a bad parameter, a missing file) exits with
+    status 1 and one line that says why, not a traceback.
+    """
     rclpy.init(args=args)
     node = None
     try:
@@ -92,6 +97,11 @@ def run(node_cls, args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as exc:  # noqa: BLE001 - report, then exit non-zero
+        if node is not None:
+            raise
+        print(f'{node_cls.__name__} cannot start: {type(exc).__name__}: {exc}', file=sys.stderr)
+        sys.exit(1)
     finally:
         if node is not None:
             node.destroy_node()

@@ -12,7 +12,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image, Range
 from std_srvs.srv import Trigger
 
-from ..config_paths import default_model_path
+from ..config_paths import default_containers_file, default_model_path
+from ..core.containers import load_containers
 from ..core.dsp import DspConfig
 from ..core.model import StreamingModel, load_model
 from ..messages import INVALID, NO_READING, air_column_range, unpack_spectrogram
@@ -24,11 +25,15 @@ class InferenceNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('inference_node', **node_kwargs)
         self.p = declare(self, INFERENCE)
-        on_set(self, lambda _changes: None, self.p.update)
         path = Path(self.p['model_path'] or default_model_path())
         model = load_model(path, DspConfig())  # a wrong file fails here, loudly
         self.cfg = model.cfg
-        self.net = StreamingModel(model)
+        self.containers = load_containers(self.p['containers_file'] or default_containers_file())
+        reason = self.validate(self.p)
+        if reason:
+            raise ValueError(reason)
+        self.net = StreamingModel(model, self.mouth_radius(self.p['container']))
+        on_set(self, self.validate, self.apply)
         self.span_m = tuple(v / 1000.0 for v in self.cfg.span_mm)
         self.counts = {'frames': 0, 'readings': 0, 'no_reading': 0, 'invalid': 0, 'resets': 0}
         self.step_ms = 0.0
@@ -37,7 +42,23 @@ class InferenceNode(Node):
         self.create_subscription(Image, 'spectrogram', self.on_spectrogram, STREAM_QOS)
         self.create_service(Trigger, 'reset', self.on_reset)
         Diagnostics(self, self.diagnostics)
-        self.get_logger().info(f'model {path} ({self.cfg.kind}, span {self.cfg.span_mm} mm)')
+        self.get_logger().info(f'model {path} ({self.cfg.kind}, span {self.cfg.span_mm} mm), '
+                               f'container {self.p["container"] or "unknown"!r}')
+
+    def mouth_radius(self, name):
+        return self.containers[name].mouth_radius if name else None
+
+    def validate(self, values):
+        name = values.get('container', '')
+        if name and name not in self.containers:
+            return f'container {name!r} is not in the containers file (known: {sorted(self.containers)})'
+        return None
+
+    def apply(self, changes):
+        self.p.update(changes)
+        if 'container' in changes:
+            self.net.set_mouth_radius(self.mouth_radius(self.p['container']))
+            self.get_logger().info(f'container {self.p["container"]!r}')
 
     def on_spectrogram(self, msg):
         try:

@@ -123,6 +123,7 @@ class Example:
     pouring: np.ndarray     # (T,) bool: the pour is audible in this frame
     container: str
     sample_rate: int
+    mouth_radius: float = float('nan')  # m; nan: no container (a no-pour clip)
 
 
 def to_frames(clip, dsp: DspConfig = DspConfig()) -> Example:
@@ -162,6 +163,7 @@ def make_example(seed: int, container=None, noise=None, gain_db=None, no_pour=No
         clip.audio[: int(rng.uniform(0, profile.start_s) * sr)] = 0.0
     ex = to_frames(clip)
     ex.container = container.name
+    ex.mouth_radius = container.mouth_radius
     return ex
 
 

@@ -1,0 +1,65 @@
+"""`make demo` / `audio-pouring demo`: the simulated closed-loop pour.
+
+Starts the five nodes as separate processes, waits for them to connect, pours
+to the target, prints target vs final true H_a (mm and mL), the stop time and
+the latency from audio to stop command, writes a PNG of the pour, and stops
+everything.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from .config_paths import default_containers_file
+from .core.containers import load_containers
+from .orchestrate import NodeProcesses, Session, pour_graph
+
+
+def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
+    c = load_containers(default_containers_file())[container]
+    with NodeProcesses() as procs:
+        log(f'starting 5 nodes (logs in {procs.workdir}) ...')
+        pour_graph(procs, container)
+        with Session(procs) as s:
+            s.wait_connected()
+            s.reset_world()
+            log(f'pouring into {container!r} (height {c.height * 1e3:.0f} mm), '
+                f'target H_a {target_m * 1e3:.1f} mm ...')
+            rec = s.pour(target_m)
+            lat = np.array(s.node.stop_latency) * 1e3
+    final = rec.final_m
+    err_ml = (c.volume_for_air_column(final) - c.volume_for_air_column(target_m)) * 1e6
+    stop_t = (rec.stop_commands[0] - rec.start_t) if rec.stop_commands else float('nan')
+    log(f'result: {rec.final_state}')
+    log(f'target H_a {target_m * 1e3:.1f} mm, final true H_a {final * 1e3:.1f} mm: '
+        f'error {(final - target_m) * 1e3:+.1f} mm = {err_ml:+.1f} mL')
+    log(f'stop command {stop_t:.2f} s after start; audio chunk -> stop command '
+        f'{lat[0]:.1f} ms' if len(lat) else 'no stop command seen')
+    if png:
+        plot_record(rec, c, png)
+        log(f'plot -> {Path(png).resolve()}')
+    return rec
+
+
+def plot_record(rec, container, path):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    t0 = rec.start_t
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    tt, tv = np.array(rec.truth).T if rec.truth else ([], [])
+    ax.plot(np.asarray(tt) - t0, np.asarray(tv) * 1e3, label='true H_a', lw=2)
+    if rec.readings:
+        rt, rv = np.array(rec.readings).T
+        ax.plot(rt - t0, rv * 1e3, '.', ms=2, label='PouringNet H_a')
+    ax.axhline(rec.target_m * 1e3, color='k', ls='--', lw=1, label='target')
+    for t in rec.stop_commands[:1]:
+        ax.axvline(t - t0, color='r', lw=1, label='stop command')
+    ax.set_xlabel('time since start (s)')
+    ax.set_ylabel('air column H_a (mm)')
+    ax.set_title(f'{container.name}: {rec.final_state}, final {rec.final_m * 1e3:.1f} mm '
+                 f'(target {rec.target_m * 1e3:.1f} mm)')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

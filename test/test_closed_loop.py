@@ -1,0 +1,116 @@
+"""The whole loop, every node in its own process, over real DDS (loopback).
+
+fake_arm_node + fake_mic_node (the liquid world) + spectrogram_node +
+inference_node (the shipped model) + pour_controller_node, started by the
+orchestrator; an in-process monitor starts pours and watches the truth.
+"""
+import signal
+import time
+
+import pytest
+
+from audio_pouring.core.containers import load_containers
+from audio_pouring.config_paths import default_containers_file
+from audio_pouring.orchestrate import NodeProcesses, Session, pour_graph
+
+# glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
+# 240 mm tall) is outside it.
+TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
+TOLERANCE_M = 0.003
+
+
+@pytest.mark.parametrize('container', sorted(TARGETS))
+def test_pours_stop_on_target(container):
+    containers = load_containers(default_containers_file())
+    with NodeProcesses() as procs:
+        pour_graph(procs, container)
+        with Session(procs) as s:
+            s.wait_connected()
+            for target in TARGETS[container]:
+                s.reset_world()
+                rec = s.pour(target)
+                err = rec.final_m - target
+                ml = (containers[container].volume_for_air_column(rec.final_m)
+                      - containers[container].volume_for_air_column(target)) * 1e6
+                print(f'{container} target {target * 1e3:.0f} mm: final {rec.final_m * 1e3:.1f} mm '
+                      f'({err * 1e3:+.1f} mm, {ml:+.1f} mL), {rec.final_state}')
+                assert rec.final_state == 'DONE', rec.states
+                assert abs(err) <= TOLERANCE_M
+                assert rec.spilled_m3 == 0.0
+
+
+def _mid_pour(s, min_fill_s=1.0):
+    """Start a pour and return once the pour has been heard for a while."""
+    from std_srvs.srv import Trigger
+    n = s.node
+    s.reset_world()
+    s.set_controller_params(target_air_column=0.03)
+    assert s.call(n.start_client, Trigger.Request()).success
+    s.spin_until(lambda: n.flow > 0.0, 30.0, 'the stream')
+    s.spin_for(min_fill_s)
+    assert n.state == 'POURING'
+
+
+def test_killing_the_mic_aborts_within_perception_timeout():
+    timeout = 0.25
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass', controller={'perception_timeout': timeout})
+        with Session(procs) as s:
+            s.wait_connected()
+            _mid_pour(s)
+            procs.kill('fake_mic_node', signal.SIGKILL)
+            killed = time.monotonic()
+            s.spin_until(lambda: s.node.state.startswith('ABORTED'), 5.0, 'ABORTED')
+            took = time.monotonic() - killed
+            print(f'aborted {took * 1e3:.0f} ms after the mic died: {s.node.state}')
+            assert 'stale perception' in s.node.state
+            assert took <= timeout + 0.05
+
+
+def test_killing_the_controller_lets_the_deadman_stop_the_arm():
+    deadman, decel = 0.2, 4.0
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass', arm={'deadman_timeout': deadman, 'stop_deceleration': decel})
+        with Session(procs) as s:
+            s.wait_connected()
+            _mid_pour(s, 0.5)
+            n = s.node
+            assert n.joint_speed[-1][1] > 0.01  # it is tilting
+            procs.kill('pour_controller_node', signal.SIGKILL)
+            killed = time.monotonic()
+            s.spin_until(lambda: n.joint_speed[-1][0] > killed and n.joint_speed[-1][1] < 1e-4,
+                         5.0, 'the arm to stop')
+            still = next(t for t, v in n.joint_speed if t > killed and v < 1e-4)
+            print(f'arm still {(still - killed) * 1e3:.0f} ms after the controller died')
+            # the last command's deadline + braking from the tilt speed, + one message
+            assert still - killed <= deadman + 0.05 / decel + 0.05
+
+
+def _rejected(results):
+    return len(results) == 1 and not results[0].successful and results[0].reason
+
+
+@pytest.mark.parametrize('value, why', [(-0.02, 'model span'), (0.5, 'container height'),
+                                        ('0.05', 'type')])
+def test_bad_targets_are_rejected_with_a_reason_and_change_nothing(value, why):
+    with NodeProcesses() as procs:
+        procs.start('pour_controller_node', {'container': 'glass', 'target_air_column': 0.06})
+        with Session(procs) as s:
+            s.spin_until(s.node.param_client.service_is_ready, 30.0, 'the controller')
+            results = s.set_controller_params(target_air_column=value)
+            assert _rejected(results), results
+            print(f'{value!r}: {results[0].reason}')
+            from rcl_interfaces.srv import GetParameters
+            cli = s.node.create_client(GetParameters, 'pour_controller_node/get_parameters')
+            s.spin_until(cli.service_is_ready, 10.0, 'get_parameters')
+            got = s.call(cli, GetParameters.Request(names=['target_air_column']))
+            assert got.values[0].double_value == pytest.approx(0.06)
+
+
+@pytest.mark.parametrize('value', ['-0.02', '0.5', 'abc'])
+def test_bad_targets_are_refused_at_start_up(value):
+    with NodeProcesses() as procs:
+        p = procs.start('pour_controller_node', {'container': 'glass', 'target_air_column': value})
+        assert p.wait(timeout=60) != 0
+        log = procs.log('pour_controller_node')
+        assert 'target_air_column' in log, log[-2000:]

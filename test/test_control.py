@@ -1,0 +1,127 @@
+"""The pour state machine, without ROS: a table of situations and outcomes."""
+import pytest
+
+from audio_pouring.core.control import PourConfig, PourController, PourError, PourState, validate_target
+
+CFG = PourConfig(target_air_column=0.05, perception_timeout=0.25, joint_state_timeout=0.1,
+                 no_reading_timeout=0.4, hear_timeout=5.0, max_pour_duration=30.0)
+HOME = CFG.start_pose
+
+
+def started(cfg=CFG):
+    c = PourController(cfg)
+    c.on_joints(0.0, HOME, [0.0] * 6)
+    c.start(0.0)
+    return c
+
+
+def feed(c, t0, t1, ha_fn, dt=0.016):
+    t = t0
+    while t < t1:
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, ha_fn(t))
+        cmd = c.tick(t)
+        t += dt
+    return cmd, t
+
+
+def test_start_needs_joint_states():
+    c = PourController(CFG)
+    with pytest.raises(PourError, match='joint_states'):
+        c.start(0.0)
+
+
+def test_tilts_with_a_heartbeat_then_stops_at_the_target():
+    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    cmd, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)
+    assert c.state == PourState.POURING and cmd.kind == 'move'
+    assert cmd.positions[CFG.tilt_joint] == pytest.approx(HOME[CFG.tilt_joint] + CFG.max_tilt)
+    cmd, t = feed(c, t, 3.5, lambda t: 0.08 - 0.01 * t)
+    assert c.state == PourState.STOPPING and cmd.kind == 'stop'
+    assert c.result.air_column_at_stop <= 0.05 + 1e-9
+
+
+def test_compensation_stops_early_by_rate_times_lead():
+    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.5})
+    c = started(cfg)
+    rate = -0.01  # m/s
+    feed(c, 0.0, 3.5, lambda t: 0.08 + rate * t)
+    assert c.state == PourState.STOPPING
+    # stops when H_a + rate * lead <= target, i.e. at 0.05 + 0.005 m
+    assert c.result.air_column_at_stop == pytest.approx(0.055, abs=0.0003)
+    assert c.result.rate_at_stop == pytest.approx(rate, rel=0.05)
+
+
+def test_a_new_target_applies_mid_pour():
+    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)
+    c.configure(PourConfig(**{**c.cfg.__dict__, 'target_air_column': 0.0705}))
+    feed(c, t, t + 0.1, lambda t: 0.08 - 0.01 * t)
+    assert c.state == PourState.STOPPING
+
+
+@pytest.mark.parametrize('situation, reason', [
+    ('stale', 'stale perception'),
+    ('no_reading', 'no reading'),
+    ('never_heard', 'no pour heard'),
+    ('joints', 'arm fault'),
+])
+def test_aborts(situation, reason):
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: None if situation == 'never_heard' else 0.09)
+    if situation == 'stale':
+        c.on_joints(t + 0.2, HOME, [0.0] * 6)
+        c.tick(t + 0.2)
+        assert c.state == PourState.POURING
+        c.on_joints(t + 0.26, HOME, [0.0] * 6)
+        c.tick(t + 0.26)
+    elif situation == 'no_reading':
+        feed(c, t, t + 0.6, lambda t: None)
+    elif situation == 'never_heard':
+        feed(c, t, 6.0, lambda t: None)
+    else:
+        c.tick(t + 0.2)
+    assert c.state == PourState.ABORTED and reason in c.result.reason
+
+
+def test_abort_tilts_back_and_ends_at_rest():
+    c = started()
+    feed(c, 0.0, 0.5, lambda t: 0.09)
+    c.abort(0.5, 'abort requested')
+    assert c.state == PourState.ABORTED
+    c.on_joints(0.6, HOME, [0.5] + [0.0] * 5)
+    assert c.tick(0.6).kind == 'stop'
+    tilted = list(HOME)
+    tilted[5] += 0.3
+    c.on_joints(0.7, tilted, [0.0] * 6)
+    cmd = c.tick(0.7)
+    assert cmd.kind == 'move' and cmd.positions == HOME
+    c.on_joints(0.8, HOME, [0.0] * 6)
+    c.tick(0.8)
+    assert c.state == PourState.ABORTED
+    c.start(0.9)  # at rest again: a new pour may start
+    assert c.state == PourState.POURING
+
+
+def test_done_after_return():
+    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    feed(c, 0.0, 3.5, lambda t: 0.08 - 0.01 * t)
+    c.on_joints(3.6, HOME, [0.0] * 6)
+    c.tick(3.6)
+    assert c.state == PourState.RETURNING or c.state == PourState.DONE
+    c.on_joints(3.7, HOME, [0.0] * 6)
+    c.tick(3.7)
+    assert c.state == PourState.DONE
+    with pytest.raises(PourError):
+        c.on_joints(3.8, HOME, [0.0] * 6)
+        c.start(3.8)
+        c.start(3.9)
+
+
+@pytest.mark.parametrize('target, height, ok', [
+    (0.05, None, True), (-0.01, None, False), (0.05, 0.04, False), (0.6, None, False),
+    (float('nan'), None, False), ('0.05', None, False), (0.0, 0.1, False),
+])
+def test_validate_target(target, height, ok):
+    reason = validate_target(target, (0.005, 0.26), height)
+    assert (reason is None) == ok
