@@ -29,10 +29,14 @@ bench: setup
 	$(PY) -m audio_pouring.bench
 
 demo: setup
-	$(VENV)/bin/audio-pouring demo
+	$(PY) -m audio_pouring.cli demo
 
+# The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
+TRAIN_STEPS ?= 12000
 train: setup
-	$(VENV)/bin/audio-pouring train --out models/pouringnet_lstm.pt
+	$(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --out models/pouringnet_lstm.pt
+	$(PY) -m audio_pouring.cli train --kind gru --steps $(TRAIN_STEPS) --out models/audio_gru.pt
+	$(PY) -m audio_pouring.cli train --kind fc --steps $(TRAIN_STEPS) --out models/audio_fc.pt
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -65,3 +65,37 @@ def read_messages(path, topics=None):
 
 def deserialize(raw, msgtype):
     return TYPESTORE.deserialize_cdr(raw, msgtype)
+
+
+# The recorded pours under test/data: (file, container, seed). One container
+# inside the training geometry, one outside it.
+TEST_BAGS = (('pour_glass', 'glass', 11), ('pour_tall_vase', 'tall_vase', 12))
+
+
+def write_test_bags(folder):
+    """Render and record the pours the replay tests play back."""
+    from .config_paths import default_containers_file
+    from .core.containers import load_containers
+    from .sim.dataset import random_acoustics
+    from .sim.pour import ML, PourProfile
+    from .sim.synth import Room, render_pour
+    containers = load_containers(default_containers_file())
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, cname, seed in TEST_BAGS:
+        rng = np.random.default_rng(seed)
+        c = containers[cname]
+        profile = PourProfile(0.6, 3.5, 30 * ML, 0.3, 0.3, 0.1, initial_volume_m3=0.2 * c.capacity)
+        clip = render_pour(c, profile, random_acoustics(rng), Room(noise={'fan': -35.0, 'hum': -40.0}),
+                           5.5, 44100, rng)
+        out = folder / name
+        if out.exists():
+            import shutil
+            shutil.rmtree(out)
+        write_sim_bag(out, clip)
+        print(f'wrote {out}')
+
+
+if __name__ == '__main__':
+    import sys
+    write_test_bags(sys.argv[1] if len(sys.argv) > 1 else 'test/data')

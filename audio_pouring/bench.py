@@ -5,6 +5,12 @@
   thread) against the paper's loop in the same run (every decision: resample
   the last 4 s, STFT all of it, run the LSTM over all 251 frames from zero).
 - bench/results/accuracy.json: `audio-pouring evaluate` on the shipped models.
+- bench/results/closed_loop.json: simulated pours (closed_loop.simulate_pour,
+  lockstep, no DDS) to targets of 40-100 mm in 5 containers, 2 of them outside
+  the training geometry, with and without stop compensation, same seeds; and
+  the stop lead time that the uncompensated pours measure.
+- bench/results/latency.json: the node graph as separate processes over DDS:
+  audio chunk published -> air_column published -> stop command published.
 """
 import json
 import os
@@ -65,6 +71,95 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
     return res
 
 
+# wide_jar and tall_vase are outside the model's training geometry
+CLOSED_LOOP_CONTAINERS = ('glass', 'tapered_cup', 'mug', 'wide_jar', 'tall_vase')
+CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40 .. 100 mm
+
+
+def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
+    from .closed_loop import simulate_pour
+    from .core.control import PourConfig
+    rows = {'compensated': [], 'uncompensated': []}
+    for name in CLOSED_LOOP_CONTAINERS:
+        c = containers[name]
+        for j, target in enumerate(targets):
+            if target >= c.height - 0.01 or c.volume_for_air_column(target) > 400e-6:
+                continue  # the source holds 450 mL; keep every pour reachable
+            for mode, comp in (('compensated', True), ('uncompensated', False)):
+                o = simulate_pour(model, c, target, compensation=comp, seed=1000 + j)
+                rows[mode].append(o)
+                log(f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: final {o.final_m * 1e3:6.1f} mm '
+                    f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}')
+
+    def summary(outs):
+        e = np.array([abs(o.error_m) for o in outs]) * 1e3
+        v = np.array([abs(o.error_m3) for o in outs]) * 1e6
+        return {'n': len(outs), 'mean_mm': float(e.mean()), 'max_mm': float(e.max()),
+                'mean_ml': float(v.mean()), 'max_ml': float(v.max()),
+                'done': sum(o.state == 'DONE' for o in outs),
+                'spilled': sum(o.spilled_m3 > 0 for o in outs),
+                'per_container_mean_mm': {n: float(np.mean([abs(o.error_m) * 1e3 for o in outs
+                                                            if o.container == n]))
+                                          for n in CLOSED_LOOP_CONTAINERS}}
+    res = {mode: summary(outs) for mode, outs in rows.items()}
+    # What the uncompensated pours say the lead time is: overshoot / rate at the stop.
+    leads = [(o.final_m - o.target_m) / o.rate_at_stop for o in rows['uncompensated']
+             if o.rate_at_stop and o.rate_at_stop < 0]
+    res['measured_stop_lead_time_s'] = float(np.median(leads)) if leads else None
+    res['configured_stop_lead_time_s'] = PourConfig().stop_lead_time
+    return res
+
+
+def latency(log=print, pours=2):
+    from .orchestrate import NodeProcesses, Session, pour_graph
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass')
+        with Session(procs) as s:
+            s.wait_connected()
+            for target in (0.06, 0.08)[:pours]:
+                s.reset_world()
+                s.pour(target)
+            frame = s.node.frame_latencies() * 1e3
+            stop = np.array(s.node.stop_latency) * 1e3
+    res = {'e2e_ms': _pct(stop) if len(stop) else None, 'stop_events': len(stop),
+           'audio_to_air_column_ms': _pct(frame), 'frames': int(len(frame)), 'hop_ms': 16.0}
+    log(f"audio -> air_column: p50 {res['audio_to_air_column_ms']['p50']:.2f} ms, "
+        f"p99 {res['audio_to_air_column_ms']['p99']:.2f} ms over {len(frame)} frames; "
+        f"audio -> stop command: {', '.join(f'{x:.2f}' for x in stop)} ms")
+    return res
+
+
+REAL_RECORDING = Path(__file__).resolve().parent.parent.parent / 'shared' / 'data' / 'real' / \
+    'pouring_water_in_a_glass.wav'
+REAL_POUR_S = (10.7, 19.2)   # from the recording's README
+LOCK_S = 0.5                 # judged from this long after the first reading
+
+
+def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
+    """The one real pour: steady fall during it, no reading outside it."""
+    from .estimate import estimate
+    readings, _, _ = estimate(path, model_path, mouth_radius_m)
+    t = np.array([r.time_s for r in readings])
+    ha = np.array([np.nan if r.air_column_mm is None else r.air_column_mm for r in readings])
+    inside = (t >= REAL_POUR_S[0]) & (t <= REAL_POUR_S[1])
+    read = np.isfinite(ha)
+    first = t[inside & read].min() if (inside & read).any() else np.inf
+    locked = inside & (t >= first + LOCK_S)
+    seq = ha[locked]
+    jumps = np.abs(np.diff(seq[np.isfinite(seq)]))
+    slope = np.polyfit(t[locked & read], ha[locked & read], 1)[0] if (locked & read).sum() > 2 else np.nan
+    # a margin of 0.5 s at each end: the README's times are "about"
+    outside = (t < REAL_POUR_S[0] - 0.5) | (t > REAL_POUR_S[1] + 0.5)
+    return {'mouth_radius_m': mouth_radius_m, 'lock_on_s': float(first - REAL_POUR_S[0]),
+            'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
+            'max_jump_mm': float(jumps.max()) if len(jumps) else None,
+            'jumps_over_10mm': int((jumps > 10).sum()),
+            'trend_mm_per_s': float(slope),
+            'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
+            'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,
+            'reading_fraction_outside_pour': float(read[outside].mean())}
+
+
 def main(argv=None):
     RESULTS.mkdir(parents=True, exist_ok=True)
     model_path = default_model_path()
@@ -74,12 +169,24 @@ def main(argv=None):
     print(f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, p99 {res['per_hop_ms']['p99']:.3f} ms; "
           f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, p99 {res['paper_loop_ms']['p99']:.2f} ms; "
           f"speedup (p50) {res['speedup_p50']:.1f}x")
+    if REAL_RECORDING.is_file():
+        real = real_recording(model_path)
+        (RESULTS / 'real_audio.json').write_text(json.dumps(real, indent=2))
+        print('real recording:', json.dumps(real))
     from .evaluate import evaluate
     models = {'lstm': model_path}
     for kind, name in (('gru', 'audio_gru.pt'), ('fc', 'audio_fc.pt')):
         if (model_path.parent / name).is_file():
             models[kind] = model_path.parent / name
     evaluate(models, out=RESULTS / 'accuracy.json')
+    from .config_paths import default_containers_file
+    from .core.containers import load_containers
+    cl = closed_loop(model, load_containers(default_containers_file()))
+    (RESULTS / 'closed_loop.json').write_text(json.dumps(cl, indent=2))
+    print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
+    (RESULTS / 'latency.json').write_text(json.dumps(latency(), indent=2))
+    from .model_card import write_card
+    print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
     return 0
 
 

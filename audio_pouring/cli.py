@@ -51,7 +51,7 @@ def build_parser():
     sub = p.add_subparsers(dest='command', required=True)
     t = sub.add_parser('train', help='train a model on simulated pours')
     t.add_argument('--kind', choices=['lstm', 'gru', 'fc'], default='lstm')
-    t.add_argument('--steps', type=int, default=6000)
+    t.add_argument('--steps', type=int, default=12000)
     t.add_argument('--batch', type=int, default=32)
     t.add_argument('--seed', type=int, default=0)
     t.add_argument('--threads', type=int, default=2)

@@ -1,6 +1,6 @@
 """The simulated pour loop in one process, in lockstep, without DDS.
 
-The same parts as the node graph (LiquidWorld + PourSynth as fake_mic_node,
+The same parts as the node graph (PouringScene as fake_mic_node,
 the streaming estimator as spectrogram_node + inference_node, PourController,
 SimArm as fake_arm_node), stepped one audio block at a time, so hundreds of
 pours run faster than real time for the benchmark. The node graph itself is
@@ -15,10 +15,8 @@ from .core.containers import Container
 from .core.control import PourConfig, PourController, PourState
 from .core.estimator import StreamingEstimator
 from .core.model import PouringNet
-from .sim.synth import PourSynth, Room
-from .sim.world import LiquidWorld, SourceConfig
+from .sim.scene import PouringScene
 
-FULL_FLOW = 30e-6     # m^3/s that the synth renders as its "full" pour
 ARM_DT = 0.004        # s, as fake_arm_node's 250 Hz
 SETTLE_S = 1.0        # after the arm is back, let the last drops land
 
@@ -34,22 +32,20 @@ class PourOutcome:
     spilled_m3: float
     error_m: float
     error_m3: float           # volume error (+: too much liquid)
+    rate_at_stop: float       # m/s, the controller's H_a rate when it stopped
     trace: dict               # time series for plots
 
 
 def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
-                  compensation=True, pour_cfg: PourConfig = None, source=SourceConfig(),
-                  acoustics=None, room: Room = Room(noise={'fan': -35.0, 'hum': -40.0}),
-                  sr=44100, seed=0, max_s=60.0, record=False) -> PourOutcome:
-    from .sim.dataset import random_acoustics
-    rng = np.random.default_rng(seed)
+                  compensation=True, pour_cfg: PourConfig = None, seed=0, max_s=60.0,
+                  record=False, **scene_kwargs) -> PourOutcome:
+    """One pour; scene_kwargs go to PouringScene (noise, snr_db, gain_db, ...)."""
     base = pour_cfg or PourConfig()
     cfg = PourConfig(**{**base.__dict__, 'target_air_column': target_m, 'stop_compensation': compensation})
-    synth = PourSynth(container, acoustics or random_acoustics(rng), room, sr, rng)
-    block_s = synth.hop / sr
-    world = LiquidWorld(source, container)
+    scene = PouringScene(container, seed=seed, **scene_kwargs)
+    world, block_s = scene.world, scene.block_s
     arm = SimArm(cfg.start_pose, ArmLimits())
-    est = StreamingEstimator(model, sr)
+    est = StreamingEstimator(model, scene.sample_rate, container.mouth_radius)
     ctl = PourController(cfg)
     t = 0.0
     ctl.on_joints(t, arm.pos, arm.vel)
@@ -64,8 +60,7 @@ def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
             t += ARM_DT
             ctl.on_joints(t, arm.pos, arm.vel)
         tilt = arm.pos[cfg.tilt_joint]
-        world.advance(block_s, tilt)
-        audio = synth.block(world.flow_in / FULL_FLOW, world.level)
+        audio = scene.step(tilt)
         for r in est.push(audio):
             ha = None if r.air_column_mm is None else r.air_column_mm / 1000.0
             ctl.on_air_column(t, ha)
@@ -85,7 +80,7 @@ def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
     err_v = float(container.volume_for_air_column(final) - container.volume_for_air_column(target_m))
     return PourOutcome(container.name, target_m, final, ctl.state.value, r.reason,
                        (r.stop_time or t) - (r.start_time or 0.0), world.spilled, final - target_m,
-                       err_v, trace)
+                       err_v, r.rate_at_stop, trace)
 
 
 def _send(cmd, arm, t):

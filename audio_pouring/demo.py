@@ -25,15 +25,15 @@ def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
             log(f'pouring into {container!r} (height {c.height * 1e3:.0f} mm), '
                 f'target H_a {target_m * 1e3:.1f} mm ...')
             rec = s.pour(target_m)
-            lat = np.array(s.node.stop_latency) * 1e3
     final = rec.final_m
     err_ml = (c.volume_for_air_column(final) - c.volume_for_air_column(target_m)) * 1e6
     stop_t = (rec.stop_commands[0] - rec.start_t) if rec.stop_commands else float('nan')
     log(f'result: {rec.final_state}')
     log(f'target H_a {target_m * 1e3:.1f} mm, final true H_a {final * 1e3:.1f} mm: '
         f'error {(final - target_m) * 1e3:+.1f} mm = {err_ml:+.1f} mL')
-    log(f'stop command {stop_t:.2f} s after start; audio chunk -> stop command '
-        f'{lat[0]:.1f} ms' if len(lat) else 'no stop command seen')
+    if rec.stop_latency is not None:
+        log(f'stop command {stop_t:.2f} s after start, {rec.stop_latency * 1e3:.1f} ms after the '
+            'audio chunk that completed the deciding frame arrived')
     if png:
         plot_record(rec, c, png)
         log(f'plot -> {Path(png).resolve()}')

@@ -7,6 +7,7 @@ ready, topics flowing), start pours through the `start` service, record what
 happens, and stop everything it started, also on errors. `make demo`, the
 closed-loop tests and the latency benchmark use it.
 """
+import bisect
 import signal
 import subprocess
 import sys
@@ -117,6 +118,7 @@ class Record:
     truth: list = field(default_factory=list)         # (t, H_a m)
     readings: list = field(default_factory=list)      # (t, H_a m or nan)
     stop_commands: list = field(default_factory=list)  # t
+    stop_latency: float = None                         # s, audio chunk -> first stop command
     flow: list = field(default_factory=list)
     spilled_m3: float = 0.0
     start_t: float = 0.0
@@ -140,8 +142,7 @@ def make_monitor():
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
-    from .core.dsp import DspConfig, Resampler, StftFramer
-    from .messages import reading_of, unpack_audio
+    from .messages import reading_of
     from .nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, STREAM_QOS
 
     class Monitor(Node):
@@ -153,13 +154,14 @@ def make_monitor():
             self.flow = 0.0
             self.spilled = 0.0
             self.counts = {'audio': 0, 'air_column': 0, 'truth': 0}
-            # Latency: which audio chunk completed each frame, as the graph's
-            # spectrogram_node sees it (same resampler, same framer).
-            self._rs = None
-            self._framer = StftFramer(DspConfig())
-            self.frame_chunk_t = []       # per frame: receipt time of the completing chunk
+            # Latency. A Range's stamp is the time of its frame's last sample,
+            # which lies within the audio chunk that completed the frame: the
+            # first chunk received at or after the stamp. All times wall clock.
+            self.chunk_t = []             # receipt time of each audio chunk
             self.reading_t = []           # per air_column message: receipt time
-            self.stop_latency = []        # audio chunk -> stop command (s)
+            self.reading_stamp = []       # per air_column message: header stamp
+            self.reading_values = []      # per air_column message: H_a m or None
+            self.stop_latency = []        # audio chunk -> stop command (s), pours that ended DONE
             self.create_subscription(String, 'pour_state', self.on_state, LATCHED_QOS)
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
@@ -175,7 +177,7 @@ def make_monitor():
             self.param_client = self.create_client(SetParameters, 'pour_controller_node/set_parameters')
 
         def t(self):
-            return time.monotonic()
+            return time.time()
 
         def on_state(self, msg):
             self.state = msg.data
@@ -197,17 +199,14 @@ def make_monitor():
             self.spilled = msg.data
 
         def on_audio(self, msg):
-            now = self.t()
             self.counts['audio'] += 1
-            samples, rate = unpack_audio(msg)
-            if self._rs is None or self._rs.rate_in != rate:
-                self._rs = Resampler(rate)
-            n = len(self._framer.push(self._rs.push(samples)))
-            self.frame_chunk_t += [now] * n
+            self.chunk_t.append(self.t())
 
         def on_reading(self, msg):
             self.counts['air_column'] += 1
             self.reading_t.append(self.t())
+            self.reading_stamp.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+            self.reading_values.append(reading_of(msg))
             if self.record is not None:
                 v = reading_of(msg)
                 self.record.readings.append((self.t(), np.nan if v is None else v))
@@ -216,10 +215,14 @@ def make_monitor():
             if not msg.points and self.record is not None:
                 now = self.t()
                 if not self.record.stop_commands and self.reading_t:
-                    k = len(self.reading_t) - 1  # the reading that made the controller stop
-                    if k < len(self.frame_chunk_t):
-                        self.stop_latency.append(now - self.frame_chunk_t[k])
+                    # the reading that made the controller stop is the last one
+                    chunk = self.chunk_for(self.reading_stamp[-1])
+                    self.record.stop_latency = None if chunk is None else now - chunk
                 self.record.stop_commands.append(now)
+
+        def chunk_for(self, stamp):
+            i = bisect.bisect_left(self.chunk_t, stamp)
+            return self.chunk_t[i] if i < len(self.chunk_t) else None
 
         def on_joints(self, msg):
             self.joint_speed.append((self.t(), max(map(abs, msg.velocity), default=0.0)))
@@ -228,8 +231,9 @@ def make_monitor():
 
         def frame_latencies(self):
             """audio chunk received -> its frame's air_column received, per frame (s)."""
-            n = min(len(self.frame_chunk_t), len(self.reading_t))
-            return np.array(self.reading_t[:n]) - np.array(self.frame_chunk_t[:n])
+            out = [t - c for t, st in zip(self.reading_t, self.reading_stamp)
+                   if (c := self.chunk_for(st)) is not None]
+            return np.array(out)
 
     return rclpy, Monitor
 
@@ -317,7 +321,7 @@ class Session:
         results = self.set_controller_params(target_air_column=float(target_m))
         if not all(r.successful for r in results):
             raise ValueError('; '.join(r.reason for r in results))
-        n.record = rec = Record(target_m, start_t=time.monotonic())
+        n.record = rec = Record(target_m, start_t=n.t())
         reply = self.call(n.start_client, Trigger.Request())
         if not reply.success:
             raise RuntimeError(f'start refused: {reply.message}')
@@ -332,4 +336,6 @@ class Session:
         self.spin_until(settled, 30.0, 'the stream to stop')
         rec.spilled_m3 = n.spilled
         n.record = None
+        if rec.final_state == 'DONE' and rec.stop_latency is not None:
+            n.stop_latency.append(rec.stop_latency)
         return rec

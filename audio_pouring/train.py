@@ -121,14 +121,22 @@ def train(kind='lstm', steps=5000, batch=32, lr=2e-3, seed=0, out=None, threads=
         if (step + 1) % 1000 == 0 or step + 1 == steps:
             mae, w2, acc = validate(model, val, 60)
             log(f'step {step + 1}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, presence acc {acc:.4f}')
+            if out:  # a checkpoint: a long run can be used (and judged) before it ends
+                _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, at_step=step + 1)
+    return _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=log, at_step=steps)
+
+
+def _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=None, at_step=None):
     mae, w2, acc = validate(model, val)
     model.cfg = ModelConfig(**{**model.cfg.__dict__, 'trained': {
         'command': f'audio-pouring train --kind {kind} --steps {steps} --batch {batch} --seed {seed}',
-        'date': datetime.date.today().isoformat(), 'train_clips': len(fs), 'train_seeds':
+        'at_step': at_step, 'date': datetime.date.today().isoformat(), 'train_clips': len(fs), 'train_seeds':
         [train_seeds[0], train_seeds[-1]], 'minutes': round((time.time() - t0) / 60, 1),
         'val_mae_mm': round(mae, 3), 'val_within_2mm': round(w2, 4), 'val_presence_acc': round(acc, 4)}})
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         save_model(model.eval(), out)
-        log(f'saved {out}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, presence acc {acc:.4f}')
+        model.train()
+        if log:
+            log(f'saved {out}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, presence acc {acc:.4f}')
     return model.eval()

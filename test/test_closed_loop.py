@@ -77,7 +77,7 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
             n = s.node
             assert n.joint_speed[-1][1] > 0.01  # it is tilting
             procs.kill('pour_controller_node', signal.SIGKILL)
-            killed = time.monotonic()
+            killed = n.t()
             s.spin_until(lambda: n.joint_speed[-1][0] > killed and n.joint_speed[-1][1] < 1e-4,
                          5.0, 'the arm to stop')
             still = next(t for t, v in n.joint_speed if t > killed and v < 1e-4)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from audio_pouring.orchestrate import NODE_MODULES
-from audio_pouring.params import NODES, params_yaml
+from audio_pouring.params import NODES, params_yaml, readme_with_tables
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -40,7 +40,12 @@ def test_every_imported_ros_package_is_declared_in_package_xml():
 @pytest.mark.parametrize('node', sorted(NODES))
 def test_params_files_match_the_declared_parameters(node):
     assert (ROOT / 'config' / f'{node}.yaml').read_text() == params_yaml(node), \
-        'regenerate with: python -m audio_pouring.params --write-config'
+        'regenerate with: python -m audio_pouring.params --write'
+
+
+def test_readme_parameter_tables_match_the_declared_parameters():
+    readme = (ROOT / 'README.md').read_text()
+    assert readme == readme_with_tables(readme), 'regenerate with: python -m audio_pouring.params --write'
 
 
 def test_ros2_run_resolution_finds_every_node_in_the_install():

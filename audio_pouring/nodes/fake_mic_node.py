@@ -1,12 +1,11 @@
 """fake_mic_node: the liquid world and its sound.
 
-Follows the tilt joint in joint_states, runs sim.world (source flow, transport
-delay, level in the target) and renders each 16 ms block with sim.synth's
-PourSynth, in real time on the node clock. Publishes `audio` like mic_node and
+Follows the tilt joint in joint_states and steps a sim.scene.PouringScene (the
+liquid world: source flow, transport delay, level in the target; and its sound)
+one 16 ms block per timer tick, in real time on the node clock. Publishes `audio` like mic_node and
 the truth under sim/: air_column (Range, m), flow (m^3/s), volume (m^3),
 spilled (m^3).
 """
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float32MultiArray, Float64
@@ -16,13 +15,9 @@ from ..config_paths import default_containers_file
 from ..core.containers import load_containers
 from ..messages import air_column_range, pack_audio
 from ..params import FAKE_MIC
-from ..sim.dataset import random_acoustics
-from ..sim.synth import NOISE_KINDS, PourSynth, Room
-from ..sim.world import LiquidWorld, SourceConfig
+from ..sim.scene import PouringScene
+from ..sim.world import SourceConfig
 from .common import OK, RELIABLE_QOS, SENSOR_QOS, STREAM_QOS, WARN, Diagnostics, declare, run
-
-FULL_FLOW = 30e-6  # m^3/s: the flow that sounds like the synth's "full" pour
-
 
 class FakeMicNode(Node):
     def __init__(self, **node_kwargs):
@@ -32,16 +27,12 @@ class FakeMicNode(Node):
         if p['container'] not in containers:
             raise ValueError(f'container {p["container"]!r} is not in the containers file '
                              f'(known: {sorted(containers)})')
-        unknown = set(p['noise']) - set(NOISE_KINDS)
-        if unknown:
-            raise ValueError(f'unknown noise kinds {sorted(unknown)}; known: {sorted(NOISE_KINDS)}')
         self.container = containers[p['container']]
-        self.world = self.new_world()
-        rng = np.random.default_rng(p['seed'])
-        each = -p['snr_db'] - 10 * np.log10(max(1, len(p['noise'])))
-        room = Room(rt60_s=0.3, wet_db=-14.0, noise={k: each for k in p['noise']}, gain_db=p['gain_db'])
         self.rate = p['sample_rate']
-        self.synth = PourSynth(self.container, random_acoustics(rng), room, self.rate, rng)
+        self.scene = PouringScene(self.container, source=SourceConfig(initial_volume=p['source_volume']),
+                                  initial_volume=p['initial_volume'], noise=tuple(p['noise']),
+                                  snr_db=p['snr_db'], gain_db=p['gain_db'], sample_rate=self.rate,
+                                  seed=p['seed'])
         self.tilt = 0.0
         self.joints_seen = False
         self.blocks = 0
@@ -52,17 +43,12 @@ class FakeMicNode(Node):
         self.spill_pub = self.create_publisher(Float64, 'sim/spilled', RELIABLE_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         self.create_service(Trigger, 'sim/reset', self.on_reset)
-        self.block_s = self.synth.hop / self.rate
-        self.create_timer(self.block_s, self.on_timer)
+        self.create_timer(self.scene.block_s, self.on_timer)
         Diagnostics(self, self.diagnostics)
-
-    def new_world(self) -> LiquidWorld:
-        return LiquidWorld(SourceConfig(initial_volume=self.p['source_volume']), self.container,
-                           self.p['initial_volume'])
 
     def on_reset(self, request, response):
         """Empty the target and refill the source, for the next pour."""
-        self.world = self.new_world()
+        self.scene.reset()
         response.success, response.message = True, 'world reset'
         return response
 
@@ -73,21 +59,22 @@ class FakeMicNode(Node):
             self.joints_seen = True
 
     def on_timer(self):
-        self.world.advance(self.block_s, self.tilt)
-        audio = self.synth.block(self.world.flow_in / FULL_FLOW, self.world.level)
+        audio = self.scene.step(self.tilt)
+        world = self.scene.world
         self.audio_pub.publish(pack_audio(audio, self.rate))
         stamp = self.get_clock().now().to_msg()
-        self.truth_pub.publish(air_column_range(stamp, self.world.air_column, (0.0, self.container.height)))
-        self.flow_pub.publish(Float64(data=self.world.flow_in))
-        self.volume_pub.publish(Float64(data=self.world.target_volume))
-        self.spill_pub.publish(Float64(data=self.world.spilled))
+        self.truth_pub.publish(air_column_range(stamp, world.air_column, (0.0, self.container.height)))
+        self.flow_pub.publish(Float64(data=world.flow_in))
+        self.volume_pub.publish(Float64(data=world.target_volume))
+        self.spill_pub.publish(Float64(data=world.spilled))
         self.blocks += 1
 
     def diagnostics(self):
         level = OK if self.joints_seen else WARN
+        w = self.scene.world
         return level, 'simulating' if self.joints_seen else 'no joint_states yet', {
-            'air_column_m': self.world.air_column, 'flow_m3_s': self.world.flow_in,
-            'source_volume_m3': self.world.source_volume, 'spilled_m3': self.world.spilled,
+            'air_column_m': w.air_column, 'flow_m3_s': w.flow_in,
+            'source_volume_m3': w.source_volume, 'spilled_m3': w.spilled,
             'blocks': self.blocks}
 
 

@@ -155,8 +155,11 @@ class PourControllerNode(Node):
         if text != self.published_state:
             self.published_state = text
             self.state_pub.publish(String(data=text))
-            log = self.get_logger().error if self.ctl.state == PourState.ABORTED else self.get_logger().info
-            log(f'state {text}')
+            # (rclpy refuses two severities from one call site)
+            if self.ctl.state == PourState.ABORTED:
+                self.get_logger().error(f'state {text}')
+            else:
+                self.get_logger().info(f'state {text}')
 
     def diagnostics(self):
         r = self.ctl.result

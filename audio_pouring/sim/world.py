@@ -16,6 +16,8 @@ from ..core.containers import Container
 from .pour import ML
 
 G = 9.81
+# The inflow that PourSynth renders as its "full" pour (relative flow 1.0).
+REFERENCE_FLOW = 30e-6  # m^3/s
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,11 @@ class LiquidWorld:
                 self.spilled += self.target_volume - cap
                 self.target_volume = cap
             self.time += self.dt
+
+    @property
+    def relative_flow(self) -> float:
+        """Inflow relative to REFERENCE_FLOW, as PourSynth.block takes it."""
+        return self.flow_in / REFERENCE_FLOW
 
     @property
     def air_column(self) -> float:
