@@ -29,8 +29,11 @@ TRAIN_SEEDS = range(0, 3000)
 VAL_SEEDS = range(500000, 500200)
 
 
-def norm_stats(fs: FrameSet):
+def norm_stats(fs: FrameSet, dsp: DspConfig = DspConfig()):
+    """Per-bin dB mean and std over frames that hold sound (digital silence,
+    a constant at the floor, would only stretch the std)."""
     x = fs.frames.astype(np.float32)
+    x = x[x.max(axis=1) > dsp.db_floor + 10.0]
     return x.mean(0), np.maximum(x.std(0), 1.0)
 
 

@@ -54,3 +54,8 @@ def test_no_pour_clips_are_labelled_silent():
     ex = make_example(5, no_pour=True)
     assert not ex.pouring.any()
     assert np.isnan(ex.air_mm).all()
+
+
+def test_a_given_container_is_always_poured_into():
+    c = held_out_containers()[0]
+    assert all(make_example(seed, container=c).pouring.any() for seed in range(12))

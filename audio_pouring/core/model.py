@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.special import expit
 from torch import nn
 
 from .dsp import DspConfig
@@ -46,8 +47,11 @@ class ModelConfig:
     dsp: DspConfig = DspConfig()
     norm_mean: tuple = ()          # per-bin dB mean of the training set
     norm_std: tuple = ()           # per-bin dB std
-    ha_offset_mm: float = 125.0    # output unit 0 is (H_a - offset) / scale
-    ha_scale_mm: float = 75.0
+    # Output unit 0 is (H_a - offset) / scale. A 10 mm scale keeps the H_a loss
+    # comparable to the presence loss when errors are ~1 mm (a 75 mm scale let
+    # the presence term dominate the shared LSTM's gradients late in training).
+    ha_offset_mm: float = 125.0
+    ha_scale_mm: float = 10.0
     span_mm: tuple = (5.0, 260.0)  # H_a range the model was trained on
     presence_threshold: float = 0.5
     radius_ref_m: float = 0.03     # mouth radius input is (R - ref) / scale
@@ -163,8 +167,7 @@ def _fold_bn(linear: nn.Linear, bn: nn.BatchNorm1d):
     return w.astype(np.float32), b.astype(np.float32)
 
 
-def _sigmoid(x):
-    return 1.0 / (1.0 + np.exp(-x))
+_sigmoid = expit  # overflow-free for large |x|
 
 
 class StreamingModel:

@@ -139,8 +139,9 @@ def to_frames(clip, dsp: DspConfig = DspConfig()) -> Example:
 def make_example(seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None) -> Example:
     rng = np.random.default_rng(seed)
     sr = sr or int(rng.choice(RANGES['sample_rates'], p=[0.8, 0.15, 0.05]))
+    drawn_no_pour = rng.random() < RANGES['no_pour_fraction']  # drawn always: same stream
     if no_pour is None:
-        no_pour = rng.random() < RANGES['no_pour_fraction']
+        no_pour = drawn_no_pour and container is None  # a given container means a pour
     if no_pour:
         kind = rng.choice(['silence', 'room', 'speech', 'hum'])
         if kind == 'silence':
