@@ -1,27 +1,40 @@
-import os
 from glob import glob
+import os
 
-from setuptools import find_packages, setup
+from setuptools import find_packages
+from setuptools import setup
 
 package_name = 'audio_pouring'
-NODES = ['spectrogram_node', 'inference_node', 'pour_controller_node', 'fake_arm_node',
-         'fake_mic_node', 'bag_replay_node']
+NODES = [
+    'spectrogram_node',
+    'inference_node',
+    'pour_controller_node',
+    'fake_arm_node',
+    'fake_mic_node',
+    'bag_replay_node',
+]
 
 
 def ros2_run_launchers():
-    """lib/audio_pouring/<node> launchers for a pip install (colcon installs the
-    console scripts there itself): `ros2 run` looks only in lib/<package>/."""
+    """
+    Write lib/audio_pouring/<node> launchers for a pip install.
+
+    `ros2 run` looks only in lib/<package>/; colcon installs the console
+    scripts there itself, pip puts them in bin/.
+    """
     out = os.path.join('build', 'ros2_run_launchers')
     os.makedirs(out, exist_ok=True)
     paths = []
     for node in NODES:
         path = os.path.join(out, node)
         with open(path, 'w') as fh:
-            fh.write('#!/bin/sh\n'
-                     '# ros2 run launcher: the interpreter of this prefix, else python3 on PATH\n'
-                     'py="$(dirname "$0")/../../bin/python3"\n'
-                     '[ -x "$py" ] || py=python3\n'
-                     f'exec "$py" -m audio_pouring.nodes.{node} "$@"\n')
+            fh.write(
+                '#!/bin/sh\n'
+                '# ros2 run launcher: the interpreter of this prefix, else python3 on PATH\n'
+                'py="$(dirname "$0")/../../bin/python3"\n'
+                '[ -x "$py" ] || py=python3\n'
+                f'exec "$py" -m audio_pouring.nodes.{node} "$@"\n'
+            )
         os.chmod(path, 0o755)
         paths.append(path)
     return paths
@@ -39,7 +52,16 @@ setup(
         (os.path.join('share', package_name, 'launch'), glob('launch/*.py')),
         (os.path.join('lib', package_name), ros2_run_launchers()),
     ],
-    install_requires=['setuptools', 'numpy', 'scipy', 'soundfile', 'PyYAML', 'tqdm', 'matplotlib', 'torch'],
+    install_requires=[
+        'setuptools',
+        'numpy',
+        'scipy',
+        'soundfile',
+        'PyYAML',
+        'tqdm',
+        'matplotlib',
+        'torch',
+    ],
     zip_safe=True,
     maintainer='audio_pouring team',
     maintainer_email='audio-pouring@example.com',

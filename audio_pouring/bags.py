@@ -1,15 +1,20 @@
-"""Jazzy rosbag2 files (MCAP) without rosbag2: PyPI `rosbags` reads and writes them.
+"""
+Jazzy rosbag2 files (MCAP) without rosbag2: PyPI `rosbags` reads and writes them.
 
 `write_sim_bag` records a simulated pour the way the graph publishes it
 (`/audio` chunks with the rate in the layout label, truth on
 `/sim/air_column`), for replay tests; `read_messages` gives raw CDR bytes
 that a publisher can send as they are.
 """
+
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.rosbag2 import Reader
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer
+from rosbags.typesys import get_typestore
+from rosbags.typesys import Stores
 
 from .messages import AUDIO_LABEL
 
@@ -20,30 +25,43 @@ RANGE_TYPE = 'sensor_msgs/msg/Range'
 
 def _audio_msg(samples, rate):
     T = TYPESTORE.types
-    dim = T['std_msgs/msg/MultiArrayDimension'](label=AUDIO_LABEL.format(rate=rate),
-                                                size=len(samples), stride=len(samples))
+    dim = T['std_msgs/msg/MultiArrayDimension'](
+        label=AUDIO_LABEL.format(rate=rate), size=len(samples), stride=len(samples)
+    )
     layout = T['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0)
     return T[AUDIO_TYPE](layout=layout, data=np.asarray(samples, np.float32))
 
 
 def _range_msg(ns, value):
     T = TYPESTORE.types
-    stamp = T['builtin_interfaces/msg/Time'](sec=int(ns // 10 ** 9), nanosec=int(ns % 10 ** 9))
+    stamp = T['builtin_interfaces/msg/Time'](sec=int(ns // 10**9), nanosec=int(ns % 10**9))
     header = T['std_msgs/msg/Header'](stamp=stamp, frame_id='container_mouth')
-    return T[RANGE_TYPE](header=header, radiation_type=0, field_of_view=0.0, min_range=0.0,
-                         max_range=0.5, range=float(value), variance=0.0)
+    return T[RANGE_TYPE](
+        header=header,
+        radiation_type=0,
+        field_of_view=0.0,
+        min_range=0.0,
+        max_range=0.5,
+        range=float(value),
+        variance=0.0,
+    )
 
 
-def write_sim_bag(path, clip, chunk=706, start_ns=1_700_000_000 * 10 ** 9):
-    """A sim.synth.Clip -> a Jazzy MCAP bag of /audio and /sim/air_column."""
+def write_sim_bag(path, clip, chunk=706, start_ns=1_700_000_000 * 10**9):
+    """Write a sim.synth.Clip as a Jazzy MCAP bag of /audio and /sim/air_column."""
     path = Path(path)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         audio = w.add_connection('/audio', AUDIO_TYPE, typestore=TYPESTORE)
         truth = w.add_connection('/sim/air_column', RANGE_TYPE, typestore=TYPESTORE)
         for i in range(0, len(clip.audio) - chunk + 1, chunk):
             ns = start_ns + int((i + chunk) / clip.sample_rate * 1e9)
-            w.write(audio, ns, TYPESTORE.serialize_cdr(_audio_msg(clip.audio[i:i + chunk], clip.sample_rate),
-                                                       AUDIO_TYPE))
+            w.write(
+                audio,
+                ns,
+                TYPESTORE.serialize_cdr(
+                    _audio_msg(clip.audio[i:i + chunk], clip.sample_rate), AUDIO_TYPE
+                ),
+            )
             ha = clip.air_column[i + chunk - 1] if clip.pouring[i + chunk - 1] else np.inf
             w.write(truth, ns, TYPESTORE.serialize_cdr(_range_msg(ns, ha), RANGE_TYPE))
 
@@ -58,8 +76,10 @@ def read_messages(path, topics=None):
         if topics is not None:
             missing = set(topics) - {c.topic for c in conns}
             if missing:
-                raise ValueError(f'{path}: no topics {sorted(missing)}; it has '
-                                 f'{sorted({c.topic for c in r.connections})}')
+                raise ValueError(
+                    f'{path}: no topics {sorted(missing)}; it has '
+                    f'{sorted({c.topic for c in r.connections})}'
+                )
         return [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in r.messages(connections=conns)]
 
 
@@ -77,8 +97,11 @@ def write_test_bags(folder):
     from .config_paths import default_containers_file
     from .core.containers import load_containers
     from .sim.dataset import random_acoustics
-    from .sim.pour import ML, PourProfile
-    from .sim.synth import Room, render_pour
+    from .sim.pour import ML
+    from .sim.pour import PourProfile
+    from .sim.synth import render_pour
+    from .sim.synth import Room
+
     containers = load_containers(default_containers_file())
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -86,11 +109,19 @@ def write_test_bags(folder):
         rng = np.random.default_rng(seed)
         c = containers[cname]
         profile = PourProfile(0.6, 3.5, 30 * ML, 0.3, 0.3, 0.1, initial_volume_m3=0.2 * c.capacity)
-        clip = render_pour(c, profile, random_acoustics(rng), Room(noise={'fan': -35.0, 'hum': -40.0}),
-                           5.5, 44100, rng)
+        clip = render_pour(
+            c,
+            profile,
+            random_acoustics(rng),
+            Room(noise={'fan': -35.0, 'hum': -40.0}),
+            5.5,
+            44100,
+            rng,
+        )
         out = folder / name
         if out.exists():
             import shutil
+
             shutil.rmtree(out)
         write_sim_bag(out, clip)
         print(f'wrote {out}')
@@ -98,4 +129,5 @@ def write_test_bags(folder):
 
 if __name__ == '__main__':
     import sys
+
     write_test_bags(sys.argv[1] if len(sys.argv) > 1 else 'test/data')

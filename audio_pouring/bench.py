@@ -1,4 +1,5 @@
-"""`make bench`: the figures the README quotes, each written by this command.
+"""
+`make bench`: the figures the README quotes, each written by this command.
 
 - bench/results/perception.json: the per-hop cost of the streaming path
   (resample one hop of 44.1 kHz audio + one STFT frame + one model step, one
@@ -12,21 +13,24 @@
 - bench/results/latency.json: the node graph as separate processes over DDS:
   audio chunk published -> air_column published -> stop command published.
 """
+
 import json
-import os
+from pathlib import Path
 import sys
 import time
-from pathlib import Path
 
-os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from scipy import signal  # noqa: E402
+import numpy as np
+from scipy import signal
+import torch
 
-from .config_paths import default_model_path  # noqa: E402
-from .core.dsp import DspConfig, Resampler, StftFramer, spectrogram_db  # noqa: E402
-from .core.model import StreamingModel, load_model  # noqa: E402
+from .config_paths import default_model_path
+from .core.dsp import DspConfig
+from .core.dsp import Resampler
+from .core.dsp import spectrogram_db
+from .core.dsp import StftFramer
+from .core.model import load_model
+from .core.model import StreamingModel
 
 RESULTS = Path(__file__).resolve().parent.parent / 'bench' / 'results'
 RATE = 44100
@@ -64,9 +68,14 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
             frames = spectrogram_db(x16, model.cfg.dsp)
             model(torch.from_numpy(frames)[None])
             paper.append((time.perf_counter() - t0) * 1e3)
-    res = {'per_hop_ms': _pct(per_hop), 'paper_loop_ms': _pct(paper),
-           'frames_per_paper_decision': int(len(frames)), 'hop_ms': 1e3 * model.cfg.dsp.hop_s,
-           'input_rate_hz': RATE, 'threads': 1}
+    res = {
+        'per_hop_ms': _pct(per_hop),
+        'paper_loop_ms': _pct(paper),
+        'frames_per_paper_decision': int(len(frames)),
+        'hop_ms': 1e3 * model.cfg.dsp.hop_s,
+        'input_rate_hz': RATE,
+        'threads': 1,
+    }
     res['speedup_p50'] = res['paper_loop_ms']['p50'] / res['per_hop_ms']['p50']
     return res
 
@@ -79,6 +88,7 @@ CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40
 def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     from .closed_loop import simulate_pour
     from .core.control import PourConfig
+
     rows = {'compensated': [], 'uncompensated': []}
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]
@@ -88,30 +98,46 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
             for mode, comp in (('compensated', True), ('uncompensated', False)):
                 o = simulate_pour(model, c, target, compensation=comp, seed=1000 + j)
                 rows[mode].append(o)
-                log(f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: final {o.final_m * 1e3:6.1f} mm '
-                    f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}')
+                log(
+                    f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: '
+                    f'final {o.final_m * 1e3:6.1f} mm '
+                    f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}'
+                )
 
     def summary(outs):
         e = np.array([abs(o.error_m) for o in outs]) * 1e3
         v = np.array([abs(o.error_m3) for o in outs]) * 1e6
-        return {'n': len(outs), 'mean_mm': float(e.mean()), 'max_mm': float(e.max()),
-                'mean_ml': float(v.mean()), 'max_ml': float(v.max()),
-                'done': sum(o.state == 'DONE' for o in outs),
-                'spilled': sum(o.spilled_m3 > 0 for o in outs),
-                'per_container_mean_mm': {n: float(np.mean([abs(o.error_m) * 1e3 for o in outs
-                                                            if o.container == n]))
-                                          for n in CLOSED_LOOP_CONTAINERS}}
+        return {
+            'n': len(outs),
+            'mean_mm': float(e.mean()),
+            'max_mm': float(e.max()),
+            'mean_ml': float(v.mean()),
+            'max_ml': float(v.max()),
+            'done': sum(o.state == 'DONE' for o in outs),
+            'spilled': sum(o.spilled_m3 > 0 for o in outs),
+            'per_container_mean_mm': {
+                n: float(np.mean([abs(o.error_m) * 1e3 for o in outs if o.container == n]))
+                for n in CLOSED_LOOP_CONTAINERS
+            },
+        }
+
     res = {mode: summary(outs) for mode, outs in rows.items()}
     # What the uncompensated pours say the lead time is: overshoot / rate at the stop.
-    leads = [(o.final_m - o.target_m) / o.rate_at_stop for o in rows['uncompensated']
-             if o.rate_at_stop and o.rate_at_stop < 0]
+    leads = [
+        (o.final_m - o.target_m) / o.rate_at_stop
+        for o in rows['uncompensated']
+        if o.rate_at_stop and o.rate_at_stop < 0
+    ]
     res['measured_stop_lead_time_s'] = float(np.median(leads)) if leads else None
     res['configured_stop_lead_time_s'] = PourConfig().stop_lead_time
     return res
 
 
 def latency(log=print, pours=2):
-    from .orchestrate import NodeProcesses, Session, pour_graph
+    from .orchestrate import NodeProcesses
+    from .orchestrate import pour_graph
+    from .orchestrate import Session
+
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass')
         with Session(procs) as s:
@@ -121,23 +147,36 @@ def latency(log=print, pours=2):
                 s.pour(target)
             frame = s.node.frame_latencies() * 1e3
             stop = np.array(s.node.stop_latency) * 1e3
-    res = {'e2e_ms': _pct(stop) if len(stop) else None, 'stop_events': len(stop),
-           'audio_to_air_column_ms': _pct(frame), 'frames': int(len(frame)), 'hop_ms': 16.0}
-    log(f"audio -> air_column: p50 {res['audio_to_air_column_ms']['p50']:.2f} ms, "
+    res = {
+        'e2e_ms': _pct(stop) if len(stop) else None,
+        'stop_events': len(stop),
+        'audio_to_air_column_ms': _pct(frame),
+        'frames': int(len(frame)),
+        'hop_ms': 16.0,
+    }
+    log(
+        f"audio -> air_column: p50 {res['audio_to_air_column_ms']['p50']:.2f} ms, "
         f"p99 {res['audio_to_air_column_ms']['p99']:.2f} ms over {len(frame)} frames; "
-        f"audio -> stop command: {', '.join(f'{x:.2f}' for x in stop)} ms")
+        f"audio -> stop command: {', '.join(f'{x:.2f}' for x in stop)} ms"
+    )
     return res
 
 
-REAL_RECORDING = Path(__file__).resolve().parent.parent.parent / 'shared' / 'data' / 'real' / \
-    'pouring_water_in_a_glass.wav'
-REAL_POUR_S = (10.7, 19.2)   # from the recording's README
-LOCK_S = 0.5                 # judged from this long after the first reading
+REAL_RECORDING = (
+    Path(__file__).resolve().parent.parent.parent
+    / 'shared'
+    / 'data'
+    / 'real'
+    / 'pouring_water_in_a_glass.wav'
+)
+REAL_POUR_S = (10.7, 19.2)  # from the recording's README
+LOCK_S = 0.5  # judged from this long after the first reading
 
 
 def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
-    """The one real pour: steady fall during it, no reading outside it."""
+    """Score the one real pour: a steady fall during it, no reading outside it."""
     from .estimate import estimate
+
     readings, _, _ = estimate(path, model_path, mouth_radius_m)
     t = np.array([r.time_s for r in readings])
     ha = np.array([np.nan if r.air_column_mm is None else r.air_column_mm for r in readings])
@@ -147,17 +186,24 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
     locked = inside & (t >= first + LOCK_S)
     seq = ha[locked]
     jumps = np.abs(np.diff(seq[np.isfinite(seq)]))
-    slope = np.polyfit(t[locked & read], ha[locked & read], 1)[0] if (locked & read).sum() > 2 else np.nan
+    slope = (
+        np.polyfit(t[locked & read], ha[locked & read], 1)[0]
+        if (locked & read).sum() > 2
+        else np.nan
+    )
     # a margin of 0.5 s at each end: the README's times are "about"
     outside = (t < REAL_POUR_S[0] - 0.5) | (t > REAL_POUR_S[1] + 0.5)
-    return {'mouth_radius_m': mouth_radius_m, 'lock_on_s': float(first - REAL_POUR_S[0]),
-            'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
-            'max_jump_mm': float(jumps.max()) if len(jumps) else None,
-            'jumps_over_10mm': int((jumps > 10).sum()),
-            'trend_mm_per_s': float(slope),
-            'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
-            'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,
-            'reading_fraction_outside_pour': float(read[outside].mean())}
+    return {
+        'mouth_radius_m': mouth_radius_m,
+        'lock_on_s': float(first - REAL_POUR_S[0]),
+        'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
+        'max_jump_mm': float(jumps.max()) if len(jumps) else None,
+        'jumps_over_10mm': int((jumps > 10).sum()),
+        'trend_mm_per_s': float(slope),
+        'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
+        'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,
+        'reading_fraction_outside_pour': float(read[outside].mean()),
+    }
 
 
 def main(argv=None):
@@ -166,14 +212,18 @@ def main(argv=None):
     model = load_model(model_path, DspConfig())
     res = perception(model)
     (RESULTS / 'perception.json').write_text(json.dumps(res, indent=2))
-    print(f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, p99 {res['per_hop_ms']['p99']:.3f} ms; "
-          f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, p99 {res['paper_loop_ms']['p99']:.2f} ms; "
-          f"speedup (p50) {res['speedup_p50']:.1f}x")
+    print(
+        f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, p99 {res['per_hop_ms']['p99']:.3f} ms; "
+        f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
+        f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
+        f"speedup (p50) {res['speedup_p50']:.1f}x"
+    )
     if REAL_RECORDING.is_file():
         real = real_recording(model_path)
         (RESULTS / 'real_audio.json').write_text(json.dumps(real, indent=2))
         print('real recording:', json.dumps(real))
     from .evaluate import evaluate
+
     models = {'lstm': model_path}
     for kind, name in (('gru', 'audio_gru.pt'), ('fc', 'audio_fc.pt')):
         if (model_path.parent / name).is_file():
@@ -181,11 +231,13 @@ def main(argv=None):
     evaluate(models, out=RESULTS / 'accuracy.json')
     from .config_paths import default_containers_file
     from .core.containers import load_containers
+
     cl = closed_loop(model, load_containers(default_containers_file()))
     (RESULTS / 'closed_loop.json').write_text(json.dumps(cl, indent=2))
     print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
     (RESULTS / 'latency.json').write_text(json.dumps(latency(), indent=2))
     from .model_card import write_card
+
     print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
     return 0
 

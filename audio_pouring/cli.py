@@ -1,34 +1,42 @@
 """The `audio-pouring` command: train, evaluate, estimate, demo."""
+
 import argparse
 import os
-import sys
 from pathlib import Path
+import sys
 
 from .config_paths import default_model_path
+
 
 def _threads(n):
     # torch and OpenBLAS each default to all cores and fight over two.
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
     import torch
+
     torch.set_num_threads(n)
 
 
 def cmd_train(a):
     _threads(a.threads)
     from .train import train
+
     train(kind=a.kind, steps=a.steps, batch=a.batch, seed=a.seed, out=a.out, threads=a.threads)
 
 
 def cmd_evaluate(a):
     _threads(1)
     from .evaluate import evaluate
+
     models = {k: v for k, v in (('lstm', a.model), ('gru', a.gru), ('fc', a.fc)) if v}
     evaluate(models, out=a.json)
 
 
 def cmd_estimate(a):
     _threads(1)
-    from .estimate import estimate, plot, write_csv
+    from .estimate import estimate
+    from .estimate import plot
+    from .estimate import write_csv
+
     readings, frames, cfg = estimate(a.recording, a.model, a.mouth_radius)
     write_csv(readings, a.csv)
     n = sum(r.air_column_mm is not None for r in readings)
@@ -41,6 +49,7 @@ def cmd_estimate(a):
 def cmd_demo(a):
     _threads(1)
     from .demo import run_demo
+
     rec = run_demo(a.container, a.target, a.png)
     if not rec.final_state.startswith('DONE'):
         raise RuntimeError(f'the pour ended {rec.final_state}')
@@ -68,7 +77,9 @@ def build_parser():
     s.add_argument('--csv', required=True)
     s.add_argument('--plot', help='write a PNG of spectrogram and H_a')
     s.add_argument('--model', default=str(default_model_path()))
-    s.add_argument('--mouth-radius', type=float, help='container mouth radius (m): adds the physics estimate')
+    s.add_argument(
+        '--mouth-radius', type=float, help='container mouth radius (m): adds the physics estimate'
+    )
     s.set_defaults(func=cmd_estimate)
     d = sub.add_parser('demo', help='the simulated closed-loop pour, every node its own process')
     d.add_argument('--container', default='glass')

@@ -1,4 +1,5 @@
-"""The simulated pour loop in one process, in lockstep, without DDS.
+"""
+The simulated pour loop in one process, in lockstep, without DDS.
 
 The same parts as the node graph (PouringScene as fake_mic_node,
 the streaming estimator as spectrogram_node + inference_node, PourController,
@@ -6,42 +7,57 @@ SimArm as fake_arm_node), stepped one audio block at a time, so hundreds of
 pours run faster than real time for the benchmark. The node graph itself is
 exercised as separate processes by the closed-loop tests and `make demo`.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
 
-from .arm.sim_arm import ArmLimits, SimArm
+from .arm.sim_arm import ArmLimits
+from .arm.sim_arm import SimArm
 from .core.containers import Container
-from .core.control import PourConfig, PourController, PourState
+from .core.control import PourConfig
+from .core.control import PourController
+from .core.control import PourState
 from .core.estimator import StreamingEstimator
 from .core.model import PouringNet
 from .sim.scene import PouringScene
 
-ARM_DT = 0.004        # s, as fake_arm_node's 250 Hz
-SETTLE_S = 1.0        # after the arm is back, let the last drops land
+ARM_DT = 0.004  # s, as fake_arm_node's 250 Hz
+SETTLE_S = 1.0  # after the arm is back, let the last drops land
 
 
 @dataclass
 class PourOutcome:
     container: str
     target_m: float
-    final_m: float            # true H_a once everything has landed
+    final_m: float  # true H_a once everything has landed
     state: str
     reason: str
-    stop_time_s: float        # from start
+    stop_time_s: float  # from start
     spilled_m3: float
     error_m: float
-    error_m3: float           # volume error (+: too much liquid)
-    rate_at_stop: float       # m/s, the controller's H_a rate when it stopped
-    trace: dict               # time series for plots
+    error_m3: float  # volume error (+: too much liquid)
+    rate_at_stop: float  # m/s, the controller's H_a rate when it stopped
+    trace: dict  # time series for plots
 
 
-def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
-                  compensation=True, pour_cfg: PourConfig = None, seed=0, max_s=60.0,
-                  record=False, **scene_kwargs) -> PourOutcome:
+def simulate_pour(
+    model: PouringNet,
+    container: Container,
+    target_m: float,
+    *,
+    compensation=True,
+    pour_cfg: PourConfig = None,
+    seed=0,
+    max_s=60.0,
+    record=False,
+    **scene_kwargs
+) -> PourOutcome:
     """One pour; scene_kwargs go to PouringScene (noise, snr_db, gain_db, ...)."""
     base = pour_cfg or PourConfig()
-    cfg = PourConfig(**{**base.__dict__, 'target_air_column': target_m, 'stop_compensation': compensation})
+    cfg = PourConfig(
+        **{**base.__dict__, 'target_air_column': target_m, 'stop_compensation': compensation}
+    )
     scene = PouringScene(container, seed=seed, **scene_kwargs)
     world, block_s = scene.world, scene.block_s
     arm = SimArm(cfg.start_pose, ArmLimits())
@@ -69,7 +85,12 @@ def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
                 trace['pred'].append((t, np.nan if ha is None else ha))
         _send(ctl.tick(t), arm, t)
         if record:
-            for k, v in (('t', t), ('true', world.air_column), ('flow', world.flow_in), ('tilt', tilt)):
+            for k, v in (
+                ('t', t),
+                ('true', world.air_column),
+                ('flow', world.flow_in),
+                ('tilt', tilt),
+            ):
                 trace[k].append(v)
         if ctl.state in (PourState.DONE, PourState.ABORTED) and not arm.moving:
             done_at = done_at or t
@@ -77,10 +98,22 @@ def simulate_pour(model: PouringNet, container: Container, target_m: float, *,
                 break
     r = ctl.result
     final = world.air_column
-    err_v = float(container.volume_for_air_column(final) - container.volume_for_air_column(target_m))
-    return PourOutcome(container.name, target_m, final, ctl.state.value, r.reason,
-                       (r.stop_time or t) - (r.start_time or 0.0), world.spilled, final - target_m,
-                       err_v, r.rate_at_stop, trace)
+    err_v = float(
+        container.volume_for_air_column(final) - container.volume_for_air_column(target_m)
+    )
+    return PourOutcome(
+        container.name,
+        target_m,
+        final,
+        ctl.state.value,
+        r.reason,
+        (r.stop_time or t) - (r.start_time or 0.0),
+        world.spilled,
+        final - target_m,
+        err_v,
+        r.rate_at_stop,
+        trace,
+    )
 
 
 def _send(cmd, arm, t):

@@ -1,6 +1,7 @@
 """Where the shipped config and models are: the source tree, or share/ of an install."""
-import sys
+
 from pathlib import Path
+import sys
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
@@ -9,6 +10,7 @@ def share_file(*parts) -> Path:
     candidates = [SOURCE_ROOT.joinpath(*parts), Path(sys.prefix, 'share', 'audio_pouring', *parts)]
     try:
         from ament_index_python.packages import get_package_share_directory
+
         candidates.append(Path(get_package_share_directory('audio_pouring'), *parts))
     except Exception:  # no ament index (a plain venv): the other candidates decide
         pass

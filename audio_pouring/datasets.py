@@ -1,11 +1,13 @@
-"""Simulated data sets cached on disk as one .npz each (frames as float16 dB).
+"""
+Simulated data sets cached on disk as one .npz each (frames as float16 dB).
 
 The cache key names the simulator version, the seeds and the DSP, so a change
 to any of them builds a new file instead of reusing a stale one.
 """
+
+from dataclasses import dataclass
 import hashlib
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +24,12 @@ FIELDS = ('frames', 'air_mm', 'pouring', 'offsets', 'names', 'radii')
 class FrameSet:
     """Many examples' frames concatenated; offsets[i]:offsets[i+1] is example i."""
 
-    frames: np.ndarray    # (N, bins) float16 dB
-    air_mm: np.ndarray    # (N,) float32
-    pouring: np.ndarray   # (N,) bool
-    offsets: np.ndarray   # (n_examples + 1,) int64
-    names: np.ndarray     # (n_examples,) container names
-    radii: np.ndarray     # (n_examples,) mouth radius, m (nan: no container)
+    frames: np.ndarray  # (N, bins) float16 dB
+    air_mm: np.ndarray  # (N,) float32
+    pouring: np.ndarray  # (N,) bool
+    offsets: np.ndarray  # (n_examples + 1,) int64
+    names: np.ndarray  # (n_examples,) container names
+    radii: np.ndarray  # (n_examples,) mouth radius, m (nan: no container)
 
     def __len__(self):
         return len(self.offsets) - 1
@@ -40,18 +42,27 @@ class FrameSet:
     @classmethod
     def from_examples(cls, examples):
         lengths = [len(e.frames_db) for e in examples]
-        return cls(np.concatenate([e.frames_db for e in examples]).astype(np.float16),
-                   np.concatenate([e.air_mm for e in examples]).astype(np.float32),
-                   np.concatenate([e.pouring for e in examples]),
-                   np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
-                   np.array([e.container for e in examples]),
-                   np.array([e.mouth_radius for e in examples], np.float32))
+        return cls(
+            np.concatenate([e.frames_db for e in examples]).astype(np.float16),
+            np.concatenate([e.air_mm for e in examples]).astype(np.float32),
+            np.concatenate([e.pouring for e in examples]),
+            np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+            np.array([e.container for e in examples]),
+            np.array([e.mouth_radius for e in examples], np.float32),
+        )
 
 
 def cached(name, seeds, cache_dir=DEFAULT_CACHE, workers=2, dsp=DspConfig(), **kwargs) -> FrameSet:
     seeds = list(seeds)
-    key = json.dumps({'sim': SIM_VERSION, 'seeds': [seeds[0], seeds[-1], len(seeds)],
-                      'dsp': dsp.to_dict(), 'kw': sorted(kwargs.items())}, default=str)
+    key = json.dumps(
+        {
+            'sim': SIM_VERSION,
+            'seeds': [seeds[0], seeds[-1], len(seeds)],
+            'dsp': dsp.to_dict(),
+            'kw': sorted(kwargs.items()),
+        },
+        default=str,
+    )
     path = Path(cache_dir) / f'{name}-{hashlib.sha1(key.encode()).hexdigest()[:10]}.npz'
     if path.is_file():
         with np.load(path) as z:

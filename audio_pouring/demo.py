@@ -1,17 +1,21 @@
-"""`make demo` / `audio-pouring demo`: the simulated closed-loop pour.
+"""
+`make demo` / `audio-pouring demo`: the simulated closed-loop pour.
 
 Starts the five nodes as separate processes, waits for them to connect, pours
 to the target, prints target vs final true H_a (mm and mL), the stop time and
 the latency from audio to stop command, writes a PNG of the pour, and stops
 everything.
 """
+
 from pathlib import Path
 
 import numpy as np
 
 from .config_paths import default_containers_file
 from .core.containers import load_containers
-from .orchestrate import NodeProcesses, Session, pour_graph
+from .orchestrate import NodeProcesses
+from .orchestrate import pour_graph
+from .orchestrate import Session
 
 
 def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
@@ -22,18 +26,24 @@ def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
         with Session(procs) as s:
             s.wait_connected()
             s.reset_world()
-            log(f'pouring into {container!r} (height {c.height * 1e3:.0f} mm), '
-                f'target H_a {target_m * 1e3:.1f} mm ...')
+            log(
+                f'pouring into {container!r} (height {c.height * 1e3:.0f} mm), '
+                f'target H_a {target_m * 1e3:.1f} mm ...'
+            )
             rec = s.pour(target_m)
     final = rec.final_m
     err_ml = (c.volume_for_air_column(final) - c.volume_for_air_column(target_m)) * 1e6
     stop_t = (rec.stop_commands[0] - rec.start_t) if rec.stop_commands else float('nan')
     log(f'result: {rec.final_state}')
-    log(f'target H_a {target_m * 1e3:.1f} mm, final true H_a {final * 1e3:.1f} mm: '
-        f'error {(final - target_m) * 1e3:+.1f} mm = {err_ml:+.1f} mL')
+    log(
+        f'target H_a {target_m * 1e3:.1f} mm, final true H_a {final * 1e3:.1f} mm: '
+        f'error {(final - target_m) * 1e3:+.1f} mm = {err_ml:+.1f} mL'
+    )
     if rec.stop_latency is not None:
-        log(f'stop command {stop_t:.2f} s after start, {rec.stop_latency * 1e3:.1f} ms after the '
-            'audio chunk that completed the deciding frame arrived')
+        log(
+            f'stop command {stop_t:.2f} s after start, {rec.stop_latency * 1e3:.1f} ms after the '
+            'audio chunk that completed the deciding frame arrived'
+        )
     if png:
         plot_record(rec, c, png)
         log(f'plot -> {Path(png).resolve()}')
@@ -42,8 +52,10 @@ def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
 
 def plot_record(rec, container, path):
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
     t0 = rec.start_t
     fig, ax = plt.subplots(figsize=(10, 4.5))
     tt, tv = np.array(rec.truth).T if rec.truth else ([], [])
@@ -56,8 +68,10 @@ def plot_record(rec, container, path):
         ax.axvline(t - t0, color='r', lw=1, label='stop command')
     ax.set_xlabel('time since start (s)')
     ax.set_ylabel('air column H_a (mm)')
-    ax.set_title(f'{container.name}: {rec.final_state}, final {rec.final_m * 1e3:.1f} mm '
-                 f'(target {rec.target_m * 1e3:.1f} mm)')
+    ax.set_title(
+        f'{container.name}: {rec.final_state}, final {rec.final_m * 1e3:.1f} mm '
+        f'(target {rec.target_m * 1e3:.1f} mm)'
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

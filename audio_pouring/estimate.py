@@ -1,10 +1,12 @@
-"""`audio-pouring estimate REC.wav`: run the streaming pipeline over a recording.
+"""
+`audio-pouring estimate REC.wav`: run the streaming pipeline over a recording.
 
 It is how a user checks a recording of their own setup before trusting the
 robot with it: the CSV has one row per 16 ms frame (time, H_a or empty for no
 reading, the physics estimate when a mouth radius is given), and the plot puts
 the H_a track under the spectrogram it came from.
 """
+
 import csv
 from pathlib import Path
 
@@ -50,26 +52,40 @@ def write_csv(readings, path):
         w = csv.writer(fh)
         w.writerow(['time_s', 'air_column_mm', 'pour_probability', 'physics_mm'])
         for r in readings:
-            w.writerow([f'{r.time_s:.4f}',
-                        '' if r.air_column_mm is None else f'{r.air_column_mm:.2f}',
-                        f'{r.presence:.3f}',
-                        '' if r.physics_mm is None else f'{r.physics_mm:.2f}'])
+            w.writerow(
+                [
+                    f'{r.time_s:.4f}',
+                    '' if r.air_column_mm is None else f'{r.air_column_mm:.2f}',
+                    f'{r.presence:.3f}',
+                    '' if r.physics_mm is None else f'{r.physics_mm:.2f}',
+                ]
+            )
 
 
 def plot(readings, frames, cfg, path, title=''):
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
     t = np.array([r.time_s for r in readings])
     ha = np.array([np.nan if r.air_column_mm is None else r.air_column_mm for r in readings])
     phys = np.array([np.nan if r.physics_mm is None else r.physics_mm for r in readings])
-    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True,
-                                   gridspec_kw={'height_ratios': [3, 2]})
+    fig, (ax0, ax1) = plt.subplots(
+        2, 1, figsize=(11, 6.5), sharex=True, gridspec_kw={'height_ratios': [3, 2]}
+    )
     top = int(5000 / (cfg.dsp.sample_rate / cfg.dsp.n_fft))
     if len(frames):
         vmax = frames.max()
-        ax0.imshow(frames[:, :top].T, origin='lower', aspect='auto', cmap='magma',
-                   extent=[t[0], t[-1], 0, 5.0], vmin=vmax - 70, vmax=vmax)
+        ax0.imshow(
+            frames[:, :top].T,
+            origin='lower',
+            aspect='auto',
+            cmap='magma',
+            extent=[t[0], t[-1], 0, 5.0],
+            vmin=vmax - 70,
+            vmax=vmax,
+        )
     ax0.set_ylabel('frequency (kHz)')
     ax0.set_title(title or 'spectrogram and air column')
     ax1.plot(t, ha, lw=1.5, label='PouringNet H_a')

@@ -1,17 +1,20 @@
-"""`audio-pouring evaluate`: the held-out synthetic test set, scored like the paper.
+"""
+`audio-pouring evaluate`: the held-out synthetic test set, scored like the paper.
 
 Every clip is run through the streaming path (one frame at a time, state from
 the start of the clip, which begins before the pour) and scored from 0.5 s after
 the pour becomes audible. The seeds (1_000_000+) and the container geometries
 (sim.dataset.held_out_containers) are never used in training.
 """
+
 import json
 from pathlib import Path
 
 import numpy as np
 
 from .core.dsp import DspConfig
-from .core.model import StreamingModel, load_model
+from .core.model import load_model
+from .core.model import StreamingModel
 from .core.physics import ResonanceTracker
 from .datasets import cached
 from .sim.dataset import held_out_containers
@@ -36,17 +39,21 @@ def test_sets(cache_dir=None):
     kw = {} if cache_dir is None else {'cache_dir': cache_dir}
     sets = {}
     for j, c in enumerate(held_out_containers()):
-        sets[f'acc/{c.name}'] = cached(f'test-{c.name}', _seeds(j, POURS_PER_CONTAINER), container=c, **kw)
+        sets[f'acc/{c.name}'] = cached(
+            f'test-{c.name}', _seeds(j, POURS_PER_CONTAINER), container=c, **kw
+        )
     base = next(c for c in held_out_containers() if c.name == ROBUSTNESS_CONTAINER)
     sets['gain/0'] = cached('test-gain0', _seeds(20, 16), container=base, gain_db=-30.0, **kw)
     for g in GAIN_SHIFTS_DB:
-        sets[f'gain/{g:+.0f}'] = cached(f'test-gain{g:+.0f}', _seeds(20, 16), container=base,
-                                        gain_db=-30.0 + g, **kw)
+        sets[f'gain/{g:+.0f}'] = cached(
+            f'test-gain{g:+.0f}', _seeds(20, 16), container=base, gain_db=-30.0 + g, **kw
+        )
     each = SNR_DB + 10 * np.log10(3)  # three noises adding up to 10 dB below the pour
     noise = {'fan': -each, 'hum': -each, 'broadband': -each}
     for j, c in enumerate(held_out_containers()):
-        sets[f'snr10/{c.name}'] = cached(f'test-snr10-{c.name}', _seeds(30 + j, 3), container=c,
-                                         noise=noise, **kw)
+        sets[f'snr10/{c.name}'] = cached(
+            f'test-snr10-{c.name}', _seeds(30 + j, 3), container=c, noise=noise, **kw
+        )
     sets['nopour'] = cached('test-nopour', _seeds(40, 60), no_pour=True, **kw)
     return sets
 
@@ -77,16 +84,20 @@ def _stats(err, truth):
     e, t = np.abs(err), truth
     paper = (t >= PAPER_RANGE_MM[0]) & (t <= PAPER_RANGE_MM[1]) & np.isfinite(e)
     tall = (t > TALL_RANGE_MM[0]) & (t <= TALL_RANGE_MM[1]) & np.isfinite(e)
-    return {'mae_mm': float(e[paper].mean()) if paper.any() else None,
-            'within_2mm': float((e[paper] <= 2.0).mean()) if paper.any() else None,
-            'tall_mae_mm': float(e[tall].mean()) if tall.any() else None,
-            'frames': int(paper.sum() + tall.sum())}
+    return {
+        'mae_mm': float(e[paper].mean()) if paper.any() else None,
+        'within_2mm': float((e[paper] <= 2.0).mean()) if paper.any() else None,
+        'tall_mae_mm': float(e[tall].mean()) if tall.any() else None,
+        'frames': int(paper.sum() + tall.sum()),
+    }
 
 
 def streamed(make, fs):
-    """[(prediction, truth)] on the scored frames of every example of fs.
+    """
+    Stream every example of fs: [(prediction, truth)] on its scored frames.
 
-    make(mouth_radius_m) builds a fresh streaming estimator for one clip."""
+    make(mouth_radius_m) builds a fresh streaming estimator for one clip.
+    """
     out = []
     for i in range(len(fs)):
         frames, air, pouring = fs.example(i)
@@ -97,11 +108,20 @@ def streamed(make, fs):
 
 def evaluate_estimator(make, sets):
     """Accuracy over the acc/* sets, overall and per container."""
-    per = {name.split('/', 1)[1]: streamed(make, fs) for name, fs in sets.items() if name.startswith('acc/')}
+    per = {
+        name.split('/', 1)[1]: streamed(make, fs)
+        for name, fs in sets.items()
+        if name.startswith('acc/')
+    }
 
     def stats(pairs):
-        return _stats(np.concatenate([p - a for p, a in pairs]), np.concatenate([a for _, a in pairs]))
-    return stats([pa for pairs in per.values() for pa in pairs]), {c: stats(p) for c, p in per.items()}
+        return _stats(
+            np.concatenate([p - a for p, a in pairs]), np.concatenate([a for _, a in pairs])
+        )
+
+    return stats([pa for pairs in per.values() for pa in pairs]), {
+        c: stats(p) for c, p in per.items()
+    }
 
 
 def robustness(model, sets):
@@ -109,16 +129,29 @@ def robustness(model, sets):
         return StreamingModel(model, r)
 
     base = streamed(make, sets['gain/0'])
-    shifts = np.concatenate([np.abs(p1 - p0) for g in GAIN_SHIFTS_DB
-                             for (p0, _), (p1, _) in zip(base, streamed(make, sets[f'gain/{g:+.0f}']))])
-    snr = np.concatenate([np.abs(p - a) for k in sets if k.startswith('snr10/') for p, a in streamed(make, sets[k])])
+    shifts = np.concatenate(
+        [
+            np.abs(p1 - p0)
+            for g in GAIN_SHIFTS_DB
+            for (p0, _), (p1, _) in zip(base, streamed(make, sets[f'gain/{g:+.0f}']))
+        ]
+    )
+    snr = np.concatenate(
+        [np.abs(p - a) for k in sets if k.startswith('snr10/') for p, a in streamed(make, sets[k])]
+    )
     nopour = sets['nopour']
-    silent = np.concatenate([run_stream(make(None), nopour.example(i)[0]) for i in range(len(nopour))])
-    during = np.concatenate([p for k in sets if k.startswith('acc/') for p, _ in streamed(make, sets[k])])
-    return {'gain_shift_mm': float(np.nanmedian(shifts)),
-            'snr10_mae_mm': float(np.nanmean(snr)),
-            'no_reading_on_non_pour': float(np.isnan(silent).mean()),
-            'no_reading_during_pour': float(np.isnan(during).mean())}
+    silent = np.concatenate(
+        [run_stream(make(None), nopour.example(i)[0]) for i in range(len(nopour))]
+    )
+    during = np.concatenate(
+        [p for k in sets if k.startswith('acc/') for p, _ in streamed(make, sets[k])]
+    )
+    return {
+        'gain_shift_mm': float(np.nanmedian(shifts)),
+        'snr10_mae_mm': float(np.nanmean(snr)),
+        'no_reading_on_non_pour': float(np.isnan(silent).mean()),
+        'no_reading_during_pour': float(np.isnan(during).mean()),
+    }
 
 
 def evaluate(models: dict, out=None, cache_dir=None, log=print):
@@ -127,12 +160,15 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
     result, tables, loaded = {}, {}, {}
     for kind, path in models.items():
         model = loaded[kind] = load_model(path, DspConfig())
-        result[kind], tables[kind] = evaluate_estimator(lambda r, m=model: StreamingModel(m, r), sets)
+        result[kind], tables[kind] = evaluate_estimator(
+            lambda r, m=model: StreamingModel(m, r), sets
+        )
     if 'lstm' in loaded:
         lstm = loaded['lstm']
         # the same model, not told the mouth radius
         result['lstm_no_radius'], tables['lstm_no_radius'] = evaluate_estimator(
-            lambda _r: StreamingModel(lstm), sets)
+            lambda _r: StreamingModel(lstm), sets
+        )
 
         class GatedPhysics:
             """The tracker, reporting only where the network hears a pour."""
@@ -159,8 +195,10 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
 
 def format_table(result) -> str:
     kinds = [k for k in ('fc', 'gru', 'lstm', 'lstm_no_radius', 'physics') if k in result]
-    lines = ['| container | ' + ' | '.join(f'{k} MAE mm (<=2 mm)' for k in kinds) + ' |',
-             '|---|' + '---|' * len(kinds)]
+    lines = [
+        '| container | ' + ' | '.join(f'{k} MAE mm (<=2 mm)' for k in kinds) + ' |',
+        '|---|' + '---|' * len(kinds),
+    ]
     names = list(result['per_container'][kinds[0]])
 
     def cell(s):

@@ -1,16 +1,20 @@
-"""The message contracts of DESIGN.md section 3, in one place.
+"""
+The message contracts of DESIGN.md section 3, in one place.
 
 Every node packs and unpacks through these functions, so the encoding of the
 sample rate, the spectrogram layout and the REP 117 "no reading" values are
 written down once.
 """
+
 import array
 import math
 import re
 
 import numpy as np
-from sensor_msgs.msg import Image, Range
-from std_msgs.msg import Float32MultiArray, MultiArrayDimension
+from sensor_msgs.msg import Image
+from sensor_msgs.msg import Range
+from std_msgs.msg import Float32MultiArray
+from std_msgs.msg import MultiArrayDimension
 
 AUDIO_LABEL = 'mono@{rate}Hz'
 _AUDIO_LABEL_RE = re.compile(r'^mono@(\d+)Hz$')
@@ -27,30 +31,42 @@ class AudioMessageError(ValueError):
 def pack_audio(samples: np.ndarray, rate: int) -> Float32MultiArray:
     samples = np.asarray(samples, np.float32)
     msg = Float32MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=AUDIO_LABEL.format(rate=int(rate)),
-                                          size=len(samples), stride=len(samples))]
+    msg.layout.dim = [
+        MultiArrayDimension(
+            label=AUDIO_LABEL.format(rate=int(rate)), size=len(samples), stride=len(samples)
+        )
+    ]
     msg.data = array.array('f', samples.tobytes())
     return msg
 
 
 def unpack_audio(msg: Float32MultiArray):
-    """(samples float32, rate) or AudioMessageError with the reason."""
+    """Return (samples float32, rate), or raise AudioMessageError with the reason."""
     if len(msg.layout.dim) != 1:
-        raise AudioMessageError(f'expected one layout dimension labelled like '
-                                f'{AUDIO_LABEL.format(rate=44100)!r}, got {len(msg.layout.dim)}')
+        raise AudioMessageError(
+            f'expected one layout dimension labelled like '
+            f'{AUDIO_LABEL.format(rate=44100)!r}, got {len(msg.layout.dim)}'
+        )
     m = _AUDIO_LABEL_RE.match(msg.layout.dim[0].label)
     if not m:
-        raise AudioMessageError(f'layout label {msg.layout.dim[0].label!r} does not carry the '
-                                f'sample rate (expected e.g. {AUDIO_LABEL.format(rate=44100)!r})')
+        raise AudioMessageError(
+            f'layout label {msg.layout.dim[0].label!r} does not carry the '
+            f'sample rate (expected e.g. {AUDIO_LABEL.format(rate=44100)!r})'
+        )
     rate = int(m.group(1))
     if not 4000 <= rate <= 384000:
         raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
-    samples = np.frombuffer(msg.data, np.float32) if isinstance(msg.data, array.array) \
+    samples = (
+        np.frombuffer(msg.data, np.float32)
+        if isinstance(msg.data, array.array)
         else np.asarray(msg.data, np.float32)
+    )
     if len(samples) == 0:
         raise AudioMessageError('empty audio message')
     if len(samples) != msg.layout.dim[0].size:
-        raise AudioMessageError(f'layout says {msg.layout.dim[0].size} samples, data has {len(samples)}')
+        raise AudioMessageError(
+            f'layout says {msg.layout.dim[0].size} samples, data has {len(samples)}'
+        )
     if not np.all(np.isfinite(samples)):
         raise AudioMessageError('audio contains NaN or inf')
     return samples, rate
@@ -73,8 +89,10 @@ def pack_spectrogram(frames_db: np.ndarray, stamp, frame_id='microphone') -> Ima
 def unpack_spectrogram(msg: Image, n_bins: int) -> np.ndarray:
     """Image -> (n_frames, n_bins) float32; ValueError if it is not our layout."""
     if msg.encoding != SPECTROGRAM_ENCODING or msg.height != n_bins:
-        raise ValueError(f'expected a {SPECTROGRAM_ENCODING} image with {n_bins} rows, '
-                         f'got {msg.encoding} with {msg.height}')
+        raise ValueError(
+            f'expected a {SPECTROGRAM_ENCODING} image with {n_bins} rows, '
+            f'got {msg.encoding} with {msg.height}'
+        )
     data = np.frombuffer(bytes(msg.data), np.float32)
     if len(data) != msg.height * msg.width:
         raise ValueError(f'image data has {len(data)} values for {msg.height}x{msg.width}')

@@ -1,4 +1,5 @@
-"""Start the node graph as separate processes, run pours, collect, stop.
+"""
+Start the node graph as separate processes, run pours, collect, stop.
 
 There is no `launch` on a PyPI ROS install, so this small orchestrator does
 what a launch file would: start each node as its own process (with the same
@@ -7,18 +8,21 @@ ready, topics flowing), start pours through the `start` service, record what
 happens, and stop everything it started, also on errors. `make demo`, the
 closed-loop tests and the latency benchmark use it.
 """
+
 import bisect
+from dataclasses import dataclass
+from dataclasses import field
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .rosenv import apply_to_this_process, ros_env
+from .rosenv import apply_to_this_process
+from .rosenv import ros_env
 
 NODE_MODULES = {
     'spectrogram_node': 'audio_pouring.nodes.spectrogram_node',
@@ -32,7 +36,7 @@ SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
 def ros_arg(value) -> str:
-    """A Python value as a `-p name:=value` literal of the right ROS type."""
+    """Format a Python value as a `-p name:=value` literal of the right ROS type."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
@@ -58,8 +62,9 @@ class NodeProcesses:
         for a, b in (remaps or {}).items():
             args += ['-r', f'{a}:={b}']
         log = open(self.workdir / f'{name}.log', 'w')
-        self.procs[name] = subprocess.Popen(args, env=self.env, cwd=SOURCE_ROOT, stdout=log,
-                                            stderr=subprocess.STDOUT)
+        self.procs[name] = subprocess.Popen(
+            args, env=self.env, cwd=SOURCE_ROOT, stdout=log, stderr=subprocess.STDOUT
+        )
         return self.procs[name]
 
     def log(self, name) -> str:
@@ -69,7 +74,9 @@ class NodeProcesses:
     def check_alive(self):
         dead = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
         if dead:
-            details = '\n'.join(f'--- {n} exited {rc}:\n{self.log(n)[-3000:]}' for n, rc in dead.items())
+            details = '\n'.join(
+                f'--- {n} exited {rc}:\n{self.log(n)[-3000:]}' for n, rc in dead.items()
+            )
             raise RuntimeError(f'node processes died: {sorted(dead)}\n{details}')
 
     def kill(self, name, sig=signal.SIGKILL):
@@ -100,13 +107,16 @@ class NodeProcesses:
 def pour_graph(procs: NodeProcesses, container='glass', controller=None, mic=None, arm=None):
     """Start the five nodes of the simulated pour loop."""
     from .core.control import PourConfig
+
     start_pose = list(PourConfig().start_pose)
     procs.start('fake_arm_node', {'initial_positions': start_pose, **(arm or {})})
     procs.start('fake_mic_node', {'container': container, **(mic or {})})
     procs.start('spectrogram_node')
     procs.start('inference_node', {'container': container})
-    procs.start('pour_controller_node', {'container': container, 'start_pose': start_pose,
-                                         **(controller or {})})
+    procs.start(
+        'pour_controller_node',
+        {'container': container, 'start_pose': start_pose, **(controller or {})},
+    )
 
 
 @dataclass
@@ -114,11 +124,11 @@ class Record:
     """What the monitor saw of one pour."""
 
     target_m: float
-    states: list = field(default_factory=list)        # (t, text)
-    truth: list = field(default_factory=list)         # (t, H_a m)
-    readings: list = field(default_factory=list)      # (t, H_a m or nan)
+    states: list = field(default_factory=list)  # (t, text)
+    truth: list = field(default_factory=list)  # (t, H_a m)
+    readings: list = field(default_factory=list)  # (t, H_a m or nan)
     stop_commands: list = field(default_factory=list)  # t
-    stop_latency: float = None                         # s, audio chunk -> first stop command
+    stop_latency: float = None  # s, audio chunk -> first stop command
     flow: list = field(default_factory=list)
     spilled_m3: float = 0.0
     start_t: float = 0.0
@@ -133,17 +143,23 @@ class Record:
 
 
 def make_monitor():
-    """An rclpy node in this process that watches the graph (import-time free of DDS)."""
+    """Define the monitor: an rclpy node in this process that watches the graph."""
+    from rcl_interfaces.srv import SetParameters
     import rclpy
     from rclpy.node import Node
-    from rcl_interfaces.srv import SetParameters
-    from sensor_msgs.msg import JointState, Range
-    from std_msgs.msg import Float32MultiArray, Float64, String
+    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import Float32MultiArray
+    from std_msgs.msg import Float64
+    from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
     from .messages import reading_of
-    from .nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, STREAM_QOS
+    from .nodes.common import LATCHED_QOS
+    from .nodes.common import RELIABLE_QOS
+    from .nodes.common import SENSOR_QOS
+    from .nodes.common import STREAM_QOS
 
     class Monitor(Node):
         def __init__(self, context=None):
@@ -157,24 +173,28 @@ def make_monitor():
             # Latency. A Range's stamp is the time of its frame's last sample,
             # which lies within the audio chunk that completed the frame: the
             # first chunk received at or after the stamp. All times wall clock.
-            self.chunk_t = []             # receipt time of each audio chunk
-            self.reading_t = []           # per air_column message: receipt time
-            self.reading_stamp = []       # per air_column message: header stamp
-            self.reading_values = []      # per air_column message: H_a m or None
-            self.stop_latency = []        # audio chunk -> stop command (s), pours that ended DONE
+            self.chunk_t = []  # receipt time of each audio chunk
+            self.reading_t = []  # per air_column message: receipt time
+            self.reading_stamp = []  # per air_column message: header stamp
+            self.reading_values = []  # per air_column message: H_a m or None
+            self.stop_latency = []  # audio chunk -> stop command (s), pours that ended DONE
             self.create_subscription(String, 'pour_state', self.on_state, LATCHED_QOS)
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/spilled', self.on_spilled, RELIABLE_QOS)
             self.create_subscription(Range, 'air_column', self.on_reading, RELIABLE_QOS)
             self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
-            self.create_subscription(JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS)
+            self.create_subscription(
+                JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS
+            )
             self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
-            self.joint_speed = []         # (t, max |joint velocity|)
+            self.joint_speed = []  # (t, max |joint velocity|)
             self.start_client = self.create_client(Trigger, 'start')
             self.abort_client = self.create_client(Trigger, 'abort')
             self.sim_reset_client = self.create_client(Trigger, 'sim/reset')
-            self.param_client = self.create_client(SetParameters, 'pour_controller_node/set_parameters')
+            self.param_client = self.create_client(
+                SetParameters, 'pour_controller_node/set_parameters'
+            )
 
         def t(self):
             return time.time()
@@ -230,22 +250,29 @@ def make_monitor():
                 del self.joint_speed[:10000]
 
         def frame_latencies(self):
-            """audio chunk received -> its frame's air_column received, per frame (s)."""
-            out = [t - c for t, st in zip(self.reading_t, self.reading_stamp)
-                   if (c := self.chunk_for(st)) is not None]
+            """Return, per frame, audio chunk received -> its air_column received (s)."""
+            out = [
+                t - c
+                for t, st in zip(self.reading_t, self.reading_stamp)
+                if (c := self.chunk_for(st)) is not None
+            ]
             return np.array(out)
 
     return rclpy, Monitor
 
 
 class Session:
-    """An in-process monitor node on the graph of a NodeProcesses, with the
-    waits and calls a test or the demo needs. Every wait has a timeout."""
+    """
+    An in-process monitor node on the graph of a NodeProcesses.
+
+    It has the waits and calls a test or the demo needs; every wait has a timeout.
+    """
 
     def __init__(self, procs: NodeProcesses):
         self.procs = procs
         self.rclpy, monitor_cls = make_monitor()
         from rclpy.executors import SingleThreadedExecutor
+
         self.context = self.rclpy.Context()
         self.rclpy.init(context=self.context)
         self.node = monitor_cls(context=self.context)
@@ -278,12 +305,19 @@ class Session:
 
     def wait_connected(self, timeout=60.0, need_controller=True):
         n = self.node
-        self.spin_until(lambda: n.counts['audio'] > 5 and n.counts['air_column'] > 5, timeout,
-                        'audio and air_column to flow')
+        self.spin_until(
+            lambda: n.counts['audio'] > 5 and n.counts['air_column'] > 5,
+            timeout,
+            'audio and air_column to flow',
+        )
         if need_controller:
-            self.spin_until(lambda: n.start_client.service_is_ready() and n.state
-                            and n.param_client.service_is_ready(), timeout,
-                            'the controller (start service, pour_state)')
+            self.spin_until(
+                lambda: n.start_client.service_is_ready()
+                and n.state
+                and n.param_client.service_is_ready(),
+                timeout,
+                'the controller (start service, pour_state)',
+            )
 
     def call(self, client, request, timeout=10.0):
         future = client.call_async(request)
@@ -291,8 +325,11 @@ class Session:
         return future.result()
 
     def set_controller_params(self, **values):
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.msg import Parameter
+        from rcl_interfaces.msg import ParameterType
+        from rcl_interfaces.msg import ParameterValue
         from rcl_interfaces.srv import SetParameters
+
         req = SetParameters.Request()
         for k, v in values.items():
             pv = ParameterValue()
@@ -309,6 +346,7 @@ class Session:
 
     def reset_world(self):
         from std_srvs.srv import Trigger
+
         n = self.node
         self.spin_until(n.sim_reset_client.service_is_ready, 10.0, 'sim/reset')
         self.call(n.sim_reset_client, Trigger.Request())
@@ -317,6 +355,7 @@ class Session:
     def pour(self, target_m, timeout=90.0, settle_s=1.0) -> Record:
         """One pour to target_m: start, wait for DONE/ABORTED and the last drop."""
         from std_srvs.srv import Trigger
+
         n = self.node
         results = self.set_controller_params(target_air_column=float(target_m))
         if not all(r.successful for r in results):
@@ -325,7 +364,9 @@ class Session:
         reply = self.call(n.start_client, Trigger.Request())
         if not reply.success:
             raise RuntimeError(f'start refused: {reply.message}')
-        self.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), timeout, 'the pour to end')
+        self.spin_until(
+            lambda: n.state.startswith(('DONE', 'ABORTED')), timeout, 'the pour to end'
+        )
         quiet = time.monotonic()
 
         def settled():
@@ -333,6 +374,7 @@ class Session:
             if n.flow > 0.0:
                 quiet = time.monotonic()
             return time.monotonic() - quiet > settle_s
+
         self.spin_until(settled, 30.0, 'the stream to stop')
         rec.spilled_m3 = n.spilled
         n.record = None

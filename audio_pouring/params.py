@@ -1,14 +1,17 @@
-"""Every node's parameters, declared once: name, default, description, range.
+"""
+Every node's parameters, declared once: name, default, description, range.
 
 Nodes declare from these tables, validate against them, and the README's
 parameter tables are generated from them (`python -m audio_pouring.params`).
 ROS-free so that the docs and the core can read it without DDS.
 """
+
 from dataclasses import dataclass
 from typing import Any, Optional
 
 from .arm.sim_arm import ArmLimits
-from .core.control import UR5_JOINTS, PourConfig
+from .core.control import PourConfig
+from .core.control import UR5_JOINTS
 
 _POUR = PourConfig()
 _ARM = ArmLimits()
@@ -19,104 +22,258 @@ class Param:
     name: str
     default: Any
     description: str
-    range: Optional[tuple] = None   # (min, max) for numbers
+    range: Optional[tuple] = None  # noqa: A003 (min, max), as ROS descriptors name it
     read_only: bool = False
 
 
 SPECTROGRAM = (
-    Param('expected_sample_rate', 0, 'refuse audio at any other rate (Hz); 0 accepts any rate '
-          'and resamples it', (0, 384000)),
+    Param(
+        'expected_sample_rate',
+        0,
+        'refuse audio at any other rate (Hz); 0 accepts any rate ' 'and resamples it',
+        (0, 384000),
+    ),
     Param('frame_id', 'microphone', 'frame_id of the spectrogram header'),
 )
 
 INFERENCE = (
     Param('model_path', '', 'model file (.pt); empty: the shipped PouringNet', read_only=True),
-    Param('container', '', 'target container profile from containers_file: tells the model the '
-          'mouth radius; empty: unknown (less accurate)'),
-    Param('containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True),
+    Param(
+        'container',
+        '',
+        'target container profile from containers_file: tells the model the '
+        'mouth radius; empty: unknown (less accurate)',
+    ),
+    Param(
+        'containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True
+    ),
     Param('frame_id', 'container_mouth', 'frame_id of the air_column Range'),
 )
 
 CONTROLLER = (
-    Param('target_air_column', _POUR.target_air_column, 'stop when the air column H_a reaches '
-          'this (m); checked against the model span and the container height', (0.0, 0.5)),
-    Param('container', '', 'target container profile from containers_file; empty: none '
-          '(the target is checked against the model span only)'),
-    Param('containers_file', '', 'container profiles YAML; empty: the shipped config/containers.yaml',
-          read_only=True),
-    Param('model_path', '', 'model whose span bounds the target; empty: the shipped one', read_only=True),
-    Param('start_pose', list(_POUR.start_pose), 'joint positions (rad) the pour starts from and returns to'),
-    Param('tilt_joint', _POUR.tilt_joint, 'index of the joint that tilts the source (0-5)', (0, 5)),
-    Param('max_tilt', _POUR.max_tilt, 'tilt beyond the start pose at which the tilt ends (rad)', (0.05, 3.0)),
+    Param(
+        'target_air_column',
+        _POUR.target_air_column,
+        'stop when the air column H_a reaches '
+        'this (m); checked against the model span and the container height',
+        (0.0, 0.5),
+    ),
+    Param(
+        'container',
+        '',
+        'target container profile from containers_file; empty: none '
+        '(the target is checked against the model span only)',
+    ),
+    Param(
+        'containers_file',
+        '',
+        'container profiles YAML; empty: the shipped config/containers.yaml',
+        read_only=True,
+    ),
+    Param(
+        'model_path',
+        '',
+        'model whose span bounds the target; empty: the shipped one',
+        read_only=True,
+    ),
+    Param(
+        'start_pose',
+        list(_POUR.start_pose),
+        'joint positions (rad) the pour starts from and returns to',
+    ),
+    Param(
+        'tilt_joint', _POUR.tilt_joint, 'index of the joint that tilts the source (0-5)', (0, 5)
+    ),
+    Param(
+        'max_tilt',
+        _POUR.max_tilt,
+        'tilt beyond the start pose at which the tilt ends (rad)',
+        (0.05, 3.0),
+    ),
     Param('tilt_speed', _POUR.tilt_speed, 'tilt speed while pouring (rad/s)', (0.005, 1.0)),
     Param('return_speed', _POUR.return_speed, 'speed back to the start pose (rad/s)', (0.05, 3.0)),
-    Param('perception_timeout', _POUR.perception_timeout, 'abort when no air_column arrives for '
-          'this long during a pour (s)', (0.02, 5.0)),
-    Param('joint_state_timeout', _POUR.joint_state_timeout, 'abort when joint_states stop for '
-          'this long (s)', (0.01, 5.0)),
-    Param('max_pour_duration', _POUR.max_pour_duration, 'abort a pour that runs longer (s)', (1.0, 600.0)),
-    Param('hear_timeout', _POUR.hear_timeout, 'abort when no pour is heard this long after start (s)',
-          (0.5, 600.0)),
-    Param('no_reading_timeout', _POUR.no_reading_timeout, 'abort when the pour, once heard, gives '
-          'no reading for this long (s)', (0.02, 10.0)),
-    Param('stop_compensation', _POUR.stop_compensation, 'stop early by the measured H_a rate x '
-          'stop_lead_time so the final H_a lands on the target'),
-    Param('stop_lead_time', _POUR.stop_lead_time, 'how long the container keeps filling after '
-          'the stop command (s)', (0.0, 3.0)),
+    Param(
+        'perception_timeout',
+        _POUR.perception_timeout,
+        'abort when no air_column arrives for ' 'this long during a pour (s)',
+        (0.02, 5.0),
+    ),
+    Param(
+        'joint_state_timeout',
+        _POUR.joint_state_timeout,
+        'abort when joint_states stop for ' 'this long (s)',
+        (0.01, 5.0),
+    ),
+    Param(
+        'max_pour_duration',
+        _POUR.max_pour_duration,
+        'abort a pour that runs longer (s)',
+        (1.0, 600.0),
+    ),
+    Param(
+        'hear_timeout',
+        _POUR.hear_timeout,
+        'abort when no pour is heard this long after start (s)',
+        (0.5, 600.0),
+    ),
+    Param(
+        'no_reading_timeout',
+        _POUR.no_reading_timeout,
+        'abort when the pour, once heard, gives ' 'no reading for this long (s)',
+        (0.02, 10.0),
+    ),
+    Param(
+        'stop_compensation',
+        _POUR.stop_compensation,
+        'stop early by the measured H_a rate x '
+        'stop_lead_time so the final H_a lands on the target',
+    ),
+    Param(
+        'stop_lead_time',
+        _POUR.stop_lead_time,
+        'how long the container keeps filling after ' 'the stop command (s)',
+        (0.0, 3.0),
+    ),
     Param('rate_window', _POUR.rate_window, 'readings used for the H_a rate (s)', (0.05, 5.0)),
     Param('control_rate', 100.0, 'command/heartbeat rate (Hz)', (10.0, 500.0), read_only=True),
 )
 
 FAKE_ARM = (
     Param('joint_names', list(UR5_JOINTS), 'joint names, UR5 order', read_only=True),
-    Param('initial_positions', list(_POUR.start_pose), 'joint positions at start (rad)', read_only=True),
-    Param('acceleration', _ARM.acceleration, 'joint acceleration while following goals (rad/s^2)',
-          (0.1, 40.0)),
-    Param('stop_deceleration', _ARM.stop_deceleration, 'deceleration of a stop (rad/s^2)', (0.1, 40.0)),
-    Param('deadman_timeout', _ARM.deadman_timeout, 'stop when no command arrives for this long '
-          'while moving (s)', (0.01, 5.0)),
-    Param('publish_rate', 250.0, 'joint_states rate and simulation step (Hz)', (125.0, 1000.0), read_only=True),
+    Param(
+        'initial_positions',
+        list(_POUR.start_pose),
+        'joint positions at start (rad)',
+        read_only=True,
+    ),
+    Param(
+        'acceleration',
+        _ARM.acceleration,
+        'joint acceleration while following goals (rad/s^2)',
+        (0.1, 40.0),
+    ),
+    Param(
+        'stop_deceleration',
+        _ARM.stop_deceleration,
+        'deceleration of a stop (rad/s^2)',
+        (0.1, 40.0),
+    ),
+    Param(
+        'deadman_timeout',
+        _ARM.deadman_timeout,
+        'stop when no command arrives for this long ' 'while moving (s)',
+        (0.01, 5.0),
+    ),
+    Param(
+        'publish_rate',
+        250.0,
+        'joint_states rate and simulation step (Hz)',
+        (125.0, 1000.0),
+        read_only=True,
+    ),
 )
 
 FAKE_MIC = (
     Param('sample_rate', 44100, 'audio sample rate (Hz)', (8000, 192000), read_only=True),
     Param('container', 'glass', 'target container profile from containers_file', read_only=True),
-    Param('containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True),
-    Param('initial_volume', 0.0, 'liquid already in the target (m^3)', (0.0, 0.01), read_only=True),
-    Param('source_volume', 450e-6, 'liquid in the source container (m^3)', (1e-6, 0.01), read_only=True),
-    Param('tilt_joint', _POUR.tilt_joint, 'joint index whose angle tilts the source', (0, 5), read_only=True),
-    Param('upright_angle', 0.0, 'tilt joint angle at which the source is upright (rad)', read_only=True),
-    Param('noise', ['fan', 'hum'], 'background noises: fan, hum, broadband, speech', read_only=True),
-    Param('snr_db', 30.0, 'pour (at full flow) to total background level (dB)', (-20.0, 100.0), read_only=True),
-    Param('gain_db', -30.0, 'pour level at the ADC (dBFS rms at full flow)', (-90.0, 0.0), read_only=True),
-    Param('seed', 0, 'random seed of the sound (deterministic by seed)', (0, 2 ** 31 - 1), read_only=True),
+    Param(
+        'containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True
+    ),
+    Param(
+        'initial_volume', 0.0, 'liquid already in the target (m^3)', (0.0, 0.01), read_only=True
+    ),
+    Param(
+        'source_volume',
+        450e-6,
+        'liquid in the source container (m^3)',
+        (1e-6, 0.01),
+        read_only=True,
+    ),
+    Param(
+        'tilt_joint',
+        _POUR.tilt_joint,
+        'joint index whose angle tilts the source',
+        (0, 5),
+        read_only=True,
+    ),
+    Param(
+        'upright_angle',
+        0.0,
+        'tilt joint angle at which the source is upright (rad)',
+        read_only=True,
+    ),
+    Param(
+        'noise', ['fan', 'hum'], 'background noises: fan, hum, broadband, speech', read_only=True
+    ),
+    Param(
+        'snr_db',
+        30.0,
+        'pour (at full flow) to total background level (dB)',
+        (-20.0, 100.0),
+        read_only=True,
+    ),
+    Param(
+        'gain_db',
+        -30.0,
+        'pour level at the ADC (dBFS rms at full flow)',
+        (-90.0, 0.0),
+        read_only=True,
+    ),
+    Param(
+        'seed',
+        0,
+        'random seed of the sound (deterministic by seed)',
+        (0, 2**31 - 1),
+        read_only=True,
+    ),
 )
 
 REPLAY = (
     Param('bag', '', 'path of a Jazzy rosbag2 (MCAP or sqlite3) to replay', read_only=True),
-    Param('wait_for_subscribers', True, 'start only when every replayed topic has a subscriber',
-          read_only=True),
-    Param('topics', ['/audio'], 'topics to replay (recorded names; remap to publish elsewhere)',
-          read_only=True),
-    Param('rate', 1.0, 'playback speed: 1.0 real time, 10.0 ten times faster', (0.01, 100.0),
-          read_only=True),
+    Param(
+        'wait_for_subscribers',
+        True,
+        'start only when every replayed topic has a subscriber',
+        read_only=True,
+    ),
+    Param(
+        'topics',
+        ['/audio'],
+        'topics to replay (recorded names; remap to publish elsewhere)',
+        read_only=True,
+    ),
+    Param(
+        'rate',
+        1.0,
+        'playback speed: 1.0 real time, 10.0 ten times faster',
+        (0.01, 100.0),
+        read_only=True,
+    ),
 )
 
 NODES = {
-    'spectrogram_node': SPECTROGRAM, 'inference_node': INFERENCE, 'pour_controller_node': CONTROLLER,
-    'fake_arm_node': FAKE_ARM, 'fake_mic_node': FAKE_MIC, 'bag_replay_node': REPLAY,
+    'spectrogram_node': SPECTROGRAM,
+    'inference_node': INFERENCE,
+    'pour_controller_node': CONTROLLER,
+    'fake_arm_node': FAKE_ARM,
+    'fake_mic_node': FAKE_MIC,
+    'bag_replay_node': REPLAY,
 }
 
 
 def markdown_tables() -> str:
     out = []
     for node, params in NODES.items():
-        out.append(f'#### {node}\n\n| parameter | type | default | range | read-only | description |\n'
-                   '|---|---|---|---|---|---|')
+        out.append(
+            f'#### {node}\n\n| parameter | type | default | range | read-only | description |\n'
+            '|---|---|---|---|---|---|'
+        )
         for p in params:
             rng = '' if p.range is None else f'{p.range[0]} .. {p.range[1]}'
-            out.append(f'| `{p.name}` | {type(p.default).__name__} | `{p.default!r}` | {rng} | '
-                       f'{"yes" if p.read_only else ""} | {p.description} |')
+            out.append(
+                f'| `{p.name}` | {type(p.default).__name__} | `{p.default!r}` | {rng} | '
+                f'{"yes" if p.read_only else ""} | {p.description} |'
+            )
         out.append('')
     return '\n'.join(out)
 
@@ -124,10 +281,16 @@ def markdown_tables() -> str:
 def params_yaml(node: str) -> str:
     """config/<node>.yaml: every parameter at its default, for --params-file."""
     import yaml
-    body = yaml.safe_dump({node: {'ros__parameters': {p.name: p.default for p in NODES[node]}}},
-                          sort_keys=False, default_flow_style=None)
-    return (f'# {node} parameters at their defaults (generated by '
-            f'`python -m audio_pouring.params --write`; see README for each).\n' + body)
+
+    body = yaml.safe_dump(
+        {node: {'ros__parameters': {p.name: p.default for p in NODES[node]}}},
+        sort_keys=False,
+        default_flow_style=None,
+    )
+    return (
+        f'# {node} parameters at their defaults (generated by '
+        f'`python -m audio_pouring.params --write`; see README for each).\n' + body
+    )
 
 
 README_START, README_END = '<!-- PARAMS START -->', '<!-- PARAMS END -->'
@@ -141,9 +304,13 @@ def readme_with_tables(readme: str) -> str:
 def main(argv=None):
     import argparse
     from pathlib import Path
+
     ap = argparse.ArgumentParser(description='parameter tables and params files from one source')
-    ap.add_argument('--write', action='store_true',
-                    help='rewrite config/<node>.yaml and the README parameter tables')
+    ap.add_argument(
+        '--write',
+        action='store_true',
+        help='rewrite config/<node>.yaml and the README parameter tables',
+    )
     a = ap.parse_args(argv)
     root = Path(__file__).resolve().parent.parent
     if a.write:

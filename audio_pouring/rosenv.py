@@ -1,14 +1,16 @@
-"""The environment every ROS process of a test, demo or benchmark gets.
+"""
+The environment every ROS process of a test, demo or benchmark gets.
 
 Loopback-only discovery, a private domain and log folder per run, and a
 Fast DDS profile that announces a new participant 20 times in its first
 2 s, so two fresh processes find each other in < 1 s instead of ~2.5 s a third
 of the time (ros2-wheels-facts.md).
 """
+
 import itertools
 import os
-import tempfile
 from pathlib import Path
+import tempfile
 
 # Each graph of a run gets its own domain: a process left over by one test
 # cannot talk to the next one's nodes. 1..230 are valid on any host.
@@ -25,24 +27,31 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 
 
 def ros_env(domain_id: int = None, workdir: Path = None) -> dict:
-    """A copy of os.environ set up for an isolated ROS graph on this machine."""
+    """Return a copy of os.environ set up for an isolated ROS graph on this machine."""
     workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_ros_'))
     workdir.mkdir(parents=True, exist_ok=True)
     profile = workdir / 'fastdds.xml'
     profile.write_text(FASTDDS_PROFILE)
     env = dict(os.environ)  # whole: the wheels' bootstrap needs LD_LIBRARY_PATH with it
-    env.update({
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'ROS_DOMAIN_ID': str(domain_id if domain_id is not None else next(_domains)),
-        'ROS_LOG_DIR': str(workdir / 'log'),
-        'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile),
-        'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1',
-        'PYTHONUNBUFFERED': '1',
-    })
+    env.update(
+        {
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_DOMAIN_ID': str(domain_id if domain_id is not None else next(_domains)),
+            'ROS_LOG_DIR': str(workdir / 'log'),
+            'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile),
+            'OPENBLAS_NUM_THREADS': '1',
+            'OMP_NUM_THREADS': '1',
+            'PYTHONUNBUFFERED': '1',
+        }
+    )
     return env
 
 
 def apply_to_this_process(env: dict) -> None:
-    for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'ROS_LOG_DIR',
-              'FASTRTPS_DEFAULT_PROFILES_FILE'):
+    for k in (
+        'ROS_AUTOMATIC_DISCOVERY_RANGE',
+        'ROS_DOMAIN_ID',
+        'ROS_LOG_DIR',
+        'FASTRTPS_DEFAULT_PROFILES_FILE',
+    ):
         os.environ[k] = env[k]

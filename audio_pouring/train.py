@@ -1,4 +1,5 @@
-"""`audio-pouring train`: fit PouringNet (or a baseline) on simulated pours.
+"""
+`audio-pouring train`: fit PouringNet (or a baseline) on simulated pours.
 
 Loss = MSE(H_a) + 0.01 * sum_t max(0, H_a[t+1] - H_a[t]) (the paper's
 monotonicity term, both on the normalised H_a and over frames where the pour
@@ -8,9 +9,10 @@ model learns to lock on from silence) and half from anywhere; each window gets
 a random gain shift in dB, which is what makes the model gain-invariant, and
 is told the container's mouth radius three times in four (core.model).
 """
+
 import datetime
-import time
 from pathlib import Path
+import time
 
 import numpy as np
 import torch
@@ -18,8 +20,11 @@ from torch import nn
 from tqdm import tqdm
 
 from .core.dsp import DspConfig
-from .core.model import ModelConfig, PouringNet, save_model
-from .datasets import FrameSet, cached
+from .core.model import ModelConfig
+from .core.model import PouringNet
+from .core.model import save_model
+from .datasets import cached
+from .datasets import FrameSet
 
 WINDOW = 251
 MONO_WEIGHT = 0.01
@@ -30,8 +35,11 @@ VAL_SEEDS = range(500000, 500200)
 
 
 def norm_stats(fs: FrameSet, dsp: DspConfig = DspConfig()):
-    """Per-bin dB mean and std over frames that hold sound (digital silence,
-    a constant at the floor, would only stretch the std)."""
+    """
+    Return the per-bin dB mean and std over frames that hold sound.
+
+    Digital silence, a constant at the floor, would only stretch the std.
+    """
     x = fs.frames.astype(np.float32)
     x = x[x.max(axis=1) > dsp.db_floor + 10.0]
     return x.mean(0), np.maximum(x.std(0), 1.0)
@@ -55,14 +63,21 @@ class WindowSampler:
                 radius[j] = r if np.isfinite(r) else self.rng.uniform(0.012, 0.05)
             a, b = self.fs.offsets[i], self.fs.offsets[i + 1]
             n = b - a
-            start = 0 if (self.rng.random() < 0.5 or n <= window) else self.rng.integers(0, n - window)
+            start = (
+                0 if (self.rng.random() < 0.5 or n <= window) else self.rng.integers(0, n - window)
+            )
             m = min(window, n - start)
             sl = slice(a + start, a + start + m)
             gain = self.rng.uniform(*GAIN_AUG_DB)
             x[j, :m] = np.maximum(self.fs.frames[sl].astype(np.float32) + gain, self.dsp.db_floor)
             ha[j, :m] = np.nan_to_num(self.fs.air_mm[sl])
             pour[j, :m] = self.fs.pouring[sl]
-        return torch.from_numpy(x), torch.from_numpy(ha), torch.from_numpy(pour), torch.from_numpy(radius)
+        return (
+            torch.from_numpy(x),
+            torch.from_numpy(ha),
+            torch.from_numpy(pour),
+            torch.from_numpy(radius),
+        )
 
 
 def loss_fn(model: PouringNet, x, ha_mm, pour, radius):
@@ -94,8 +109,19 @@ def validate(model: PouringNet, fs: FrameSet, max_examples=200):
     return float(e.mean()), float((e <= 2.0).mean()), correct / total
 
 
-def train(kind='lstm', steps=5000, batch=32, lr=2e-3, seed=0, out=None, threads=2,
-          cache_dir=None, train_seeds=TRAIN_SEEDS, val_seeds=VAL_SEEDS, log=print):
+def train(
+    kind='lstm',
+    steps=5000,
+    batch=32,
+    lr=2e-3,
+    seed=0,
+    out=None,
+    threads=2,
+    cache_dir=None,
+    train_seeds=TRAIN_SEEDS,
+    val_seeds=VAL_SEEDS,
+    log=print,
+):
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     dsp = DspConfig()
@@ -104,11 +130,18 @@ def train(kind='lstm', steps=5000, batch=32, lr=2e-3, seed=0, out=None, threads=
     val = cached('val', val_seeds, **kw)
     mean, std = norm_stats(fs)
     air = fs.air_mm[fs.pouring]
-    cfg = ModelConfig(kind=kind, dsp=dsp, norm_mean=tuple(map(float, mean)), norm_std=tuple(map(float, std)),
-                      span_mm=(float(np.floor(air.min())), float(np.ceil(air.max()))))
+    cfg = ModelConfig(
+        kind=kind,
+        dsp=dsp,
+        norm_mean=tuple(map(float, mean)),
+        norm_std=tuple(map(float, std)),
+        span_mm=(float(np.floor(air.min())), float(np.ceil(air.max()))),
+    )
     model = PouringNet(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps))
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps)
+    )
     sampler = WindowSampler(fs, dsp, np.random.default_rng(seed))
     t0 = time.time()
     bar = tqdm(range(steps), desc=f'train {kind}', mininterval=2.0)
@@ -123,19 +156,48 @@ def train(kind='lstm', steps=5000, batch=32, lr=2e-3, seed=0, out=None, threads=
             bar.set_postfix(rmse_mm=f'{np.sqrt(mse) * cfg.ha_scale_mm:.2f}', bce=f'{bce:.3f}')
         if (step + 1) % 1000 == 0 or step + 1 == steps:
             mae, w2, acc = validate(model, val, 60)
-            log(f'step {step + 1}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, presence acc {acc:.4f}')
+            log(
+                f'step {step + 1}: val mae {mae:.2f} mm, within 2 mm {w2:.3f}, '
+                f'presence acc {acc:.4f}'
+            )
             if out:  # a checkpoint: a long run can be used (and judged) before it ends
-                _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, at_step=step + 1)
-    return _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=log, at_step=steps)
+                _save(
+                    model,
+                    out,
+                    kind,
+                    steps,
+                    batch,
+                    seed,
+                    fs,
+                    train_seeds,
+                    t0,
+                    val,
+                    at_step=step + 1,
+                )
+    return _save(
+        model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=log, at_step=steps
+    )
 
 
 def _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=None, at_step=None):
     mae, w2, acc = validate(model, val)
-    model.cfg = ModelConfig(**{**model.cfg.__dict__, 'trained': {
-        'command': f'audio-pouring train --kind {kind} --steps {steps} --batch {batch} --seed {seed}',
-        'at_step': at_step, 'date': datetime.date.today().isoformat(), 'train_clips': len(fs), 'train_seeds':
-        [train_seeds[0], train_seeds[-1]], 'minutes': round((time.time() - t0) / 60, 1),
-        'val_mae_mm': round(mae, 3), 'val_within_2mm': round(w2, 4), 'val_presence_acc': round(acc, 4)}})
+    model.cfg = ModelConfig(
+        **{
+            **model.cfg.__dict__,
+            'trained': {
+                'command': f'audio-pouring train --kind {kind} --steps {steps} '
+                f'--batch {batch} --seed {seed}',
+                'at_step': at_step,
+                'date': datetime.date.today().isoformat(),
+                'train_clips': len(fs),
+                'train_seeds': [train_seeds[0], train_seeds[-1]],
+                'minutes': round((time.time() - t0) / 60, 1),
+                'val_mae_mm': round(mae, 3),
+                'val_within_2mm': round(w2, 4),
+                'val_presence_acc': round(acc, 4),
+            },
+        }
+    )
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         save_model(model.eval(), out)

@@ -1,6 +1,10 @@
-"""The simulated pour loop on a full ROS 2 install:
+"""
+Launch the simulated pour loop on a full ROS 2 install.
+
 `ros2 launch audio_pouring pour_sim.launch.py container:=glass target_air_column:=0.05`,
-then `ros2 service call /start std_srvs/srv/Trigger`."""
+then `ros2 service call /start std_srvs/srv/Trigger`.
+"""
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
@@ -10,13 +14,22 @@ from launch_ros.actions import Node
 def generate_launch_description():
     container = LaunchConfiguration('container')
     target = LaunchConfiguration('target_air_column')
-    return LaunchDescription([
-        DeclareLaunchArgument('container', default_value='glass'),
-        DeclareLaunchArgument('target_air_column', default_value='0.05'),
-        Node(package='audio_pouring', executable='fake_arm_node'),
-        Node(package='audio_pouring', executable='fake_mic_node', parameters=[{'container': container}]),
-        Node(package='audio_pouring', executable='spectrogram_node'),
-        Node(package='audio_pouring', executable='inference_node'),
-        Node(package='audio_pouring', executable='pour_controller_node',
-             parameters=[{'container': container, 'target_air_column': target}]),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument('container', default_value='glass'),
+            DeclareLaunchArgument('target_air_column', default_value='0.05'),
+            Node(package='audio_pouring', executable='fake_arm_node'),
+            Node(
+                package='audio_pouring',
+                executable='fake_mic_node',
+                parameters=[{'container': container}],
+            ),
+            Node(package='audio_pouring', executable='spectrogram_node'),
+            Node(package='audio_pouring', executable='inference_node'),
+            Node(
+                package='audio_pouring',
+                executable='pour_controller_node',
+                parameters=[{'container': container, 'target_air_column': target}],
+            ),
+        ]
+    )

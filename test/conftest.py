@@ -4,12 +4,12 @@ import os
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 
-import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
+import tempfile  # noqa: E402
 
+from audio_pouring.rosenv import apply_to_this_process  # noqa: E402
+from audio_pouring.rosenv import ros_env  # noqa: E402
 import pytest  # noqa: E402
-
-from audio_pouring.rosenv import apply_to_this_process, ros_env  # noqa: E402
 
 # One isolated ROS graph for this test run (a distinct domain per run, loopback
 # discovery, logs in a temp folder); closed-loop tests make their own.
@@ -18,8 +18,9 @@ apply_to_this_process(ros_env(workdir=Path(tempfile.mkdtemp(prefix='audio_pourin
 
 @pytest.fixture
 def ros():
-    """A fresh default rclpy context for an in-process node test."""
+    """Give an in-process node test a fresh default rclpy context."""
     import rclpy
+
     rclpy.init()
     yield rclpy
     rclpy.try_shutdown()
@@ -27,11 +28,16 @@ def ros():
 
 @pytest.fixture(scope='session')
 def tiny_model(tmp_path_factory):
-    """A small, untrained model file with realistic normalisation: enough for
-    node plumbing tests, which must not depend on the shipped model's weights."""
+    """
+    Save a small, untrained model file with realistic normalisation.
+
+    Enough for node plumbing tests, which must not depend on the shipped model.
+    """
+    from audio_pouring.core.model import ModelConfig
+    from audio_pouring.core.model import PouringNet
+    from audio_pouring.core.model import save_model
     import torch
 
-    from audio_pouring.core.model import ModelConfig, PouringNet, save_model
     torch.manual_seed(0)
     model = PouringNet(ModelConfig(norm_mean=tuple([-60.0] * 257), norm_std=tuple([20.0] * 257)))
     path = tmp_path_factory.mktemp('model') / 'tiny.pt'

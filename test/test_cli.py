@@ -1,19 +1,27 @@
 import csv
 
+from audio_pouring.cli import main
+from audio_pouring.core.containers import cylinder
+from audio_pouring.sim.pour import PourProfile
+from audio_pouring.sim.synth import Acoustics
+from audio_pouring.sim.synth import render_pour
+from audio_pouring.sim.synth import Room
 import numpy as np
 import pytest
 import soundfile as sf
 
-from audio_pouring.cli import main
-from audio_pouring.core.containers import cylinder
-from audio_pouring.sim.pour import PourProfile
-from audio_pouring.sim.synth import Acoustics, Room, render_pour
-
 
 @pytest.fixture(scope='module')
 def stereo_wav(tmp_path_factory):
-    clip = render_pour(cylinder('glass', 0.12, 0.03), PourProfile(0.5, 1.5, 30e-6, 0.2, 0.2, 0.0),
-                       Acoustics(), Room(noise={'broadband': -40.0}), 3.0, 48000, np.random.default_rng(0))
+    clip = render_pour(
+        cylinder('glass', 0.12, 0.03),
+        PourProfile(0.5, 1.5, 30e-6, 0.2, 0.2, 0.0),
+        Acoustics(),
+        Room(noise={'broadband': -40.0}),
+        3.0,
+        48000,
+        np.random.default_rng(0),
+    )
     path = tmp_path_factory.mktemp('rec') / 'pour.wav'
     sf.write(path, np.stack([clip.audio, 0.5 * clip.audio], axis=1), 48000, subtype='PCM_16')
     return path
@@ -21,8 +29,23 @@ def stereo_wav(tmp_path_factory):
 
 def test_estimate_writes_a_row_per_frame_and_a_plot(stereo_wav, tmp_path, tiny_model):
     out, png = tmp_path / 'o.csv', tmp_path / 'o.png'
-    assert main(['estimate', str(stereo_wav), '--csv', str(out), '--plot', str(png),
-                 '--model', str(tiny_model), '--mouth-radius', '0.03']) == 0
+    assert (
+        main(
+            [
+                'estimate',
+                str(stereo_wav),
+                '--csv',
+                str(out),
+                '--plot',
+                str(png),
+                '--model',
+                str(tiny_model),
+                '--mouth-radius',
+                '0.03',
+            ]
+        )
+        == 0
+    )
     rows = list(csv.DictReader(open(out)))
     n_frames = 1 + (3 * 16000 - 512) // 256
     assert len(rows) == n_frames
@@ -37,12 +60,26 @@ def test_estimate_explains_a_bad_recording(tmp_path, content, capsys, tiny_model
     path = tmp_path / 'bad.wav'
     if content is not None:
         path.write_bytes(content)
-    assert main(['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)]) == 2
+    assert (
+        main(['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)])
+        == 2
+    )
     err = capsys.readouterr().err
     assert 'bad.wav' in err and 'error' in err
 
 
 def test_a_missing_model_is_a_clear_error(stereo_wav, tmp_path, capsys):
-    assert main(['estimate', str(stereo_wav), '--csv', str(tmp_path / 'x.csv'),
-                 '--model', str(tmp_path / 'none.pt')]) == 2
+    assert (
+        main(
+            [
+                'estimate',
+                str(stereo_wav),
+                '--csv',
+                str(tmp_path / 'x.csv'),
+                '--model',
+                str(tmp_path / 'none.pt'),
+            ]
+        )
+        == 2
+    )
     assert 'model file not found' in capsys.readouterr().err

@@ -1,17 +1,20 @@
-"""The whole loop, every node in its own process, over real DDS (loopback).
+"""
+The whole loop, every node in its own process, over real DDS (loopback).
 
 fake_arm_node + fake_mic_node (the liquid world) + spectrogram_node +
 inference_node (the shipped model) + pour_controller_node, started by the
 orchestrator; an in-process monitor starts pours and watches the truth.
 """
+
 import signal
 import time
 
-import pytest
-
-from audio_pouring.core.containers import load_containers
 from audio_pouring.config_paths import default_containers_file
-from audio_pouring.orchestrate import NodeProcesses, Session, pour_graph
+from audio_pouring.core.containers import load_containers
+from audio_pouring.orchestrate import NodeProcesses
+from audio_pouring.orchestrate import pour_graph
+from audio_pouring.orchestrate import Session
+import pytest
 
 # glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
 # 240 mm tall) is outside it.
@@ -30,10 +33,14 @@ def test_pours_stop_on_target(container):
                 s.reset_world()
                 rec = s.pour(target)
                 err = rec.final_m - target
-                ml = (containers[container].volume_for_air_column(rec.final_m)
-                      - containers[container].volume_for_air_column(target)) * 1e6
-                print(f'{container} target {target * 1e3:.0f} mm: final {rec.final_m * 1e3:.1f} mm '
-                      f'({err * 1e3:+.1f} mm, {ml:+.1f} mL), {rec.final_state}')
+                ml = (
+                    containers[container].volume_for_air_column(rec.final_m)
+                    - containers[container].volume_for_air_column(target)
+                ) * 1e6
+                print(
+                    f'{container} target {target * 1e3:.0f} mm: final {rec.final_m * 1e3:.1f} mm '
+                    f'({err * 1e3:+.1f} mm, {ml:+.1f} mL), {rec.final_state}'
+                )
                 assert rec.final_state == 'DONE', rec.states
                 assert abs(err) <= TOLERANCE_M
                 assert rec.spilled_m3 == 0.0
@@ -42,6 +49,7 @@ def test_pours_stop_on_target(container):
 def _mid_pour(s, min_fill_s=1.0):
     """Start a pour and return once the pour has been heard for a while."""
     from std_srvs.srv import Trigger
+
     n = s.node
     s.reset_world()
     s.set_controller_params(target_air_column=0.03)
@@ -78,8 +86,11 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
             assert n.joint_speed[-1][1] > 0.01  # it is tilting
             procs.kill('pour_controller_node', signal.SIGKILL)
             killed = n.t()
-            s.spin_until(lambda: n.joint_speed[-1][0] > killed and n.joint_speed[-1][1] < 1e-4,
-                         5.0, 'the arm to stop')
+            s.spin_until(
+                lambda: n.joint_speed[-1][0] > killed and n.joint_speed[-1][1] < 1e-4,
+                5.0,
+                'the arm to stop',
+            )
             still = next(t for t, v in n.joint_speed if t > killed and v < 1e-4)
             print(f'arm still {(still - killed) * 1e3:.0f} ms after the controller died')
             # the last command's deadline + braking from the tilt speed, + one message
@@ -90,8 +101,9 @@ def _rejected(results):
     return len(results) == 1 and not results[0].successful and results[0].reason
 
 
-@pytest.mark.parametrize('value, why', [(-0.02, 'model span'), (0.5, 'container height'),
-                                        ('0.05', 'type')])
+@pytest.mark.parametrize(
+    'value, why', [(-0.02, 'model span'), (0.5, 'container height'), ('0.05', 'type')]
+)
 def test_bad_targets_are_rejected_with_a_reason_and_change_nothing(value, why):
     with NodeProcesses() as procs:
         procs.start('pour_controller_node', {'container': 'glass', 'target_air_column': 0.06})
@@ -101,6 +113,7 @@ def test_bad_targets_are_rejected_with_a_reason_and_change_nothing(value, why):
             assert _rejected(results), results
             print(f'{value!r}: {results[0].reason}')
             from rcl_interfaces.srv import GetParameters
+
             cli = s.node.create_client(GetParameters, 'pour_controller_node/get_parameters')
             s.spin_until(cli.service_is_ready, 10.0, 'get_parameters')
             got = s.call(cli, GetParameters.Request(names=['target_air_column']))

@@ -1,20 +1,19 @@
+from audio_pouring.core import containers as cont
 import numpy as np
 import pytest
-
-from audio_pouring.core import containers as cont
 
 
 def test_cylinder_volume_and_inverse():
     c = cont.cylinder('c', 0.1, 0.03)
-    assert c.capacity == pytest.approx(np.pi * 0.03 ** 2 * 0.1)
+    assert c.capacity == pytest.approx(np.pi * 0.03**2 * 0.1)
     v = c.volume_for_air_column(0.04)
-    assert v == pytest.approx(np.pi * 0.03 ** 2 * 0.06)
+    assert v == pytest.approx(np.pi * 0.03**2 * 0.06)
     assert c.air_column_for_volume(v) == pytest.approx(0.04, abs=1e-5)
 
 
 def test_frustum_volume_is_exact():
     c = cont.tapered('cup', 0.1, 0.02, 0.04)
-    expected = np.pi * 0.1 * (0.02 ** 2 + 0.02 * 0.04 + 0.04 ** 2) / 3
+    expected = np.pi * 0.1 * (0.02**2 + 0.02 * 0.04 + 0.04**2) / 3
     assert c.capacity == pytest.approx(expected)
     assert c.mouth_radius == 0.04
 
@@ -27,8 +26,15 @@ def test_segments_follow_the_air_column():
     assert b.air_column_segments(0.25) == []
 
 
-@pytest.mark.parametrize('profile', [((0.0, 0.03),), ((0.1, 0.03), (0.2, 0.03)),
-                                     ((0.0, 0.03), (0.0, 0.03)), ((0.0, -0.1), (0.1, 0.03))])
+@pytest.mark.parametrize(
+    'profile',
+    [
+        ((0.0, 0.03),),
+        ((0.1, 0.03), (0.2, 0.03)),
+        ((0.0, 0.03), (0.0, 0.03)),
+        ((0.0, -0.1), (0.1, 0.03)),
+    ],
+)
 def test_bad_profiles_are_rejected(profile):
     with pytest.raises(ValueError):
         cont.Container('bad', profile)

@@ -1,10 +1,20 @@
 """The pour state machine, without ROS: a table of situations and outcomes."""
+
+from audio_pouring.core.control import PourConfig
+from audio_pouring.core.control import PourController
+from audio_pouring.core.control import PourError
+from audio_pouring.core.control import PourState
+from audio_pouring.core.control import validate_target
 import pytest
 
-from audio_pouring.core.control import PourConfig, PourController, PourError, PourState, validate_target
-
-CFG = PourConfig(target_air_column=0.05, perception_timeout=0.25, joint_state_timeout=0.1,
-                 no_reading_timeout=0.4, hear_timeout=5.0, max_pour_duration=30.0)
+CFG = PourConfig(
+    target_air_column=0.05,
+    perception_timeout=0.25,
+    joint_state_timeout=0.1,
+    no_reading_timeout=0.4,
+    hear_timeout=5.0,
+    max_pour_duration=30.0,
+)
 HOME = CFG.start_pose
 
 
@@ -60,12 +70,15 @@ def test_a_new_target_applies_mid_pour():
     assert c.state == PourState.STOPPING
 
 
-@pytest.mark.parametrize('situation, reason', [
-    ('stale', 'stale perception'),
-    ('no_reading', 'no reading'),
-    ('never_heard', 'no pour heard'),
-    ('joints', 'arm fault'),
-])
+@pytest.mark.parametrize(
+    'situation, reason',
+    [
+        ('stale', 'stale perception'),
+        ('no_reading', 'no reading'),
+        ('never_heard', 'no pour heard'),
+        ('joints', 'arm fault'),
+    ],
+)
 def test_aborts(situation, reason):
     c = started()
     _, t = feed(c, 0.0, 1.0, lambda t: None if situation == 'never_heard' else 0.09)
@@ -118,10 +131,18 @@ def test_done_after_return():
         c.start(3.9)
 
 
-@pytest.mark.parametrize('target, height, ok', [
-    (0.05, None, True), (-0.01, None, False), (0.05, 0.04, False), (0.6, None, False),
-    (float('nan'), None, False), ('0.05', None, False), (0.0, 0.1, False),
-])
+@pytest.mark.parametrize(
+    'target, height, ok',
+    [
+        (0.05, None, True),
+        (-0.01, None, False),
+        (0.05, 0.04, False),
+        (0.6, None, False),
+        (float('nan'), None, False),
+        ('0.05', None, False),
+        (0.0, 0.1, False),
+    ],
+)
 def test_validate_target(target, height, ok):
     reason = validate_target(target, (0.005, 0.26), height)
     assert (reason is None) == ok

@@ -1,9 +1,11 @@
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.dsp import resample_batch
+from audio_pouring.core.dsp import Resampler
+from audio_pouring.core.dsp import spectrogram_db
+from audio_pouring.core.dsp import StftFramer
 import numpy as np
 import pytest
 from scipy import signal
-
-from audio_pouring.core.dsp import (DspConfig, Resampler, StftFramer, resample_batch,
-                                    spectrogram_db)
 
 
 def _chunked(fn, x, seed, max_chunk=900):
@@ -56,15 +58,22 @@ def test_stft_framer_streaming_equals_batch():
 def test_stft_frames_are_complete_and_immediate():
     framer = StftFramer()
     assert len(framer.push(np.zeros(511))) == 0
-    assert len(framer.push(np.zeros(1))) == 1    # the 512th sample completes frame 0
+    assert len(framer.push(np.zeros(1))) == 1  # the 512th sample completes frame 0
     assert len(framer.push(np.zeros(255))) == 0
-    assert len(framer.push(np.zeros(1))) == 1    # one hop later, frame 1
+    assert len(framer.push(np.zeros(1))) == 1  # one hop later, frame 1
 
 
 def test_spectrogram_matches_scipy_stft_magnitude():
     x = np.random.default_rng(4).standard_normal(4096)
-    _, _, z = signal.stft(x, nperseg=512, noverlap=256, window='hann', boundary=None,
-                          padded=False, scaling='spectrum')
+    _, _, z = signal.stft(
+        x,
+        nperseg=512,
+        noverlap=256,
+        window='hann',
+        boundary=None,
+        padded=False,
+        scaling='spectrum',
+    )
     ref = 20 * np.log10(np.abs(z) * np.sum(signal.get_window('hann', 512))).T
     np.testing.assert_allclose(spectrogram_db(x), ref, atol=1e-3)
 

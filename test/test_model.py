@@ -1,15 +1,21 @@
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.model import KINDS
+from audio_pouring.core.model import load_model
+from audio_pouring.core.model import ModelConfig
+from audio_pouring.core.model import ModelConfigError
+from audio_pouring.core.model import PouringNet
+from audio_pouring.core.model import save_model
+from audio_pouring.core.model import StreamingModel
 import numpy as np
 import pytest
 import torch
 
-from audio_pouring.core.dsp import DspConfig
-from audio_pouring.core.model import (KINDS, ModelConfig, ModelConfigError, PouringNet,
-                                      StreamingModel, load_model, save_model)
-
 
 def _model(kind):
     torch.manual_seed(0)
-    m = PouringNet(ModelConfig(kind=kind, norm_mean=tuple([-40.0] * 257), norm_std=tuple([20.0] * 257)))
+    m = PouringNet(
+        ModelConfig(kind=kind, norm_mean=tuple([-40.0] * 257), norm_std=tuple([20.0] * 257))
+    )
     m.train()
     with torch.no_grad():  # give BatchNorm non-trivial running statistics
         for _ in range(3):
@@ -74,6 +80,6 @@ def test_the_mouth_radius_input_matters_and_unknown_is_not_zero():
     x = torch.randn(1, 20, 257) * 25 - 45
     with torch.no_grad():
         unknown = m(x)
-        r30 = m(x, torch.tensor([0.03]))   # the reference radius scales to 0, flag 1
+        r30 = m(x, torch.tensor([0.03]))  # the reference radius scales to 0, flag 1
         r45 = m(x, torch.tensor([0.045]))
     assert not torch.allclose(unknown, r30) and not torch.allclose(r30, r45)

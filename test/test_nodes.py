@@ -1,20 +1,25 @@
 """Node tests: one node in this process, a fresh context, real DDS loopback."""
+
 import array
 import math
 import time
 
+from audio_pouring.core.dsp import Resampler
+from audio_pouring.core.dsp import spectrogram_db
+from audio_pouring.messages import pack_audio
+from audio_pouring.messages import unpack_spectrogram
+from audio_pouring.nodes.common import RELIABLE_QOS
+from audio_pouring.nodes.common import STREAM_QOS
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Image, Range
-from std_msgs.msg import Float32MultiArray, MultiArrayDimension
-
-from audio_pouring.core.dsp import Resampler, spectrogram_db
-from audio_pouring.messages import pack_audio, unpack_spectrogram
-from audio_pouring.nodes.common import RELIABLE_QOS, STREAM_QOS
+from sensor_msgs.msg import Image
+from sensor_msgs.msg import Range
+from std_msgs.msg import Float32MultiArray
+from std_msgs.msg import MultiArrayDimension
 
 
 def spin_until(executor, predicate, timeout=10.0):
@@ -35,7 +40,9 @@ class Probe(Node):
         self.audio = self.create_publisher(Float32MultiArray, 'audio', STREAM_QOS)
         self.spec_pub = self.create_publisher(Image, 'spectrogram', STREAM_QOS)
         self.create_subscription(Image, 'spectrogram', lambda m: self.frames.append(m), STREAM_QOS)
-        self.create_subscription(Range, 'air_column', lambda m: self.ranges.append(m), RELIABLE_QOS)
+        self.create_subscription(
+            Range, 'air_column', lambda m: self.ranges.append(m), RELIABLE_QOS
+        )
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 10)
 
     def on_diag(self, msg):
@@ -55,6 +62,7 @@ def graph(ros):
 
 def test_spectrogram_node_streams_what_the_batch_dsp_computes(graph):
     from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
     ex, probe = graph
     node = SpectrogramNode()
     ex.add_node(node)
@@ -75,17 +83,27 @@ def test_spectrogram_node_streams_what_the_batch_dsp_computes(graph):
 def _bad_audio():
     def msg(data, label='mono@44100Hz', size=None):
         m = Float32MultiArray()
-        m.layout.dim = [MultiArrayDimension(label=label, size=len(data) if size is None else size,
-                                            stride=len(data))]
+        m.layout.dim = [
+            MultiArrayDimension(
+                label=label, size=len(data) if size is None else size, stride=len(data)
+            )
+        ]
         m.data = array.array('f', np.asarray(data, np.float32).tobytes())
         return m
-    return [msg([0.1, float('nan')] * 300), msg([float('inf')] * 600), msg([]),
-            msg(np.zeros(600), label='mono'), msg(np.zeros(600), label='mono@48000Hz'),
-            msg(np.zeros(600), size=5)]
+
+    return [
+        msg([0.1, float('nan')] * 300),
+        msg([float('inf')] * 600),
+        msg([]),
+        msg(np.zeros(600), label='mono'),
+        msg(np.zeros(600), label='mono@48000Hz'),
+        msg(np.zeros(600), size=5),
+    ]
 
 
 def test_spectrogram_node_survives_and_counts_bad_audio(graph):
     from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
     ex, probe = graph
     node = SpectrogramNode()
     node.set_parameters([Parameter('expected_sample_rate', value=44100)])
@@ -106,10 +124,10 @@ def test_spectrogram_node_survives_and_counts_bad_audio(graph):
 
 
 def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
-    from std_srvs.srv import Trigger
-
     from audio_pouring.messages import pack_spectrogram
     from audio_pouring.nodes.inference_node import InferenceNode
+    from std_srvs.srv import Trigger
+
     ex, probe = graph
     node = InferenceNode(parameter_overrides=[Parameter('model_path', value=str(tiny_model))])
     ex.add_node(node)
@@ -121,7 +139,7 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     probe.spec_pub.publish(bad)
     spin_until(ex, lambda: len(probe.ranges) == 13)
     values = [m.range for m in probe.ranges]
-    assert sum(math.isnan(v) for v in values) == 1          # the malformed image: REP 117 invalid
+    assert sum(math.isnan(v) for v in values) == 1  # the malformed image: REP 117 invalid
     assert node.counts['frames'] == 12
     assert all(m.radiation_type == Range.ULTRASOUND for m in probe.ranges)
     cli = probe.create_client(Trigger, 'reset')

@@ -1,16 +1,18 @@
 """Packaging: what `ros2 run`, colcon and a pip install rely on."""
+
 import os
+from pathlib import Path
 import re
 import signal
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
-
-import pytest
 
 from audio_pouring.orchestrate import NODE_MODULES
-from audio_pouring.params import NODES, params_yaml, readme_with_tables
+from audio_pouring.params import NODES
+from audio_pouring.params import params_yaml
+from audio_pouring.params import readme_with_tables
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,28 +30,37 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks():
 
 
 def test_every_imported_ros_package_is_declared_in_package_xml():
-    declared = {e.text for e in ET.parse(ROOT / 'package.xml').getroot()
-                if e.tag in ('depend', 'exec_depend')}
+    declared = {
+        e.text
+        for e in ET.parse(ROOT / 'package.xml').getroot()
+        if e.tag in ('depend', 'exec_depend')
+    }
     used = set()
     for path in (ROOT / 'audio_pouring').rglob('*.py'):
         used |= set(re.findall(r'^\s*from (\w+)\.(?:msg|srv) import', path.read_text(), re.M))
-        used |= set(re.findall(r'^\s*(?:from|import) (rclpy|ament_index_python)\b', path.read_text(), re.M))
+        used |= set(
+            re.findall(r'^\s*(?:from|import) (rclpy|ament_index_python)\b', path.read_text(), re.M)
+        )
     assert used <= declared, f'not in package.xml: {sorted(used - declared)}'
 
 
 @pytest.mark.parametrize('node', sorted(NODES))
 def test_params_files_match_the_declared_parameters(node):
-    assert (ROOT / 'config' / f'{node}.yaml').read_text() == params_yaml(node), \
-        'regenerate with: python -m audio_pouring.params --write'
+    assert (ROOT / 'config' / f'{node}.yaml').read_text() == params_yaml(
+        node
+    ), 'regenerate with: python -m audio_pouring.params --write'
 
 
 def test_readme_parameter_tables_match_the_declared_parameters():
     readme = (ROOT / 'README.md').read_text()
-    assert readme == readme_with_tables(readme), 'regenerate with: python -m audio_pouring.params --write'
+    assert readme == readme_with_tables(
+        readme
+    ), 'regenerate with: python -m audio_pouring.params --write'
 
 
 def test_ros2_run_resolution_finds_every_node_in_the_install():
     from ament_index_python.packages import get_package_prefix
+
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     prefix = Path(get_package_prefix('audio_pouring'))
     for node in NODES:
@@ -59,20 +70,32 @@ def test_ros2_run_resolution_finds_every_node_in_the_install():
 
 def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly():
     """What `ros2 run audio_pouring spectrogram_node --ros-args ...` does, minus ros2cli."""
-    import rclpy
     from ament_index_python.packages import get_package_prefix
     from audio_pouring.rosenv import ros_env
+    import rclpy
+
     env = ros_env()
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     exe = Path(get_package_prefix('audio_pouring')) / 'lib' / 'audio_pouring' / 'spectrogram_node'
-    proc = subprocess.Popen([str(exe), '--ros-args', '-r', '__node:=resolution_probe',
-                             '-p', 'expected_sample_rate:=48000'], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [
+            str(exe),
+            '--ros-args',
+            '-r',
+            '__node:=resolution_probe',
+            '-p',
+            'expected_sample_rate:=48000',
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
     try:
         probe = rclpy.create_node('probe', context=ctx)
         import time
+
         deadline = time.monotonic() + 30
         while 'resolution_probe' not in probe.get_node_names():
             assert proc.poll() is None, proc.stdout.read().decode()

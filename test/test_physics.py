@@ -1,9 +1,8 @@
-import numpy as np
-import pytest
-
 from audio_pouring.core import physics
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.core.physics import ResonanceTracker
+import numpy as np
+import pytest
 
 
 def test_quarter_wave_relation_and_its_inverse():

@@ -1,13 +1,20 @@
-"""Recorded audio topics replayed through spectrogram_node + inference_node,
-each in its own process; H_a checked against the recorded truth."""
+"""
+Recorded audio topics, replayed.
+
+Through spectrogram_node + inference_node, each in its own process; H_a is
+checked against the recorded truth.
+"""
+
 from pathlib import Path
 
+from audio_pouring.bags import deserialize
+from audio_pouring.bags import read_messages
+from audio_pouring.bags import TEST_BAGS
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.orchestrate import NodeProcesses
+from audio_pouring.orchestrate import Session
 import numpy as np
 import pytest
-
-from audio_pouring.bags import TEST_BAGS, deserialize, read_messages
-from audio_pouring.core.dsp import DspConfig
-from audio_pouring.orchestrate import NodeProcesses, Session
 
 DATA = Path(__file__).resolve().parent / 'data'
 
@@ -37,16 +44,20 @@ def test_replayed_pour_is_tracked(bag, container, _seed):
             # the monitor must see every reading: wait for inference_node first
             s.spin_until(lambda: s.node.count_publishers('air_column') > 0, 60.0, 'inference_node')
             procs.start('bag_replay_node', {'bag': str(DATA / bag), 'rate': 2.0})
-            s.spin_until(lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read')
+            s.spin_until(
+                lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read'
+            )
             s.spin_for(0.3)
     assert n.counts['air_column'] == n_frames  # no chunk lost, none duplicated
     pred = np.array([np.nan if v is None else v for v in n.reading_values])
     pour = np.isfinite(truth)
     scored = pour & (np.cumsum(pour) > 0.5 / DspConfig().hop_s)
     err_mm = np.abs(pred[scored] - truth[scored]) * 1e3
-    print(f'{bag}: {scored.sum()} frames, mean |error| {np.nanmean(err_mm):.2f} mm, '
-          f'no reading on {np.isnan(pred[scored]).mean():.1%} of pour frames, '
-          f'{np.isfinite(pred[~pour]).mean():.1%} readings outside the pour')
+    print(
+        f'{bag}: {scored.sum()} frames, mean |error| {np.nanmean(err_mm):.2f} mm, '
+        f'no reading on {np.isnan(pred[scored]).mean():.1%} of pour frames, '
+        f'{np.isfinite(pred[~pour]).mean():.1%} readings outside the pour'
+    )
     assert np.isnan(pred[scored]).mean() < 0.02
     assert np.nanmean(err_mm) < 3.0
     assert np.isfinite(pred[~pour]).mean() < 0.1

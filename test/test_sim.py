@@ -1,13 +1,15 @@
-import numpy as np
-import pytest
-
 from audio_pouring.core import containers as cont
 from audio_pouring.core import physics
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.sim.acoustics import air_column_response
-from audio_pouring.sim.dataset import held_out_containers, make_example
+from audio_pouring.sim.dataset import held_out_containers
+from audio_pouring.sim.dataset import make_example
 from audio_pouring.sim.pour import PourProfile
-from audio_pouring.sim.synth import Acoustics, Room, render_pour
+from audio_pouring.sim.synth import Acoustics
+from audio_pouring.sim.synth import render_pour
+from audio_pouring.sim.synth import Room
+import numpy as np
+import pytest
 
 
 def test_transmission_line_matches_the_quarter_wave_relation_for_a_cylinder():
@@ -22,10 +24,17 @@ def test_transmission_line_matches_the_quarter_wave_relation_for_a_cylinder():
 def test_pour_fills_and_its_resonance_rises():
     c = cont.cylinder('glass', 0.14, 0.03)
     profile = PourProfile(0.5, 4.0, 40e-6, 0.3, 0.3, 0.0)
-    clip = render_pour(c, profile, Acoustics(), Room(noise={'broadband': -40.0}), 6.0, 16000,
-                       np.random.default_rng(0))
+    clip = render_pour(
+        c,
+        profile,
+        Acoustics(),
+        Room(noise={'broadband': -40.0}),
+        6.0,
+        16000,
+        np.random.default_rng(0),
+    )
     assert clip.air_column[0] == pytest.approx(0.14)
-    assert clip.air_column[-1] < 0.14 - 0.04 * 4.0 / (np.pi * 0.03 ** 2) * 1e-6 * 0.8
+    assert clip.air_column[-1] < 0.14 - 0.04 * 4.0 / (np.pi * 0.03**2) * 1e-6 * 0.8
     assert np.all(np.diff(clip.air_column) <= 1e-7)
     spec = spectrogram_db(clip.audio)
     band = slice(10, 120)  # 310 Hz - 3.7 kHz

@@ -1,10 +1,12 @@
-"""A simulated UR5-like arm: joint speed and acceleration limits and a deadman.
+"""
+A simulated UR5-like arm: joint speed and acceleration limits and a deadman.
 
 It executes the same two commands as the real arm node: move to a goal,
 arriving after a duration (re-sent every control tick as a heartbeat), and
 stop with a set deceleration. Without a fresh command for `deadman_timeout`
 while it moves, it stops on its own.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,11 +17,11 @@ UR5_MAX_SPEED = (3.15, 3.15, 3.15, 3.2, 3.2, 3.2)
 
 @dataclass(frozen=True)
 class ArmLimits:
-    max_speed: tuple = UR5_MAX_SPEED   # rad/s
-    acceleration: float = 3.0          # rad/s^2 while following goals
-    stop_deceleration: float = 4.0     # rad/s^2 for a stop
-    deadman_timeout: float = 0.2       # s
-    lower: tuple = (-6.28,) * 6        # rad
+    max_speed: tuple = UR5_MAX_SPEED  # rad/s
+    acceleration: float = 3.0  # rad/s^2 while following goals
+    stop_deceleration: float = 4.0  # rad/s^2 for a stop
+    deadman_timeout: float = 0.2  # s
+    lower: tuple = (-6.28,) * 6  # rad
     upper: tuple = (6.28,) * 6
 
 
@@ -60,7 +62,9 @@ class SimArm:
             want, accel = np.zeros_like(self.vel), lim.stop_deceleration
         else:
             remaining = max(self._deadline - now, dt)
-            want = np.clip((self._goal - self.pos) / remaining, -np.asarray(lim.max_speed), lim.max_speed)
+            want = np.clip(
+                (self._goal - self.pos) / remaining, -np.asarray(lim.max_speed), lim.max_speed
+            )
             # Brake in time to arrive with zero speed.
             brake = np.sqrt(2 * lim.acceleration * np.abs(self._goal - self.pos))
             want = np.clip(want, -brake, brake)

@@ -1,10 +1,12 @@
-"""Container geometry: an axisymmetric inner profile, volume <-> level <-> H_a.
+"""
+Container geometry: an axisymmetric inner profile, volume <-> level <-> H_a.
 
 A profile is a list of (height, radius) points from the inside bottom to the
 mouth, in metres, joined by straight lines (frustums). That covers cylinders,
 tapered cups, mugs and bottles with a neck; a scale calibration can be fitted
 on top later without changing the interface.
 """
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +22,9 @@ class Container:
     def __post_init__(self):
         pts = np.asarray(self.profile, float)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
-            raise ValueError(f'container {self.name!r}: profile needs >= 2 (height, radius) points')
+            raise ValueError(
+                f'container {self.name!r}: profile needs >= 2 (height, radius) points'
+            )
         if pts[0, 0] != 0.0 or np.any(np.diff(pts[:, 0]) <= 0):
             raise ValueError(f'container {self.name!r}: heights must start at 0 and increase')
         if np.any(pts[:, 1] <= 0):
@@ -65,7 +69,8 @@ class Container:
         return self.volume_below(self.height - np.asarray(h_a, float))
 
     def air_column_segments(self, level: float, max_segment: float = 0.01):
-        """(length_m, radius_m) cylinders from the liquid surface up to the mouth.
+        """
+        (length_m, radius_m) cylinders from the liquid surface up to the mouth.
 
         Conical parts are cut into pieces no longer than max_segment so that the
         transmission-line model follows the taper; straight parts stay whole.
@@ -94,7 +99,9 @@ def tapered(name, height, r_bottom, r_top):
 
 
 def bottle(name, height, r_body, r_neck, shoulder_h, neck_start_h):
-    return Container(name, ((0.0, r_body), (shoulder_h, r_body), (neck_start_h, r_neck), (height, r_neck)))
+    return Container(
+        name, ((0.0, r_body), (shoulder_h, r_body), (neck_start_h, r_neck), (height, r_neck))
+    )
 
 
 def load_containers(path) -> dict:
@@ -107,5 +114,7 @@ def load_containers(path) -> dict:
         try:
             out[name] = Container(name, tuple(tuple(map(float, p)) for p in spec['profile']))
         except (KeyError, TypeError) as exc:
-            raise ValueError(f'{path}: container {name!r} needs a "profile" of [height, radius] pairs') from exc
+            raise ValueError(
+                f'{path}: container {name!r} needs a "profile" of [height, radius] pairs'
+            ) from exc
     return out

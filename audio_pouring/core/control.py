@@ -1,6 +1,9 @@
-"""The pour state machine: IDLE -> POURING -> STOPPING -> RETURNING -> DONE,
-or ABORTED (and tilted back) on stale perception, a timeout, "no reading"
-during a pour, or an arm fault. ROS-free: the node feeds it readings and
+"""
+The pour state machine.
+
+IDLE -> POURING -> STOPPING -> RETURNING -> DONE, or ABORTED (and tilted
+back) on stale perception, a timeout, "no reading" during a pour, or an arm
+fault. ROS-free: the node feeds it readings and
 joint states with their times and sends the commands it returns.
 
 Every tick while the arm moves, the controller emits a fresh command (the
@@ -13,15 +16,22 @@ the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
 when H_a + rate * stop_lead_time reaches the target, so that the final H_a
 lands on it; the paper just stops at the target and overshoots.
 """
-import enum
+
 from collections import deque
 from dataclasses import dataclass
+import enum
 from typing import Optional
 
 import numpy as np
 
-UR5_JOINTS = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint',
-              'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint')
+UR5_JOINTS = (
+    'shoulder_pan_joint',
+    'shoulder_lift_joint',
+    'elbow_joint',
+    'wrist_1_joint',
+    'wrist_2_joint',
+    'wrist_3_joint',
+)
 
 
 class PourState(str, enum.Enum):
@@ -35,23 +45,23 @@ class PourState(str, enum.Enum):
 
 @dataclass(frozen=True)
 class PourConfig:
-    target_air_column: float = 0.05         # m
+    target_air_column: float = 0.05  # m
     # rad, UR5 order; the source starts tilted 0.8 rad, just short of its spill angle
     start_pose: tuple = (0.0, -1.571, 1.571, -1.571, -1.571, 0.8)
-    tilt_joint: int = 5                     # index into UR5_JOINTS
-    max_tilt: float = 1.0                   # rad beyond the start pose
-    tilt_speed: float = 0.05                # rad/s
-    return_speed: float = 1.0               # rad/s
-    perception_timeout: float = 0.25        # s without any air_column message
-    joint_state_timeout: float = 0.1        # s without joint_states
-    max_pour_duration: float = 40.0         # s from start
-    hear_timeout: float = 20.0              # s from start until the pour must be heard
-    no_reading_timeout: float = 0.4         # s of "no reading" tolerated once heard
+    tilt_joint: int = 5  # index into UR5_JOINTS
+    max_tilt: float = 1.0  # rad beyond the start pose
+    tilt_speed: float = 0.05  # rad/s
+    return_speed: float = 1.0  # rad/s
+    perception_timeout: float = 0.25  # s without any air_column message
+    joint_state_timeout: float = 0.1  # s without joint_states
+    max_pour_duration: float = 40.0  # s from start
+    hear_timeout: float = 20.0  # s from start until the pour must be heard
+    no_reading_timeout: float = 0.4  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
-    stop_lead_time: float = 0.35            # s of filling after the stop command
-    rate_window: float = 0.5                # s of readings for the H_a rate
-    settled_velocity: float = 0.01          # rad/s: the arm counts as stopped
-    position_tolerance: float = 0.005       # rad: the arm is back at the start pose
+    stop_lead_time: float = 0.35  # s of filling after the stop command
+    rate_window: float = 0.5  # s of readings for the H_a rate
+    settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
+    position_tolerance: float = 0.005  # rad: the arm is back at the start pose
 
 
 @dataclass(frozen=True)
@@ -70,7 +80,7 @@ class PourResult:
     start_time: Optional[float] = None
     stop_time: Optional[float] = None
     air_column_at_stop: Optional[float] = None
-    rate_at_stop: Optional[float] = None    # m/s (negative while filling)
+    rate_at_stop: Optional[float] = None  # m/s (negative while filling)
     last_reading: Optional[float] = None
 
 
@@ -84,22 +94,22 @@ class PourController:
         self.state = PourState.IDLE
         self.result = PourResult(PourState.IDLE)
         self._readings = deque()
-        self._joints = None       # (time, positions, velocities)
+        self._joints = None  # (time, positions, velocities)
         self._last_message = None
         self._heard_at = None
         self._last_reading_at = None
-        self._phase = 'rest'      # motion: 'tilt', 'stop', 'return', 'rest'
+        self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest'
 
     # --- inputs -----------------------------------------------------------
     def configure(self, cfg: PourConfig) -> None:
-        """New parameters; a new target applies at once, even mid-pour."""
+        """Take new parameters; a new target applies at once, even mid-pour."""
         self.cfg = cfg
 
     def on_joints(self, now, positions, velocities) -> None:
         self._joints = (now, tuple(positions), tuple(velocities))
 
     def on_air_column(self, now, air_column: Optional[float]) -> None:
-        """A reading in metres, or None for 'no reading'."""
+        """Take a reading in metres, or None for 'no reading'."""
         self._last_message = now
         if air_column is None:
             return
@@ -126,7 +136,10 @@ class PourController:
         self._phase = 'tilt'
 
     def abort(self, now, reason: str) -> None:
-        if self.state in (PourState.IDLE, PourState.DONE, PourState.ABORTED) and self._phase == 'rest':
+        if (
+            self.state in (PourState.IDLE, PourState.DONE, PourState.ABORTED)
+            and self._phase == 'rest'
+        ):
             return
         self.state = PourState.ABORTED
         self.result.state = PourState.ABORTED
@@ -200,7 +213,10 @@ class PourController:
             if self._joints is None:
                 return Command('stop')
             err = max(abs(a - b) for a, b in zip(self._joints[1], cfg.start_pose))
-            if err <= cfg.position_tolerance and max(map(abs, self._joints[2])) < cfg.settled_velocity:
+            if (
+                err <= cfg.position_tolerance
+                and max(map(abs, self._joints[2])) < cfg.settled_velocity
+            ):
                 self._phase = 'rest'
                 if self.state == PourState.RETURNING:
                     self.state = self.result.state = PourState.DONE
@@ -225,8 +241,12 @@ def validate_target(target_m, span_m, container_height_m=None) -> Optional[str]:
         return f'target_air_column must be a finite number of metres, got {target_m!r}'
     lo, hi = span_m
     if not lo <= target_m <= hi:
-        return f'target_air_column {target_m:.4f} m is outside the model span [{lo:.3f}, {hi:.3f}] m'
+        return (
+            f'target_air_column {target_m:.4f} m is outside the model span [{lo:.3f}, {hi:.3f}] m'
+        )
     if container_height_m is not None and target_m >= container_height_m:
-        return (f'target_air_column {target_m:.4f} m is not below the container height '
-                f'{container_height_m:.3f} m')
+        return (
+            f'target_air_column {target_m:.4f} m is not below the container height '
+            f'{container_height_m:.3f} m'
+        )
     return None

@@ -1,11 +1,14 @@
-"""Streaming resampler and STFT framer, with batch twins that they must equal.
+"""
+Streaming resampler and STFT framer, with batch twins that they must equal.
 
 The model was trained on 16 kHz audio framed by a 512-sample Hann window with
 a 256-sample hop (the paper's 32 ms / half overlap). Streaming and batch code
 share the same filter taps, window and dB conversion, so the only difference
 between them is where the chunk boundaries fall.
 """
-from dataclasses import asdict, dataclass
+
+from dataclasses import asdict
+from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
 
@@ -53,7 +56,8 @@ def frames_to_db(frames: np.ndarray, cfg: DspConfig) -> np.ndarray:
 
 
 def spectrogram_db(samples: np.ndarray, cfg: DspConfig = DspConfig()) -> np.ndarray:
-    """Batch spectrogram of 16 kHz samples: (n_frames, n_bins) dB, float32.
+    """
+    Batch spectrogram of 16 kHz samples: (n_frames, n_bins) dB, float32.
 
     Frame i covers samples [i * hop, i * hop + n_fft); no padding, so a frame
     exists only once all its samples do (as in streaming).
@@ -102,7 +106,7 @@ def _rate_ratio(rate_in: int, rate_out: int) -> tuple:
 
 
 def resampler_taps(rate_in: int, rate_out: int) -> np.ndarray:
-    """The anti-aliasing FIR that scipy.signal.resample_poly would design."""
+    """Design the anti-aliasing FIR that scipy.signal.resample_poly would use."""
     up, down = _rate_ratio(rate_in, rate_out)
     max_rate = max(up, down)
     half_len = 10 * max_rate
@@ -111,7 +115,8 @@ def resampler_taps(rate_in: int, rate_out: int) -> np.ndarray:
 
 
 def resample_batch(samples: np.ndarray, rate_in: int, rate_out: int = 16000) -> np.ndarray:
-    """Causal polyphase resampling of a whole signal (the streaming twin's reference).
+    """
+    Causal polyphase resampling of a whole signal (the streaming twin's reference).
 
     Output sample n is sum_k h[k] * x_up[n * down - k]: the filter is causal, so
     the output lags the input by the filter's group delay (`Resampler.delay_s`).
@@ -138,7 +143,7 @@ class Resampler:
             taps = resampler_taps(rate_in, rate_out)
             self._n_taps_per_phase = -(-len(taps) // self.up)
             padded = np.zeros(self._n_taps_per_phase * self.up)
-            padded[:len(taps)] = taps
+            padded[: len(taps)] = taps
             # phase p uses taps p, p + up, p + 2 up, ... against x[i0], x[i0 - 1], ...
             self._phases = padded.reshape(self._n_taps_per_phase, self.up).T.copy()
             self.delay_s = (len(taps) - 1) / 2 / (self.up * self.rate_in)

@@ -1,24 +1,28 @@
-"""The streaming perception path in one object: audio chunks in, readings out.
+"""
+The streaming perception path in one object: audio chunks in, readings out.
 
 Resampler -> StftFramer -> StreamingModel (+ optional ResonanceTracker). The
 ROS graph splits the same objects across spectrogram_node and inference_node;
 the CLI, the evaluation and the benchmark use this one.
 """
+
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
-from .dsp import Resampler, StftFramer
-from .model import PouringNet, StreamingModel
+from .dsp import Resampler
+from .dsp import StftFramer
+from .model import PouringNet
+from .model import StreamingModel
 from .physics import ResonanceTracker
 
 
 @dataclass(frozen=True)
 class Reading:
-    time_s: float                 # end of the frame's last sample, in input time
+    time_s: float  # end of the frame's last sample, in input time
     air_column_mm: Optional[float]  # None: no reading (no pour audible)
-    presence: float               # probability that a pour is audible
+    presence: float  # probability that a pour is audible
     physics_mm: Optional[float] = None
 
 

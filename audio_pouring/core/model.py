@@ -1,4 +1,5 @@
-"""PouringNet (Liang et al. 2019) and the paper's baselines, plus streaming.
+"""
+PouringNet (Liang et al. 2019) and the paper's baselines, plus streaming.
 
 Network: input normalisation (the training set's per-bin dB mean/std, stored
 in the model) -> encoder (1-layer LSTM or GRU 257 -> 256, or for AudioFC a
@@ -21,12 +22,15 @@ folded into the linear layers, because a single LSTM step is ~50 us of BLAS
 and torch's per-op dispatch would cost more than the maths. Tests hold the two
 equal.
 """
-from dataclasses import asdict, dataclass, field
+
+from dataclasses import asdict
+from dataclasses import dataclass
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
-import torch
 from scipy.special import expit
+import torch
 from torch import nn
 
 from .dsp import DspConfig
@@ -45,8 +49,8 @@ class ModelConfig:
     hidden: int = 256
     head_hidden: int = 128
     dsp: DspConfig = DspConfig()
-    norm_mean: tuple = ()          # per-bin dB mean of the training set
-    norm_std: tuple = ()           # per-bin dB std
+    norm_mean: tuple = ()  # per-bin dB mean of the training set
+    norm_std: tuple = ()  # per-bin dB std
     # Output unit 0 is (H_a - offset) / scale. A 10 mm scale keeps the H_a loss
     # comparable to the presence loss when errors are ~1 mm (a 75 mm scale let
     # the presence term dominate the shared LSTM's gradients late in training).
@@ -54,7 +58,7 @@ class ModelConfig:
     ha_scale_mm: float = 10.0
     span_mm: tuple = (5.0, 260.0)  # H_a range the model was trained on
     presence_threshold: float = 0.5
-    radius_ref_m: float = 0.03     # mouth radius input is (R - ref) / scale
+    radius_ref_m: float = 0.03  # mouth radius input is (R - ref) / scale
     radius_scale_m: float = 0.01
     trained: dict = field(default_factory=dict)  # provenance: command, date, data ranges
     version: int = CONFIG_VERSION
@@ -73,7 +77,9 @@ class ModelConfig:
         d = dict(d)
         if d.get('version') != CONFIG_VERSION:
             raise ModelConfigError(
-                f'model config version {d.get("version")!r} is not supported (this code reads {CONFIG_VERSION})')
+                f'model config version {d.get("version")!r} is not supported '
+                f'(this code reads {CONFIG_VERSION})'
+            )
         d['dsp'] = DspConfig(**d['dsp'])
         d['norm_mean'] = tuple(d['norm_mean'])
         d['norm_std'] = tuple(d['norm_std'])
@@ -98,20 +104,24 @@ class PouringNet(nn.Module):
         elif cfg.kind == 'gru':
             self.encoder = nn.GRU(n_in, cfg.hidden, batch_first=True)
         else:
-            self.encoder = nn.Sequential(nn.Linear(n_in, cfg.hidden), nn.BatchNorm1d(cfg.hidden), nn.ReLU())
+            self.encoder = nn.Sequential(
+                nn.Linear(n_in, cfg.hidden), nn.BatchNorm1d(cfg.hidden), nn.ReLU()
+            )
         self.fc = nn.Linear(cfg.hidden, cfg.head_hidden)
         self.bn = nn.BatchNorm1d(cfg.head_hidden)
         self.out = nn.Linear(cfg.head_hidden, 2)
 
     def forward(self, frames_db: torch.Tensor, mouth_radius=None) -> torch.Tensor:
-        """(batch, time, bins) dB -> (batch, time, 2): normalised H_a, presence logit.
+        """
+        (batch, time, bins) dB -> (batch, time, 2): normalised H_a, presence logit.
 
         mouth_radius: (batch,) metres, nan where unknown; None: unknown for all.
         """
         b, t, _ = frames_db.shape
         x = (frames_db - self.norm_mean) / self.norm_std
-        cond = radius_features(self.cfg, mouth_radius if mouth_radius is not None
-                               else torch.full((b,), float('nan')))
+        cond = radius_features(
+            self.cfg, mouth_radius if mouth_radius is not None else torch.full((b,), float('nan'))
+        )
         x = torch.cat([x, cond[:, None, :].expand(b, t, 2).to(x.dtype)], dim=2)
         if self.cfg.kind == 'fc':
             enc = self.encoder[2](self.encoder[1](self.encoder[0](x).reshape(b * t, -1)))
@@ -152,7 +162,8 @@ def load_model(path, dsp: DspConfig = None) -> PouringNet:
     if dsp is not None and dsp != cfg.dsp:
         raise ModelConfigError(
             f'{path} was trained on spectrograms {cfg.dsp}, but the running DSP is {dsp}; '
-            'retrain the model or configure the DSP to match')
+            'retrain the model or configure the DSP to match'
+        )
     model = PouringNet(cfg)
     model.load_state_dict(blob['state_dict'])
     model.eval()
@@ -162,8 +173,9 @@ def load_model(path, dsp: DspConfig = None) -> PouringNet:
 def _fold_bn(linear: nn.Linear, bn: nn.BatchNorm1d):
     scale = (bn.weight / torch.sqrt(bn.running_var + bn.eps)).detach().double().numpy()
     w = linear.weight.detach().double().numpy() * scale[:, None]
-    b = (linear.bias.detach().double().numpy() - bn.running_mean.detach().double().numpy()) * scale \
-        + bn.bias.detach().double().numpy()
+    b = (
+        linear.bias.detach().double().numpy() - bn.running_mean.detach().double().numpy()
+    ) * scale + bn.bias.detach().double().numpy()
     return w.astype(np.float32), b.astype(np.float32)
 
 
@@ -199,7 +211,7 @@ class StreamingModel:
         self.reset()
 
     def set_mouth_radius(self, mouth_radius_m=None) -> None:
-        """The target container's mouth radius (m), or None when unknown."""
+        """Set the target container's mouth radius (m), or None when unknown."""
         r = float('nan') if mouth_radius_m is None else float(mouth_radius_m)
         self._cond = radius_features(self.cfg, [r]).numpy()[0]
 
@@ -219,7 +231,12 @@ class StreamingModel:
             self._xh[:-n] = x
             self._xh[-n:] = self._h
             g = self._w_cat @ self._xh + self._b_cat
-            i, f, gg, o = _sigmoid(g[:n]), _sigmoid(g[n:2 * n]), np.tanh(g[2 * n:3 * n]), _sigmoid(g[3 * n:])
+            i, f, gg, o = (
+                _sigmoid(g[:n]),
+                _sigmoid(g[n:2 * n]),
+                np.tanh(g[2 * n:3 * n]),
+                _sigmoid(g[3 * n:]),
+            )
             self._c = f * self._c + i * gg
             self._h = o * np.tanh(self._c)
             enc = self._h

@@ -1,16 +1,20 @@
-"""The resonance relations of DESIGN.md section 1 and a resonance-tracking
-estimator that reads H_a from the spectrogram, given the mouth radius.
+"""
+Resonance relations and a resonance-tracking estimator.
+
+The relations are DESIGN.md section 1; the estimator reads H_a from the
+spectrogram, given the mouth radius.
 
 The estimator is a second opinion beside the network: it needs no training,
 only the mouth radius, and it is exactly as good as the quarter-wave model of
 the container (cylinders: good; necks and strong tapers: biased).
 """
+
 import numpy as np
 from scipy.ndimage import median_filter
 
 from .dsp import DspConfig
 
-END_CORRECTION = 0.62   # x mouth radius (open, unflanged end)
+END_CORRECTION = 0.62  # x mouth radius (open, unflanged end)
 SPEED_OF_SOUND = 343.0  # m/s at 20 C
 
 
@@ -29,7 +33,8 @@ def air_column_m(freq_hz, mouth_radius_m, k=1, c=SPEED_OF_SOUND):
 
 
 class ResonanceTracker:
-    """Harmonic-comb search for the air column, evidence smoothed over time.
+    """
+    Harmonic-comb search for the air column, evidence smoothed over time.
 
     Each frame's dB spectrum is whitened (minus its median over ~0.5 kHz), so
     only peaks count; the score of a candidate H_a is the mean whitened level
@@ -40,9 +45,17 @@ class ResonanceTracker:
     (a comb always finds some best candidate in room noise or speech).
     """
 
-    def __init__(self, mouth_radius_m: float, dsp: DspConfig = DspConfig(),
-                 span_mm=(3.0, 300.0), step_mm=0.25, max_hz=7000.0, memory=0.7,
-                 min_level_db=-80.0, c=SPEED_OF_SOUND):
+    def __init__(
+        self,
+        mouth_radius_m: float,
+        dsp: DspConfig = DspConfig(),
+        span_mm=(3.0, 300.0),
+        step_mm=0.25,
+        max_hz=7000.0,
+        memory=0.7,
+        min_level_db=-80.0,
+        c=SPEED_OF_SOUND,
+    ):
         if not 0.001 <= mouth_radius_m <= 0.5:
             raise ValueError(f'mouth radius {mouth_radius_m} m is outside 1 mm..0.5 m')
         self.grid_mm = np.arange(span_mm[0], span_mm[1] + step_mm, step_mm)
@@ -74,7 +87,9 @@ class ResonanceTracker:
         if np.max(frame_db) < self.min_level_db:
             return None
         score = self._comb @ np.maximum(white, 0.0)
-        self._score = score if self._score is None else self.memory * self._score + (1 - self.memory) * score
+        self._score = (
+            score if self._score is None else self.memory * self._score + (1 - self.memory) * score
+        )
         s = self._score
         i = int(np.argmax(s))
         if 0 < i < len(s) - 1:

@@ -1,18 +1,23 @@
-"""bag_replay_node: replays topics of any Jazzy bag, in real time or faster.
+"""
+bag_replay_node: replays topics of any Jazzy bag, in real time or faster.
 
 The recorded CDR bytes are published as they are (no decode/encode), on the
 recorded topic names (remap to publish elsewhere). Timing follows the bag's
 timestamps scaled by `rate`, driven by a 1 ms timer on the node clock. When
 the bag is done the node shuts down.
 """
+
 import importlib
 
 import rclpy
 from rclpy.node import Node
 
+from .common import declare
+from .common import RELIABLE_QOS
+from .common import run
+from .common import STREAM_QOS
 from ..bags import read_messages
 from ..params import REPLAY
-from .common import RELIABLE_QOS, STREAM_QOS, declare, run
 
 
 def message_class(msgtype: str):
@@ -35,12 +40,16 @@ class BagReplayNode(Node):
         for topic, msgtype, _, _ in self.msgs:
             if topic not in self.pubs:
                 qos = STREAM_QOS if msgtype == 'std_msgs/msg/Float32MultiArray' else RELIABLE_QOS
-                self.pubs[topic] = self.create_publisher(message_class(msgtype), topic.lstrip('/'), qos)
+                self.pubs[topic] = self.create_publisher(
+                    message_class(msgtype), topic.lstrip('/'), qos
+                )
         self.t0_bag = self.msgs[0][2]
         self.t0 = None
         self.next = 0
         self.create_timer(0.001, self.on_timer)
-        self.get_logger().info(f'replaying {len(self.msgs)} messages from {self.p["bag"]} at x{self.p["rate"]}')
+        self.get_logger().info(
+            f'replaying {len(self.msgs)} messages from {self.p["bag"]} at x{self.p["rate"]}'
+        )
 
     def wait_for_subscribers(self) -> bool:
         return all(p.get_subscription_count() > 0 for p in self.pubs.values())

@@ -1,26 +1,43 @@
-"""What every node shares: declaring parameters from params.py, validating
-them without side effects, QoS profiles, /diagnostics and the Jazzy main()."""
+"""
+What every node shares.
+
+Declaring parameters from params.py, validating them without side effects,
+QoS profiles, /diagnostics and the Jazzy main().
+"""
+
 import math
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import KeyValue
+from rcl_interfaces.msg import FloatingPointRange
+from rcl_interfaces.msg import IntegerRange
+from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
 
 # QoS per topic (README "Topics"): streams are sensor data, best effort, so a
 # slow subscriber drops old chunks instead of stalling the publisher; readings
 # and commands are reliable; the pour state is latched for late joiners.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                        reliability=ReliabilityPolicy.BEST_EFFORT)
-RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                          reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+RELIABLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 SENSOR_QOS = qos_profile_sensor_data
 
 
@@ -30,21 +47,26 @@ def declare(node, specs) -> dict:
         d = ParameterDescriptor(description=p.description, read_only=p.read_only)
         if p.range is not None and isinstance(p.default, bool) is False:
             if isinstance(p.default, float):
-                d.floating_point_range = [FloatingPointRange(from_value=float(p.range[0]),
-                                                             to_value=float(p.range[1]))]
+                d.floating_point_range = [
+                    FloatingPointRange(from_value=float(p.range[0]), to_value=float(p.range[1]))
+                ]
             elif isinstance(p.default, int):
-                d.integer_range = [IntegerRange(from_value=int(p.range[0]), to_value=int(p.range[1]))]
+                d.integer_range = [
+                    IntegerRange(from_value=int(p.range[0]), to_value=int(p.range[1]))
+                ]
         node.declare_parameter(p.name, p.default, d)
     return {p.name: node.get_parameter(p.name).value for p in specs}
 
 
 def on_set(node, validate, apply):
-    """Validate proposed values without side effects, then apply them.
+    """
+    Validate proposed values without side effects, then apply them.
 
     validate(new_values: dict) -> reason or None; apply(new_values) runs only
     after the set succeeded (from a post-set callback), so a rejected set
     changes nothing.
     """
+
     def check(params):
         values = {p.name: p.value for p in params}
         reason = validate(values)
@@ -67,8 +89,12 @@ class Diagnostics:
 
     def publish(self):
         level, message, values = self._values()
-        status = DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(),
-                                  message=message, hardware_id=self._node.get_name())
+        status = DiagnosticStatus(
+            level=level,
+            name=self._node.get_fully_qualified_name(),
+            message=message,
+            hardware_id=self._node.get_name(),
+        )
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self._node.get_clock().now().to_msg()
@@ -85,7 +111,8 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 
 
 def run(node_cls, args=None):
-    """The Jazzy main(): spin until Ctrl-C or shutdown, then clean up.
+    """
+    Run a node the Jazzy way: spin until Ctrl-C or shutdown, then clean up.
 
     A node that cannot start (a bad parameter, a missing file) exits with
     status 1 and one line that says why, not a traceback.

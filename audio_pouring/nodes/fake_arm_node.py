@@ -1,16 +1,26 @@
-"""fake_arm_node: the arm interface of ur5_arm_node on a simulated UR5.
+"""
+fake_arm_node: the arm interface of ur5_arm_node on a simulated UR5.
 
 JointTrajectory in (the last point is the goal, its time_from_start the
 arrival time; no points = stop now with stop_deceleration), JointState out at
 publish_rate. A deadman stops the arm when commands stop arriving.
 """
+
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..arm.sim_arm import ArmLimits, SimArm
+from .common import declare
+from .common import Diagnostics
+from .common import OK
+from .common import on_set
+from .common import RELIABLE_QOS
+from .common import run
+from .common import SENSOR_QOS
+from .common import WARN
+from ..arm.sim_arm import ArmLimits
+from ..arm.sim_arm import SimArm
 from ..params import FAKE_ARM
-from .common import OK, RELIABLE_QOS, SENSOR_QOS, WARN, Diagnostics, declare, on_set, run
 
 
 class FakeArmNode(Node):
@@ -23,15 +33,20 @@ class FakeArmNode(Node):
         self.rejected = 0
         self.last_error = ''
         self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
-        self.create_subscription(JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS)
+        self.create_subscription(
+            JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS
+        )
         self.dt = 1.0 / self.p['publish_rate']
         self.create_timer(self.dt, self.on_timer)
         Diagnostics(self, self.diagnostics)
 
     @staticmethod
     def limits(p) -> ArmLimits:
-        return ArmLimits(acceleration=p['acceleration'], stop_deceleration=p['stop_deceleration'],
-                         deadman_timeout=p['deadman_timeout'])
+        return ArmLimits(
+            acceleration=p['acceleration'],
+            stop_deceleration=p['stop_deceleration'],
+            deadman_timeout=p['deadman_timeout'],
+        )
 
     def apply(self, changes):
         self.p.update(changes)
@@ -68,9 +83,15 @@ class FakeArmNode(Node):
 
     def diagnostics(self):
         level = WARN if self.rejected else OK
-        return level, self.last_error or ('moving' if self.arm.moving else 'still'), {
-            'deadman_stops': self.arm.deadman_stops, 'rejected_commands': self.rejected,
-            'max_speed_rad_s': float(abs(self.arm.vel).max())}
+        return (
+            level,
+            self.last_error or ('moving' if self.arm.moving else 'still'),
+            {
+                'deadman_stops': self.arm.deadman_stops,
+                'rejected_commands': self.rejected,
+                'max_speed_rad_s': float(abs(self.arm.vel).max()),
+            },
+        )
 
 
 def main(args=None):

@@ -1,4 +1,5 @@
-"""fake_mic_node: the liquid world and its sound.
+"""
+fake_mic_node: the liquid world and its sound.
 
 Follows the tilt joint in joint_states and steps a sim.scene.PouringScene (the
 liquid world: source flow, transport delay, level in the target; and its sound)
@@ -6,18 +7,30 @@ one 16 ms block per timer tick, in real time on the node clock. Publishes `audio
 the truth under sim/: air_column (Range, m), flow (m^3/s), volume (m^3),
 spilled (m^3).
 """
+
 from rclpy.node import Node
-from sensor_msgs.msg import JointState, Range
-from std_msgs.msg import Float32MultiArray, Float64
+from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Range
+from std_msgs.msg import Float32MultiArray
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from .common import declare
+from .common import Diagnostics
+from .common import OK
+from .common import RELIABLE_QOS
+from .common import run
+from .common import SENSOR_QOS
+from .common import STREAM_QOS
+from .common import WARN
 from ..config_paths import default_containers_file
 from ..core.containers import load_containers
-from ..messages import air_column_range, pack_audio
+from ..messages import air_column_range
+from ..messages import pack_audio
 from ..params import FAKE_MIC
 from ..sim.scene import PouringScene
 from ..sim.world import SourceConfig
-from .common import OK, RELIABLE_QOS, SENSOR_QOS, STREAM_QOS, WARN, Diagnostics, declare, run
+
 
 class FakeMicNode(Node):
     def __init__(self, **node_kwargs):
@@ -25,14 +38,22 @@ class FakeMicNode(Node):
         p = self.p = declare(self, FAKE_MIC)
         containers = load_containers(p['containers_file'] or default_containers_file())
         if p['container'] not in containers:
-            raise ValueError(f'container {p["container"]!r} is not in the containers file '
-                             f'(known: {sorted(containers)})')
+            raise ValueError(
+                f'container {p["container"]!r} is not in the containers file '
+                f'(known: {sorted(containers)})'
+            )
         self.container = containers[p['container']]
         self.rate = p['sample_rate']
-        self.scene = PouringScene(self.container, source=SourceConfig(initial_volume=p['source_volume']),
-                                  initial_volume=p['initial_volume'], noise=tuple(p['noise']),
-                                  snr_db=p['snr_db'], gain_db=p['gain_db'], sample_rate=self.rate,
-                                  seed=p['seed'])
+        self.scene = PouringScene(
+            self.container,
+            source=SourceConfig(initial_volume=p['source_volume']),
+            initial_volume=p['initial_volume'],
+            noise=tuple(p['noise']),
+            snr_db=p['snr_db'],
+            gain_db=p['gain_db'],
+            sample_rate=self.rate,
+            seed=p['seed'],
+        )
         self.tilt = 0.0
         self.joints_seen = False
         self.blocks = 0
@@ -63,7 +84,9 @@ class FakeMicNode(Node):
         world = self.scene.world
         self.audio_pub.publish(pack_audio(audio, self.rate))
         stamp = self.get_clock().now().to_msg()
-        self.truth_pub.publish(air_column_range(stamp, world.air_column, (0.0, self.container.height)))
+        self.truth_pub.publish(
+            air_column_range(stamp, world.air_column, (0.0, self.container.height))
+        )
         self.flow_pub.publish(Float64(data=world.flow_in))
         self.volume_pub.publish(Float64(data=world.target_volume))
         self.spill_pub.publish(Float64(data=world.spilled))
@@ -72,10 +95,17 @@ class FakeMicNode(Node):
     def diagnostics(self):
         level = OK if self.joints_seen else WARN
         w = self.scene.world
-        return level, 'simulating' if self.joints_seen else 'no joint_states yet', {
-            'air_column_m': w.air_column, 'flow_m3_s': w.flow_in,
-            'source_volume_m3': w.source_volume, 'spilled_m3': w.spilled,
-            'blocks': self.blocks}
+        return (
+            level,
+            'simulating' if self.joints_seen else 'no joint_states yet',
+            {
+                'air_column_m': w.air_column,
+                'flow_m3_s': w.flow_in,
+                'source_volume_m3': w.source_volume,
+                'spilled_m3': w.spilled,
+                'blocks': self.blocks,
+            },
+        )
 
 
 def main(args=None):

@@ -1,24 +1,39 @@
-"""inference_node: one PouringNet step per spectrogram frame -> air_column.
+"""
+inference_node: one PouringNet step per spectrogram frame -> air_column.
 
 The LSTM state is kept between frames and cleared by the `reset` service
 (the controller calls it at each pour start). A frame where the model hears
 no pour is published as REP 117 "no detection" (+inf); a malformed image as
 "invalid" (nan), so a subscriber always sees that the node is alive.
 """
-import time
+
 from pathlib import Path
+import time
 
 from rclpy.node import Node
-from sensor_msgs.msg import Image, Range
+from sensor_msgs.msg import Image
+from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
 
-from ..config_paths import default_containers_file, default_model_path
+from .common import declare
+from .common import Diagnostics
+from .common import OK
+from .common import on_set
+from .common import RELIABLE_QOS
+from .common import run
+from .common import STREAM_QOS
+from .common import WARN
+from ..config_paths import default_containers_file
+from ..config_paths import default_model_path
 from ..core.containers import load_containers
 from ..core.dsp import DspConfig
-from ..core.model import StreamingModel, load_model
-from ..messages import INVALID, NO_READING, air_column_range, unpack_spectrogram
+from ..core.model import load_model
+from ..core.model import StreamingModel
+from ..messages import air_column_range
+from ..messages import INVALID
+from ..messages import NO_READING
+from ..messages import unpack_spectrogram
 from ..params import INFERENCE
-from .common import OK, RELIABLE_QOS, STREAM_QOS, WARN, Diagnostics, declare, on_set, run
 
 
 class InferenceNode(Node):
@@ -42,8 +57,10 @@ class InferenceNode(Node):
         self.create_subscription(Image, 'spectrogram', self.on_spectrogram, STREAM_QOS)
         self.create_service(Trigger, 'reset', self.on_reset)
         Diagnostics(self, self.diagnostics)
-        self.get_logger().info(f'model {path} ({self.cfg.kind}, span {self.cfg.span_mm} mm), '
-                               f'container {self.p["container"] or "unknown"!r}')
+        self.get_logger().info(
+            f'model {path} ({self.cfg.kind}, span {self.cfg.span_mm} mm), '
+            f'container {self.p["container"] or "unknown"!r}'
+        )
 
     def mouth_radius(self, name):
         return self.containers[name].mouth_radius if name else None
@@ -51,7 +68,8 @@ class InferenceNode(Node):
     def validate(self, values):
         name = values.get('container', '')
         if name and name not in self.containers:
-            return f'container {name!r} is not in the containers file (known: {sorted(self.containers)})'
+            return (f'container {name!r} is not in the containers file '
+                    f'(known: {sorted(self.containers)})')
         return None
 
     def apply(self, changes):
@@ -66,7 +84,9 @@ class InferenceNode(Node):
         except ValueError as exc:
             self.counts['invalid'] += 1
             self.get_logger().warn(f'dropped a spectrogram: {exc}', throttle_duration_sec=2.0)
-            self.pub.publish(air_column_range(msg.header.stamp, INVALID, self.span_m, self.p['frame_id']))
+            self.pub.publish(
+                air_column_range(msg.header.stamp, INVALID, self.span_m, self.p['frame_id'])
+            )
             return
         for frame in frames:
             t0 = time.perf_counter()
@@ -80,7 +100,9 @@ class InferenceNode(Node):
             else:
                 self.counts['no_reading'] += 1
                 value = NO_READING
-            self.pub.publish(air_column_range(msg.header.stamp, value, self.span_m, self.p['frame_id']))
+            self.pub.publish(
+                air_column_range(msg.header.stamp, value, self.span_m, self.p['frame_id'])
+            )
 
     def on_reset(self, request, response):
         self.net.reset()
@@ -90,8 +112,11 @@ class InferenceNode(Node):
 
     def diagnostics(self):
         level = OK if self.counts['frames'] else WARN
-        return level, 'running' if self.counts['frames'] else 'no spectrogram yet', {
-            **self.counts, 'presence': self.last_presence, 'step_ms': self.step_ms}
+        return (
+            level,
+            'running' if self.counts['frames'] else 'no spectrogram yet',
+            {**self.counts, 'presence': self.last_presence, 'step_ms': self.step_ms},
+        )
 
 
 def main(args=None):

@@ -1,4 +1,5 @@
-"""pour_controller_node: tilts the source, stops when H_a reaches the target.
+"""
+pour_controller_node: tilts the source, stops when H_a reaches the target.
 
 A thin adapter over core.control.PourController: parameters become a
 PourConfig, messages become times and numbers, the commands it returns become
@@ -6,28 +7,47 @@ JointTrajectory messages (an empty one = stop). The stop decision runs in the
 air_column callback itself, so a stop leaves within the callback that saw the
 reading; the timer keeps the heartbeat and the timeouts going.
 """
+
 import dataclasses
 from pathlib import Path
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from rclpy.node import Node
-from sensor_msgs.msg import JointState, Range
+from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Range
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectoryPoint
 
-from ..config_paths import default_containers_file, default_model_path
+from .common import declare
+from .common import Diagnostics
+from .common import ERROR
+from .common import LATCHED_QOS
+from .common import OK
+from .common import on_set
+from .common import RELIABLE_QOS
+from .common import run
+from .common import SENSOR_QOS
+from .common import WARN
+from ..config_paths import default_containers_file
+from ..config_paths import default_model_path
 from ..core.containers import load_containers
-from ..core.control import UR5_JOINTS, PourConfig, PourController, PourError, PourState, validate_target
+from ..core.control import PourConfig
+from ..core.control import PourController
+from ..core.control import PourError
+from ..core.control import PourState
+from ..core.control import UR5_JOINTS
+from ..core.control import validate_target
 from ..messages import reading_of
 from ..params import CONTROLLER
-from .common import ERROR, LATCHED_QOS, OK, RELIABLE_QOS, SENSOR_QOS, WARN, Diagnostics, declare, on_set, run
 
 CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
 
 
 def model_span_m(path) -> tuple:
     from ..core.model import load_model
+
     return tuple(v / 1000.0 for v in load_model(path).cfg.span_mm)
 
 
@@ -59,7 +79,8 @@ class PourControllerNode(Node):
     def validate(self, values) -> str:
         name = values['container']
         if name and name not in self.containers:
-            return f'container {name!r} is not in the containers file (known: {sorted(self.containers)})'
+            return (f'container {name!r} is not in the containers file '
+                    f'(known: {sorted(self.containers)})')
         height = self.containers[name].height if name else None
         reason = validate_target(values['target_air_column'], self.span_m, height)
         if reason:
@@ -92,12 +113,16 @@ class PourControllerNode(Node):
             try:
                 self.joint_index = [list(msg.name).index(n) for n in UR5_JOINTS]
             except ValueError:
-                self.get_logger().error(f'joint_states lacks UR5 joints: {list(msg.name)}',
-                                        throttle_duration_sec=5.0)
+                self.get_logger().error(
+                    f'joint_states lacks UR5 joints: {list(msg.name)}', throttle_duration_sec=5.0
+                )
                 return
         pos = [msg.position[i] for i in self.joint_index]
-        vel = [msg.velocity[i] for i in self.joint_index] if len(msg.velocity) == len(msg.name) \
+        vel = (
+            [msg.velocity[i] for i in self.joint_index]
+            if len(msg.velocity) == len(msg.name)
             else [0.0] * len(pos)
+        )
         self.ctl.on_joints(self.now(), pos, vel)
 
     def on_air_column(self, msg):
@@ -114,7 +139,9 @@ class PourControllerNode(Node):
         if self.reset_client.service_is_ready():
             self.reset_client.call_async(Trigger.Request())
         else:
-            self.get_logger().warn('inference reset service not available; its state is not cleared')
+            self.get_logger().warn(
+                'inference reset service not available; its state is not cleared'
+            )
         self.get_logger().info(f'pour started, target {self.ctl.cfg.target_air_column:.4f} m')
         self.step()
         response.success, response.message = True, 'pouring'
@@ -124,7 +151,10 @@ class PourControllerNode(Node):
         was = self.ctl.state
         self.ctl.abort(self.now(), 'abort requested')
         self.step()
-        response.success = self.ctl.state == PourState.ABORTED or was in (PourState.IDLE, PourState.DONE)
+        response.success = self.ctl.state == PourState.ABORTED or was in (
+            PourState.IDLE,
+            PourState.DONE,
+        )
         response.message = self.ctl.state.value
         return response
 
@@ -144,8 +174,10 @@ class PourControllerNode(Node):
         msg.joint_names = list(UR5_JOINTS)
         if cmd.kind == 'move':
             secs = int(cmd.duration)
-            pt = JointTrajectoryPoint(positions=list(cmd.positions),
-                                      time_from_start=DurationMsg(sec=secs, nanosec=int((cmd.duration - secs) * 1e9)))
+            pt = JointTrajectoryPoint(
+                positions=list(cmd.positions),
+                time_from_start=DurationMsg(sec=secs, nanosec=int((cmd.duration - secs) * 1e9)),
+            )
             msg.points = [pt]
         return msg  # no points: stop now
 
@@ -166,10 +198,17 @@ class PourControllerNode(Node):
         level = ERROR if self.ctl.state == PourState.ABORTED else OK
         if self.ctl.state == PourState.IDLE and not self.ctl._joints:
             level = WARN
-        return level, self.published_state or '', {
-            'state': self.ctl.state.value, 'target_air_column': self.ctl.cfg.target_air_column,
-            'last_reading': r.last_reading if r.last_reading is not None else float('nan'),
-            'rate_m_s': self.ctl.rate() or 0.0, 'reason': r.reason}
+        return (
+            level,
+            self.published_state or '',
+            {
+                'state': self.ctl.state.value,
+                'target_air_column': self.ctl.cfg.target_air_column,
+                'last_reading': r.last_reading if r.last_reading is not None else float('nan'),
+                'rate_m_s': self.ctl.rate() or 0.0,
+                'reason': r.reason,
+            },
+        )
 
 
 def main(args=None):

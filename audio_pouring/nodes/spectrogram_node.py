@@ -1,9 +1,11 @@
-"""spectrogram_node: audio (any rate) -> 16 kHz -> one dB STFT frame per hop.
+"""
+spectrogram_node: audio (any rate) -> 16 kHz -> one dB STFT frame per hop.
 
 Bad chunks (NaN/inf, empty, no or a wrong sample rate) are dropped, counted
 in /diagnostics and logged (throttled); they never reach the framer, so they
 produce no frame and therefore no reading downstream.
 """
+
 import time
 
 from rclpy.duration import Duration
@@ -11,10 +13,21 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray
 
-from ..core.dsp import DspConfig, Resampler, StftFramer
-from ..messages import AudioMessageError, pack_spectrogram, unpack_audio
+from .common import declare
+from .common import Diagnostics
+from .common import ERROR
+from .common import OK
+from .common import on_set
+from .common import run
+from .common import STREAM_QOS
+from .common import WARN
+from ..core.dsp import DspConfig
+from ..core.dsp import Resampler
+from ..core.dsp import StftFramer
+from ..messages import AudioMessageError
+from ..messages import pack_spectrogram
+from ..messages import unpack_audio
 from ..params import SPECTROGRAM
-from .common import ERROR, OK, STREAM_QOS, WARN, Diagnostics, declare, on_set, run
 
 
 class SpectrogramNode(Node):
@@ -39,7 +52,9 @@ class SpectrogramNode(Node):
             samples, rate = unpack_audio(msg)
             expected = self.p['expected_sample_rate']
             if expected and rate != expected:
-                raise AudioMessageError(f'audio at {rate} Hz, expected_sample_rate is {expected} Hz')
+                raise AudioMessageError(
+                    f'audio at {rate} Hz, expected_sample_rate is {expected} Hz'
+                )
         except AudioMessageError as exc:
             self.counts['rejected'] += 1
             self.last_error = str(exc)
@@ -49,8 +64,10 @@ class SpectrogramNode(Node):
             if self.resampler is not None:
                 # A new stream: what is buffered belongs to the old rate.
                 self.counts['rate_changes'] += 1
-                self.get_logger().warn(f'audio rate changed {self.resampler.rate_in} -> {rate} Hz; '
-                                       'restarting the spectrogram')
+                self.get_logger().warn(
+                    f'audio rate changed {self.resampler.rate_in} -> {rate} Hz; '
+                    'restarting the spectrogram'
+                )
                 self.framer.reset()
             self.resampler = Resampler(rate, self.dsp.sample_rate)
         self.counts['chunks'] += 1
@@ -59,17 +76,23 @@ class SpectrogramNode(Node):
         pending = self.framer.samples_since_last_frame
         for k, frame in enumerate(frames):
             behind = pending + (len(frames) - 1 - k) * self.dsp.hop
-            stamp = now - Duration(nanoseconds=int(1e9 * (behind / self.dsp.sample_rate
-                                                          + self.resampler.delay_s)))
+            stamp = now - Duration(
+                nanoseconds=int(1e9 * (behind / self.dsp.sample_rate + self.resampler.delay_s))
+            )
             self.pub.publish(pack_spectrogram(frame[None], stamp.to_msg(), self.p['frame_id']))
         self.counts['frames'] += len(frames)
         self.proc_ms = 1e3 * (time.perf_counter() - t0)
 
     def diagnostics(self):
         if self.counts['chunks'] == 0:
-            level, msg = (ERROR, self.last_error) if self.counts['rejected'] else (WARN, 'no audio yet')
+            level, msg = (
+                (ERROR, self.last_error) if self.counts['rejected'] else (WARN, 'no audio yet')
+            )
         elif self.counts['rejected']:
-            level, msg = WARN, f'{self.counts["rejected"]} chunks rejected; last: {self.last_error}'
+            level, msg = (
+                WARN,
+                f'{self.counts["rejected"]} chunks rejected; last: {self.last_error}',
+            )
         else:
             level, msg = OK, 'streaming'
         rate = self.resampler.rate_in if self.resampler else 0

@@ -1,4 +1,5 @@
-"""Domain-randomised training and test sets, deterministic by seed.
+"""
+Domain-randomised training and test sets, deterministic by seed.
 
 Ranges (the model card repeats them; `RANGES` is the one source):
 - containers: cylinder, tapered cup, mug (bulged), bottle with a neck;
@@ -16,14 +17,21 @@ Ranges (the model card repeats them; `RANGES` is the one source):
 The held-out test set (`held_out_containers`) uses containers that are not drawn
 from these ranges: taller (to 250 mm) and wider or narrower mouths.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
 
+from .pour import ML
+from .pour import PourProfile
+from .synth import Acoustics
+from .synth import render_background
+from .synth import render_pour
+from .synth import Room
 from ..core import containers as cont
-from ..core.dsp import DspConfig, Resampler, spectrogram_db
-from .pour import ML, PourProfile
-from .synth import Acoustics, Room, render_background, render_pour
+from ..core.dsp import DspConfig
+from ..core.dsp import Resampler
+from ..core.dsp import spectrogram_db
 
 RANGES = {
     'height_m': (0.06, 0.26),
@@ -48,7 +56,9 @@ def random_container(rng) -> cont.Container:
     if kind == 'tapered':
         return cont.tapered('tapered', h, r * rng.uniform(0.55, 0.95), r)
     if kind == 'mug':
-        return cont.Container('mug', ((0.0, r * 0.97), (h * 0.5, r * rng.uniform(1.0, 1.12)), (h, r)))
+        return cont.Container(
+            'mug', ((0.0, r * 0.97), (h * 0.5, r * rng.uniform(1.0, 1.12)), (h, r))
+        )
     rn = rng.uniform(*RANGES['neck_radius_m'])
     rb = rng.uniform(max(r, rn * 1.6), 0.05)
     neck_start = h * rng.uniform(0.6, 0.85)
@@ -58,9 +68,9 @@ def random_container(rng) -> cont.Container:
 def held_out_containers() -> list:
     """Held-out geometries: none is drawn by random_container's ranges."""
     return [
-        cont.cylinder('tall_cylinder_r18', 0.24, 0.018),          # taller, narrow mouth
-        cont.cylinder('wide_jar_r50', 0.13, 0.050),               # mouth wider than trained
-        cont.tapered('tall_cup_r52', 0.20, 0.034, 0.052),         # tapered, wide, tall
+        cont.cylinder('tall_cylinder_r18', 0.24, 0.018),  # taller, narrow mouth
+        cont.cylinder('wide_jar_r50', 0.13, 0.050),  # mouth wider than trained
+        cont.tapered('tall_cup_r52', 0.20, 0.034, 0.052),  # tapered, wide, tall
         cont.Container('beaker_r28', ((0.0, 0.028), (0.15, 0.028), (0.155, 0.030))),  # lip flare
         cont.bottle('carafe_neck22', 0.25, 0.048, 0.022, 0.15, 0.19),
         cont.tapered('glass_r33', 0.12, 0.026, 0.033),
@@ -70,14 +80,23 @@ def held_out_containers() -> list:
 def random_acoustics(rng) -> Acoustics:
     lo, hi = sorted(np.exp(rng.uniform(np.log(0.5), np.log(4.0), 2)))
     return Acoustics(
-        turbulence_db=rng.uniform(-6, 6), turbulence_tilt=rng.uniform(-1.5, 0.0),
-        bubble_rate=rng.uniform(30, 400), bubble_radius_mm=(lo, max(hi, lo * 1.2)),
-        bubble_db=rng.uniform(-10, 6), wall_loss=rng.uniform(1.0, 4.0),
-        extra_damping=rng.uniform(0.0, 0.03), wall_mode_hz=rng.uniform(1200, 5000),
-        wall_mode_q=rng.uniform(10, 80), wall_mode_db=rng.uniform(-30, -8),
-        wall_mode_drop=rng.uniform(0.1, 0.4), direct_db=rng.uniform(-25, -5),
-        direct_tilt=rng.uniform(-2.0, 0.0), splash_rate_hz=rng.uniform(2, 15),
-        splash_depth=rng.uniform(0, 0.8), click_db=rng.uniform(-20, 10))
+        turbulence_db=rng.uniform(-6, 6),
+        turbulence_tilt=rng.uniform(-1.5, 0.0),
+        bubble_rate=rng.uniform(30, 400),
+        bubble_radius_mm=(lo, max(hi, lo * 1.2)),
+        bubble_db=rng.uniform(-10, 6),
+        wall_loss=rng.uniform(1.0, 4.0),
+        extra_damping=rng.uniform(0.0, 0.03),
+        wall_mode_hz=rng.uniform(1200, 5000),
+        wall_mode_q=rng.uniform(10, 80),
+        wall_mode_db=rng.uniform(-30, -8),
+        wall_mode_drop=rng.uniform(0.1, 0.4),
+        direct_db=rng.uniform(-25, -5),
+        direct_tilt=rng.uniform(-2.0, 0.0),
+        splash_rate_hz=rng.uniform(2, 15),
+        splash_depth=rng.uniform(0, 0.8),
+        click_db=rng.uniform(-20, 10),
+    )
 
 
 def random_noise(rng, speech_max=None) -> dict:
@@ -95,14 +114,17 @@ def random_room(rng, noise=None, gain_db=None) -> Room:
     # Every value is drawn even when overridden, so an override changes that
     # value only and the rest of the clip stays the same for the same seed.
     drawn_noise, drawn_gain = random_noise(rng), rng.uniform(*RANGES['gain_dbfs'])
-    return Room(rt60_s=rng.uniform(*RANGES['rt60_s']), wet_db=rng.uniform(-25, -6),
-                noise=drawn_noise if noise is None else noise,
-                gain_db=drawn_gain if gain_db is None else gain_db,
-                quantise_bits=16 if rng.random() < 0.5 else 0)
+    return Room(
+        rt60_s=rng.uniform(*RANGES['rt60_s']),
+        wet_db=rng.uniform(-25, -6),
+        noise=drawn_noise if noise is None else noise,
+        gain_db=drawn_gain if gain_db is None else gain_db,
+        quantise_bits=16 if rng.random() < 0.5 else 0,
+    )
 
 
 def random_profile(container, rng, max_len_s=11.0) -> tuple:
-    """A pour that starts somewhere in the container and stops short of the brim."""
+    """Draw a pour that starts somewhere in the container and stops short of the brim."""
     cap = container.capacity
     rate = rng.uniform(*RANGES['rate_ml_s']) * ML
     v0 = cap * rng.uniform(0.0, 0.25) ** 1.5
@@ -110,7 +132,9 @@ def random_profile(container, rng, max_len_s=11.0) -> tuple:
     v_end = min(v_end, container.volume_for_air_column(0.004))
     start = rng.uniform(0.2, 2.0)
     up, down = rng.uniform(0.15, 0.8), rng.uniform(0.15, 0.5)
-    dur = float(np.clip((v_end - v0) / rate - 0.5 * (up + down), 1.0, max_len_s - start - up - down - 0.3))
+    dur = float(
+        np.clip((v_end - v0) / rate - 0.5 * (up + down), 1.0, max_len_s - start - up - down - 0.3)
+    )
     profile = PourProfile(start, dur, rate, up, down, rng.uniform(0.0, 0.25), v0)
     length = min(max_len_s + 1.5, start + up + dur + down + rng.uniform(0.3, 1.5))
     return profile, length
@@ -118,9 +142,9 @@ def random_profile(container, rng, max_len_s=11.0) -> tuple:
 
 @dataclass
 class Example:
-    frames_db: np.ndarray   # (T, 257) float32
-    air_mm: np.ndarray      # (T,) H_a at each frame's last sample (nan: no container)
-    pouring: np.ndarray     # (T,) bool: the pour is audible in this frame
+    frames_db: np.ndarray  # (T, 257) float32
+    air_mm: np.ndarray  # (T,) H_a at each frame's last sample (nan: no container)
+    pouring: np.ndarray  # (T,) bool: the pour is audible in this frame
     container: str
     sample_rate: int
     mouth_radius: float = float('nan')  # m; nan: no container (a no-pour clip)
@@ -136,7 +160,9 @@ def to_frames(clip, dsp: DspConfig = DspConfig()) -> Example:
     return Example(frames, clip.air_column[idx] * 1000.0, pouring, '', clip.sample_rate)
 
 
-def make_example(seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None) -> Example:
+def make_example(
+    seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None
+) -> Example:
     rng = np.random.default_rng(seed)
     sr = sr or int(rng.choice(RANGES['sample_rates'], p=[0.8, 0.15, 0.05]))
     drawn_no_pour = rng.random() < RANGES['no_pour_fraction']  # drawn always: same stream
@@ -174,6 +200,7 @@ def build(seeds, workers=2, desc='clips', **kwargs) -> list:
     from functools import partial
 
     from tqdm import tqdm
+
     fn = partial(make_example, **kwargs)
     if workers <= 1:
         return [fn(s) for s in tqdm(seeds, desc=desc)]

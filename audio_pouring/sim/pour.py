@@ -1,4 +1,5 @@
-"""Liquid flow and level dynamics of one pour into a target container.
+"""
+Liquid flow and level dynamics of one pour into a target container.
 
 The stream leaves the source at Q_out(t); it lands in the target a transport
 delay later (the fall time), so the level, and the sound, follow Q_in(t).
@@ -6,6 +7,7 @@ Flow rises while the tilt passes the spill angle, wavers (glugging, a hand or
 an arm that is not perfectly steady) and falls when the pour is stopped; the
 level never passes the brim.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,12 +21,12 @@ ML = 1e-6  # m^3
 class PourProfile:
     """Parameters of one pour's flow history (SI units)."""
 
-    start_s: float          # stream reaches the target at this time
-    duration_s: float       # of the flowing phase at full rate
-    rate_m3s: float         # mean flow at full rate
+    start_s: float  # stream reaches the target at this time
+    duration_s: float  # of the flowing phase at full rate
+    rate_m3s: float  # mean flow at full rate
     ramp_up_s: float
     ramp_down_s: float
-    waver: float            # relative std of slow flow fluctuations
+    waver: float  # relative std of slow flow fluctuations
     initial_volume_m3: float = 0.0
 
 
@@ -37,7 +39,9 @@ def flow_series(profile: PourProfile, t: np.ndarray, rng: np.random.Generator) -
     # Slow fluctuation: low-passed noise, a few Hz wide, drawn at 100 Hz.
     coarse_t = np.arange(t[0] - 0.5, t[-1] + 0.5, 0.01)
     kernel = np.hanning(51)
-    slow = np.convolve(rng.standard_normal(len(coarse_t)), kernel / np.sqrt(np.sum(kernel ** 2)), 'same')
+    slow = np.convolve(
+        rng.standard_normal(len(coarse_t)), kernel / np.sqrt(np.sum(kernel**2)), 'same'
+    )
     slow = np.interp(t, coarse_t, slow)
     return profile.rate_m3s * env * np.clip(1 + profile.waver * slow, 0.2, 2.0)
 

@@ -1,23 +1,39 @@
-"""A pouring scene: the liquid world and its sound, one audio block per step.
+"""
+A pouring scene: the liquid world and its sound, one audio block per step.
 
 What fake_mic_node publishes and what the lockstep closed loop hears: the
 tilt in, LiquidWorld advanced by one block, PourSynth's block out.
 """
+
 import numpy as np
 
-from ..core.containers import Container
 from .dataset import random_acoustics
-from .synth import NOISE_KINDS, PourSynth, Room
-from .world import LiquidWorld, SourceConfig
+from .synth import NOISE_KINDS
+from .synth import PourSynth
+from .synth import Room
+from .world import LiquidWorld
+from .world import SourceConfig
+from ..core.containers import Container
 
 
 class PouringScene:
-    def __init__(self, container: Container, *, source: SourceConfig = SourceConfig(),
-                 initial_volume=0.0, noise=('fan', 'hum'), snr_db=30.0, gain_db=-30.0,
-                 sample_rate=44100, seed=0):
+    def __init__(
+        self,
+        container: Container,
+        *,
+        source: SourceConfig = SourceConfig(),
+        initial_volume=0.0,
+        noise=('fan', 'hum'),
+        snr_db=30.0,
+        gain_db=-30.0,
+        sample_rate=44100,
+        seed=0,
+    ):
         unknown = set(noise) - set(NOISE_KINDS)
         if unknown:
-            raise ValueError(f'unknown noise kinds {sorted(unknown)}; known: {sorted(NOISE_KINDS)}')
+            raise ValueError(
+                f'unknown noise kinds {sorted(unknown)}; known: {sorted(NOISE_KINDS)}'
+            )
         self.container, self.source, self.initial_volume = container, source, initial_volume
         rng = np.random.default_rng(seed)
         each = -snr_db - 10 * np.log10(max(1, len(noise)))  # the noises add up to snr_db below
@@ -28,7 +44,7 @@ class PouringScene:
         self.reset()
 
     def reset(self) -> None:
-        """An empty target and a full source, for the next pour."""
+        """Empty the target and fill the source, for the next pour."""
         self.world = LiquidWorld(self.source, self.container, self.initial_volume)
 
     def step(self, tilt: float) -> np.ndarray:

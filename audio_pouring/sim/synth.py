@@ -1,4 +1,5 @@
-"""Pouring-sound synthesis realistic enough to train on.
+"""
+Pouring-sound synthesis realistic enough to train on.
 
 The sound of a pour, as heard by a microphone, is built from:
 - excitation at the liquid surface: stream turbulence (shaped noise, modulated
@@ -12,14 +13,20 @@ The sound of a pour, as heard by a microphone, is built from:
   broadband hiss, speech-like babble), microphone distance and gain, clipping.
 Every random draw comes from the generator passed in, so a seed fixes a clip.
 """
-from dataclasses import dataclass, field
+
+from dataclasses import dataclass
+from dataclasses import field
 
 import numpy as np
-from scipy import fft, signal
+from scipy import fft
+from scipy import signal
 
+from .acoustics import air_column_response
+from .acoustics import wall_mode_response
+from .pour import flow_series
+from .pour import level_series
+from .pour import PourProfile
 from ..core.containers import Container
-from .acoustics import air_column_response, wall_mode_response
-from .pour import PourProfile, flow_series, level_series
 
 BLOCK_S = 0.016  # the level is held constant over one synthesis block
 
@@ -28,21 +35,21 @@ BLOCK_S = 0.016  # the level is held constant over one synthesis block
 class Acoustics:
     """How the pour sounds (domain-randomised per clip)."""
 
-    turbulence_db: float = 0.0      # level of the stream noise at the surface
-    turbulence_tilt: float = -0.5   # spectral slope exponent of that noise
-    bubble_rate: float = 150.0      # bubbles per second at full flow
+    turbulence_db: float = 0.0  # level of the stream noise at the surface
+    turbulence_tilt: float = -0.5  # spectral slope exponent of that noise
+    bubble_rate: float = 150.0  # bubbles per second at full flow
     bubble_radius_mm: tuple = (0.6, 3.0)
     bubble_db: float = 0.0
-    wall_loss: float = 1.0          # x Kirchhoff boundary-layer loss
-    extra_damping: float = 0.01     # frequency-proportional loss (foam, rough surface)
+    wall_loss: float = 1.0  # x Kirchhoff boundary-layer loss
+    extra_damping: float = 0.01  # frequency-proportional loss (foam, rough surface)
     wall_mode_hz: float = 2500.0
     wall_mode_q: float = 40.0
     wall_mode_db: float = -20.0
-    wall_mode_drop: float = 0.3     # relative drop of the wall mode when full
-    direct_db: float = -15.0        # stream sound that bypasses the air column
+    wall_mode_drop: float = 0.3  # relative drop of the wall mode when full
+    direct_db: float = -15.0  # stream sound that bypasses the air column
     splash_rate_hz: float = 8.0
     splash_depth: float = 0.5
-    click_db: float = 0.0           # impulsive splashes (the vertical streaks of a real pour)
+    click_db: float = 0.0  # impulsive splashes (the vertical streaks of a real pour)
     direct_tilt: float = -1.0
 
 
@@ -50,9 +57,9 @@ class Acoustics:
 class Room:
     rt60_s: float = 0.3
     wet_db: float = -12.0
-    noise: dict = field(default_factory=dict)   # kind -> level dB relative to the pour
-    gain_db: float = -30.0                      # pour level at the ADC, dBFS rms
-    quantise_bits: int = 0                      # 0 = float
+    noise: dict = field(default_factory=dict)  # kind -> level dB relative to the pour
+    gain_db: float = -30.0  # pour level at the ADC, dBFS rms
+    quantise_bits: int = 0  # 0 = float
 
 
 def _blocks(n_samples, sr):
@@ -61,7 +68,8 @@ def _blocks(n_samples, sr):
 
 
 def time_varying_filter(x, responses, hop, nfft):
-    """Filter x with one frequency response per block (overlap-add, linear conv).
+    """
+    Filter x with one frequency response per block (overlap-add, linear conv).
 
     responses: (n_blocks, nfft // 2 + 1); block b is centred on sample b * hop.
     """
@@ -76,7 +84,6 @@ def time_varying_filter(x, responses, hop, nfft):
     for b in range(n_blocks):
         out[b * hop:b * hop + nfft] += y_blocks[b]
     return out[win_len // 2:win_len // 2 + len(x)]
-
 
 
 def _colored_noise(n, exponent, rng, sr):
@@ -94,7 +101,7 @@ class BlockConvolver:
         self.block = block
         parts = -(-len(ir) // block)
         padded = np.zeros(parts * block)
-        padded[:len(ir)] = ir
+        padded[: len(ir)] = ir
         self._h = np.fft.rfft(padded.reshape(parts, block), 2 * block, axis=1)
         self._x = np.zeros_like(self._h)  # spectra of the last `parts` input blocks
         self._prev = np.zeros(block)
@@ -113,7 +120,7 @@ def _reverb_ir(sr, rt60, rng):
     ir = rng.standard_normal(n) * np.exp(-6.91 * t / rt60)
     ir = signal.lfilter([1.0], [1.0, -0.6], ir)  # air and walls absorb highs
     ir[: int(0.003 * sr)] = 0
-    return ir / np.sqrt(np.sum(ir ** 2) + 1e-12)
+    return ir / np.sqrt(np.sum(ir**2) + 1e-12)
 
 
 def _speech_like(n, sr, rng):
@@ -129,8 +136,10 @@ def _speech_like(n, sr, rng):
     syll = max(1, int(rng.uniform(0.12, 0.25) / BLOCK_S))
     for s in range(0, n_blocks, syll):
         formants = (rng.uniform(300, 900), rng.uniform(900, 2500), rng.uniform(2400, 3500))
-        shape = sum(wall_mode_response(freqs, fm, rng.uniform(5, 12)) / (i + 1)
-                    for i, fm in enumerate(formants))
+        shape = sum(
+            wall_mode_response(freqs, fm, rng.uniform(5, 12)) / (i + 1)
+            for i, fm in enumerate(formants)
+        )
         resp[s:s + syll] = shape * (rng.uniform(0.0, 1.0) > 0.25)
     y = time_varying_filter(pulses, resp, hop, nfft)
     return y / (np.std(y) + 1e-12)
@@ -140,16 +149,20 @@ def _fan(n, sr, rng):
     t = np.arange(n) / sr
     blade = rng.uniform(60, 300)
     y = _colored_noise(n, -1.5, rng, sr)
-    y += sum(rng.uniform(0.2, 1.0) * np.sin(2 * np.pi * blade * k * t + rng.uniform(0, 6.3))
-             for k in (1, 2, 3))
+    y += sum(
+        rng.uniform(0.2, 1.0) * np.sin(2 * np.pi * blade * k * t + rng.uniform(0, 6.3))
+        for k in (1, 2, 3)
+    )
     return y / np.std(y)
 
 
 def _hum(n, sr, rng):
     t = np.arange(n) / sr
     mains = rng.choice([50.0, 60.0])
-    y = sum(rng.uniform(0.1, 1.0) / k * np.sin(2 * np.pi * mains * k * t + rng.uniform(0, 6.3))
-            for k in range(1, 12))
+    y = sum(
+        rng.uniform(0.1, 1.0) / k * np.sin(2 * np.pi * mains * k * t + rng.uniform(0, 6.3))
+        for k in range(1, 12)
+    )
     return y / np.std(y)
 
 
@@ -173,15 +186,16 @@ def background(n, sr, noise: dict, rng):
 class Clip:
     """A rendered clip and its truth on the audio sample grid."""
 
-    audio: np.ndarray        # float32 mono in [-1, 1]
+    audio: np.ndarray  # float32 mono in [-1, 1]
     sample_rate: int
-    air_column: np.ndarray   # m, per sample (nan where there is no container)
-    flow: np.ndarray         # m^3/s into the target, per sample
-    pouring: np.ndarray      # bool per sample: liquid is landing, the pour is audible
+    air_column: np.ndarray  # m, per sample (nan where there is no container)
+    flow: np.ndarray  # m^3/s into the target, per sample
+    pouring: np.ndarray  # bool per sample: liquid is landing, the pour is audible
 
 
 class PourSynth:
-    """The sound of a pour, one 16 ms block at a time, from the flow and level.
+    """
+    The sound of a pour, one 16 ms block at a time, from the flow and level.
 
     This is the one synthesizer: `render_pour` drives it over a precomputed
     pour for training data, fake_mic_node drives it live from the simulated
@@ -194,8 +208,15 @@ class PourSynth:
 
     LATENCY_BLOCKS = 2
 
-    def __init__(self, container: Container, acoustics: Acoustics, room: Room, sr: int,
-                 rng: np.random.Generator, background_s: float = 20.0):
+    def __init__(
+        self,
+        container: Container,
+        acoustics: Acoustics,
+        room: Room,
+        sr: int,
+        rng: np.random.Generator,
+        background_s: float = 20.0,
+    ):
         self.container, self.ac, self.room, self.sr, self.rng = container, acoustics, room, sr, rng
         self.hop = hop = int(round(BLOCK_S * sr))
         self.win = 4 * hop
@@ -205,9 +226,9 @@ class PourSynth:
         self._freqs = freqs
         f = np.maximum(freqs, 20.0)
         self._turb_shape = f ** (acoustics.turbulence_tilt / 2)
-        self._turb_shape /= np.sqrt(np.mean(self._turb_shape ** 2))
+        self._turb_shape /= np.sqrt(np.mean(self._turb_shape**2))
         self._direct_shape = f ** (acoustics.direct_tilt / 2)
-        self._direct_shape /= np.sqrt(np.mean(self._direct_shape ** 2))
+        self._direct_shape /= np.sqrt(np.mean(self._direct_shape**2))
         # Above 8 kHz (gone after resampling to 16 kHz) the air column is held
         # flat at its 8 kHz value: resonances there cost the most and matter least.
         self._n_low = int(np.searchsorted(freqs, 8000.0)) + 1
@@ -225,7 +246,7 @@ class PourSynth:
         self._reset_streams()
 
     def _reset_streams(self):
-        self._exc = np.zeros((3, self.win))   # turbulence (white), surface events, direct (white)
+        self._exc = np.zeros((3, self.win))  # turbulence (white), surface events, direct (white)
         self._acc = np.zeros(self.nfft + self.win)
         self._events = np.zeros(self.hop + int(0.04 * self.sr))
         self._click_zi = np.zeros(1)
@@ -240,13 +261,19 @@ class PourSynth:
             if len(self._responses) > 512:
                 self._responses.clear()
             ac, c = self.ac, self.container
-            low = self._freqs[:self._n_low]
+            low = self._freqs[: self._n_low]
             segs = c.air_column_segments(min(key * 5e-5, c.height - 1e-3))
-            pipe = air_column_response(low, segs, wall_loss=ac.wall_loss, extra_damping=ac.extra_damping)
+            pipe = air_column_response(
+                low, segs, wall_loss=ac.wall_loss, extra_damping=ac.extra_damping
+            )
             fill = np.clip(level / c.height, 0, 1)
-            wall = wall_mode_response(low, ac.wall_mode_hz * (1 - ac.wall_mode_drop * fill ** 2), ac.wall_mode_q)
+            wall = wall_mode_response(
+                low, ac.wall_mode_hz * (1 - ac.wall_mode_drop * fill**2), ac.wall_mode_q
+            )
             r = np.empty(len(self._freqs), complex)
-            r[:self._n_low] = pipe / (np.abs(pipe).max() + 1e-12) + 10 ** (ac.wall_mode_db / 20) * wall
+            r[: self._n_low] = (
+                pipe / (np.abs(pipe).max() + 1e-12) + 10 ** (ac.wall_mode_db / 20) * wall
+            )
             r[self._n_low:] = abs(r[self._n_low - 1])
             self._responses[key] = r
         return r
@@ -260,15 +287,17 @@ class PourSynth:
             starts = rng.integers(0, hop, count)
             lo, hi = np.log(ac.bubble_radius_mm[0]), np.log(ac.bubble_radius_mm[1])
             radii = np.exp(rng.uniform(lo, hi, count))
-            amps = radii ** 1.5 * rng.lognormal(0, 0.5, count)  # bigger bubbles are louder
+            amps = radii**1.5 * rng.lognormal(0, 0.5, count)  # bigger bubbles are louder
             tt = np.arange(len(out) - hop) / sr
             for t0, r, a in zip(starts, radii, amps):
                 f0 = 3260.0 / r  # Minnaert
                 if f0 > 0.45 * sr:
                     continue
-                damping = 0.043 * f0 + 0.0014 * f0 ** 1.5
+                damping = 0.043 * f0 + 0.0014 * f0**1.5
                 chirp = 1 + 0.1 * damping * tt * rng.uniform(0, 1)  # a rising bubble sharpens
-                out[t0:t0 + len(tt)] += a * np.sin(2 * np.pi * f0 * np.cumsum(chirp) / sr) * np.exp(-damping * tt)
+                out[t0:t0 + len(tt)] += (
+                    a * np.sin(2 * np.pi * f0 * np.cumsum(chirp) / sr) * np.exp(-damping * tt)
+                )
         clicks = np.zeros(hop)
         hits = rng.random(hop) < ac.splash_rate_hz * 4 * rel_flow / sr
         clicks[hits] = rng.standard_normal(int(hits.sum())) * 30 * 10 ** (ac.click_db / 20)
@@ -282,16 +311,21 @@ class PourSynth:
         ac, hop, rng = self.ac, self.hop, self.rng
         rel_flow = max(0.0, float(rel_flow))
         t = self._n * hop / self.sr
-        splash = 1 + ac.splash_depth * self._splash_amount * np.sin(2 * np.pi * ac.splash_rate_hz * t + self._splash_phase)
+        splash = 1 + ac.splash_depth * self._splash_amount * np.sin(
+            2 * np.pi * ac.splash_rate_hz * t + self._splash_phase
+        )
         amp = np.sqrt(rel_flow)
         self._exc = np.roll(self._exc, -hop, axis=1)
-        self._exc[0, -hop:] = rng.standard_normal(hop) * amp * splash * 10 ** (ac.turbulence_db / 20)
+        self._exc[0, -hop:] = (
+            rng.standard_normal(hop) * amp * splash * 10 ** (ac.turbulence_db / 20)
+        )
         self._exc[1, -hop:] = self._new_events(rel_flow)
         self._exc[2, -hop:] = rng.standard_normal(hop) * amp
         spec = np.fft.rfft(self._exc * self._w, self.nfft, axis=1)
-        y = (spec[0] * self._turb_shape + spec[1]) * self._response(level) \
-            + 10 ** (ac.direct_db / 20) * 0.3 * spec[2] * self._direct_shape
-        self._acc[:self.nfft] += np.fft.irfft(y, self.nfft)
+        y = (spec[0] * self._turb_shape + spec[1]) * self._response(level) + 10 ** (
+            ac.direct_db / 20
+        ) * 0.3 * spec[2] * self._direct_shape
+        self._acc[: self.nfft] += np.fft.irfft(y, self.nfft)
         out = self._acc[:hop].copy()
         self._acc = np.concatenate([self._acc[hop:], np.zeros(hop)])
         self._n += 1
@@ -308,9 +342,16 @@ class PourSynth:
         return np.clip(audio, -1.0, 1.0)
 
 
-def render_pour(container: Container, profile: PourProfile, acoustics: Acoustics,
-                room: Room, length_s: float, sr: int, rng: np.random.Generator) -> Clip:
-    """A whole pour, rendered block by block by PourSynth, aligned with its truth."""
+def render_pour(
+    container: Container,
+    profile: PourProfile,
+    acoustics: Acoustics,
+    room: Room,
+    length_s: float,
+    sr: int,
+    rng: np.random.Generator,
+) -> Clip:
+    """Render a whole pour block by block with PourSynth, aligned with its truth."""
     synth = PourSynth(container, acoustics, room, sr, rng, background_s=length_s + 0.5)
     hop = synth.hop
     n = int(length_s * sr)
@@ -325,17 +366,23 @@ def render_pour(container: Container, profile: PourProfile, acoustics: Acoustics
     # Block b is centred on sample b * hop but comes out LATENCY_BLOCKS later.
     audio = audio[synth.LATENCY_BLOCKS * hop:][:n]
     audio = np.pad(audio, (0, n - len(audio)))
-    return Clip(audio.astype(np.float32), sr, air[:n].astype(np.float32), flow[:n].astype(np.float32),
-                rel_flow[:n] > 0.05)
+    return Clip(
+        audio.astype(np.float32),
+        sr,
+        air[:n].astype(np.float32),
+        flow[:n].astype(np.float32),
+        rel_flow[:n] > 0.05,
+    )
 
 
 def render_background(room: Room, length_s: float, sr: int, rng) -> Clip:
-    """A clip with no pour: room noise, speech, hum, or digital silence."""
+    """Render a clip with no pour: room noise, speech, hum, or digital silence."""
     n = int(length_s * sr)
     audio = background(n, sr, room.noise, rng) * 10 ** (room.gain_db / 20)
     if room.quantise_bits:
         q = 2.0 ** (room.quantise_bits - 1)
         audio = np.round(audio * q) / q
     audio = np.clip(audio, -1.0, 1.0).astype(np.float32)
-    return Clip(audio, sr, np.full(n, np.nan, np.float32), np.zeros(n, np.float32),
-                np.zeros(n, bool))
+    return Clip(
+        audio, sr, np.full(n, np.nan, np.float32), np.zeros(n, np.float32), np.zeros(n, bool)
+    )

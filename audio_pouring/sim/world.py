@@ -1,5 +1,7 @@
-"""The liquid world of fake_mic_node: a source container tilted by the arm
-pours into a target container.
+"""
+The liquid world of fake_mic_node.
+
+A source container tilted by the arm pours into a target container.
 
 Source: a cylinder of radius r and height h. Tilted by theta, it can hold
 V_hold = pi r^2 (h - r tan theta); what is above that spills over the lip as a
@@ -7,13 +9,14 @@ weir, Q = Cd (2/3) sqrt(2 g) b head^1.5, so the flow starts past a tilt angle
 that depends on what is left in the source and grows with the tilt. The stream
 lands in the target a transport delay later (its fall time).
 """
+
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.containers import Container
 from .pour import ML
+from ..core.containers import Container
 
 G = 9.81
 # The inflow that PourSynth renders as its "full" pour (relative flow 1.0).
@@ -22,17 +25,22 @@ REFERENCE_FLOW = 30e-6  # m^3/s
 
 @dataclass(frozen=True)
 class SourceConfig:
-    radius: float = 0.03              # m
-    height: float = 0.20              # m
+    radius: float = 0.03  # m
+    height: float = 0.20  # m
     initial_volume: float = 450 * ML  # m^3
-    lip_width: float = 0.01           # m, effective width of the stream over the lip
-    discharge: float = 0.6            # weir discharge coefficient
-    transport_delay: float = 0.12     # s from the lip to the target's surface
+    lip_width: float = 0.01  # m, effective width of the stream over the lip
+    discharge: float = 0.6  # weir discharge coefficient
+    transport_delay: float = 0.12  # s from the lip to the target's surface
 
 
 class LiquidWorld:
-    def __init__(self, source: SourceConfig, target: Container, target_volume: float = 0.0,
-                 dt: float = 0.001):
+    def __init__(
+        self,
+        source: SourceConfig,
+        target: Container,
+        target_volume: float = 0.0,
+        dt: float = 0.001,
+    ):
         self.source, self.target, self.dt = source, target, dt
         self.source_volume = source.initial_volume
         self.target_volume = target_volume
@@ -45,13 +53,13 @@ class LiquidWorld:
     def outflow(self, tilt: float) -> float:
         s = self.source
         theta = float(np.clip(tilt, 0.0, np.radians(85.0)))
-        area = np.pi * s.radius ** 2
+        area = np.pi * s.radius**2
         hold = max(0.0, area * (s.height - s.radius * np.tan(theta)))
         excess = self.source_volume - hold
         if excess <= 0:
             return 0.0
         head = excess / area
-        q = s.discharge * (2 / 3) * np.sqrt(2 * G) * s.lip_width * head ** 1.5
+        q = s.discharge * (2 / 3) * np.sqrt(2 * G) * s.lip_width * head**1.5
         return min(q, self.source_volume / self.dt)
 
     def advance(self, duration: float, tilt: float) -> None:
