@@ -32,11 +32,14 @@ demo: setup
 	$(PY) -m audio_pouring.cli demo
 
 # The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
+# The baselines get a third of PouringNet's steps: on this 2-core machine all three
+# at 12000 steps would take well over an hour.
 TRAIN_STEPS ?= 12000
+BASELINE_STEPS ?= 4000
 train: setup
 	$(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --out models/pouringnet_lstm.pt
-	$(PY) -m audio_pouring.cli train --kind gru --steps $(TRAIN_STEPS) --out models/audio_gru.pt
-	$(PY) -m audio_pouring.cli train --kind fc --steps $(TRAIN_STEPS) --out models/audio_fc.pt
+	$(PY) -m audio_pouring.cli train --kind gru --steps $(BASELINE_STEPS) --out models/audio_gru.pt
+	$(PY) -m audio_pouring.cli train --kind fc --steps $(BASELINE_STEPS) --out models/audio_fc.pt
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

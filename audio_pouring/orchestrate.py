@@ -364,8 +364,12 @@ class Session:
         reply = self.call(n.start_client, Trigger.Request())
         if not reply.success:
             raise RuntimeError(f'start refused: {reply.message}')
+        # (judged on this pour's own state messages: the latched DONE of the
+        # previous pour must not end this one)
         self.spin_until(
-            lambda: n.state.startswith(('DONE', 'ABORTED')), timeout, 'the pour to end'
+            lambda: any(st.startswith(('DONE', 'ABORTED')) for _, st in rec.states),
+            timeout,
+            'the pour to end',
         )
         quiet = time.monotonic()
 

@@ -124,6 +124,9 @@ def train(
 ):
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
+    # Denormal floats (Adam's tiny second moments, decaying LSTM state) made
+    # CPU steps ~3x slower as training went on; flushing them costs nothing.
+    torch.set_flush_denormal(True)
     dsp = DspConfig()
     kw = {} if cache_dir is None else {'cache_dir': cache_dir}
     fs = cached('train', train_seeds, **kw)
