@@ -11,6 +11,7 @@ from audio_pouring.bags import deserialize
 from audio_pouring.bags import read_messages
 from audio_pouring.bags import TEST_BAGS
 from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.dsp import Resampler
 from audio_pouring.orchestrate import NodeProcesses
 from audio_pouring.orchestrate import Session
 import numpy as np
@@ -27,7 +28,8 @@ def recorded_truth(bag):
     chunk, rate = len(audio[0].data), int(audio[0].layout.dim[0].label.split('@')[1][:-2])
     dsp = DspConfig()
     n_in = chunk * len(audio)
-    n_frames = 1 + (int(n_in * dsp.sample_rate / rate) - dsp.n_fft) // dsp.hop
+    n16 = len(Resampler(rate, dsp.sample_rate).push(np.zeros(n_in)))
+    n_frames = 1 + (n16 - dsp.n_fft) // dsp.hop
     end_s = (np.arange(n_frames) * dsp.hop + dsp.n_fft) / dsp.sample_rate
     idx = np.minimum((end_s * rate / chunk).astype(int), len(truth) - 1)
     return np.array(truth)[idx], n_frames
