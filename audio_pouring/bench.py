@@ -185,7 +185,9 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
     first = t[inside & read].min() if (inside & read).any() else np.inf
     locked = inside & (t >= first + LOCK_S)
     seq = ha[locked]
-    jumps = np.abs(np.diff(seq[np.isfinite(seq)]))
+    # jumps between consecutive 16 ms frames that both have a reading
+    jumps = np.abs(np.diff(seq))
+    jumps = jumps[np.isfinite(jumps)]
     slope = (
         np.polyfit(t[locked & read], ha[locked & read], 1)[0]
         if (locked & read).sum() > 2
@@ -206,39 +208,57 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
     }
 
 
+SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency')
+
+
 def main(argv=None):
+    """Run every section, or those named: `python -m audio_pouring.bench closed_loop`."""
+    argv = sys.argv[1:] if argv is None else argv
+    unknown = set(argv) - set(SECTIONS)
+    if unknown:
+        print(f'unknown sections {sorted(unknown)}; known: {SECTIONS}', file=sys.stderr)
+        return 2
+    todo = argv or SECTIONS
+    torch.set_num_threads(1)
     RESULTS.mkdir(parents=True, exist_ok=True)
     model_path = default_model_path()
     model = load_model(model_path, DspConfig())
-    res = perception(model)
-    (RESULTS / 'perception.json').write_text(json.dumps(res, indent=2))
-    print(
-        f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, p99 {res['per_hop_ms']['p99']:.3f} ms; "
-        f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
-        f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
-        f"speedup (p50) {res['speedup_p50']:.1f}x"
-    )
-    if REAL_RECORDING.is_file():
+
+    def write(name, res):
+        (RESULTS / f'{name}.json').write_text(json.dumps(res, indent=2))
+
+    if 'perception' in todo:  # first, while nothing else runs
+        res = perception(model)
+        write('perception', res)
+        print(
+            f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, p99 {res['per_hop_ms']['p99']:.3f} ms; "
+            f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
+            f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
+            f"speedup (p50) {res['speedup_p50']:.1f}x"
+        )
+    if 'real' in todo and REAL_RECORDING.is_file():
         real = real_recording(model_path)
-        (RESULTS / 'real_audio.json').write_text(json.dumps(real, indent=2))
+        write('real_audio', real)
         print('real recording:', json.dumps(real))
-    from .evaluate import evaluate
+    if 'accuracy' in todo:
+        from .evaluate import evaluate
+        from .model_card import write_card
 
-    models = {'lstm': model_path}
-    for kind, name in (('gru', 'audio_gru.pt'), ('fc', 'audio_fc.pt')):
-        if (model_path.parent / name).is_file():
-            models[kind] = model_path.parent / name
-    evaluate(models, out=RESULTS / 'accuracy.json')
-    from .config_paths import default_containers_file
-    from .core.containers import load_containers
+        models = {'lstm': model_path}
+        for kind, name in (('gru', 'audio_gru.pt'), ('fc', 'audio_fc.pt')):
+            if (model_path.parent / name).is_file():
+                models[kind] = model_path.parent / name
+        evaluate(models, out=RESULTS / 'accuracy.json')
+        print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
+    if 'closed_loop' in todo:
+        from .config_paths import default_containers_file
+        from .core.containers import load_containers
 
-    cl = closed_loop(model, load_containers(default_containers_file()))
-    (RESULTS / 'closed_loop.json').write_text(json.dumps(cl, indent=2))
-    print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
-    (RESULTS / 'latency.json').write_text(json.dumps(latency(), indent=2))
-    from .model_card import write_card
-
-    print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
+        cl = closed_loop(model, load_containers(default_containers_file()))
+        write('closed_loop', cl)
+        print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
+    if 'latency' in todo:
+        write('latency', latency())
     return 0
 
 

@@ -53,9 +53,13 @@ class NodeProcesses:
         self.workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_graph_'))
         self.env = ros_env(domain_id, self.workdir)
         self.procs = {}
+        self.one_shot = set()
 
-    def start(self, exe, params=None, remaps=None, name=None):
+    def start(self, exe, params=None, remaps=None, name=None, one_shot=False):
+        """Start a node; one_shot: it may end by itself (exit 0), e.g. a replay."""
         name = name or exe
+        if one_shot:
+            self.one_shot.add(name)
         args = [sys.executable, '-m', NODE_MODULES[exe], '--ros-args', '-r', f'__node:={name}']
         for k, v in (params or {}).items():
             args += ['-p', f'{k}:={ros_arg(v)}']
@@ -72,7 +76,11 @@ class NodeProcesses:
         return p.read_text() if p.exists() else ''
 
     def check_alive(self):
-        dead = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+        dead = {
+            n: p.returncode
+            for n, p in self.procs.items()
+            if p.poll() is not None and not (n in self.one_shot and p.returncode == 0)
+        }
         if dead:
             details = '\n'.join(
                 f'--- {n} exited {rc}:\n{self.log(n)[-3000:]}' for n, rc in dead.items()
@@ -80,7 +88,8 @@ class NodeProcesses:
             raise RuntimeError(f'node processes died: {sorted(dead)}\n{details}')
 
     def kill(self, name, sig=signal.SIGKILL):
-        p = self.procs[name]
+        """Kill a node on purpose (a fault test): it is no longer watched."""
+        p = self.procs.pop(name)
         p.send_signal(sig)
         p.wait(timeout=10)
 

@@ -135,6 +135,12 @@ CONTROLLER = (
         (0.0, 3.0),
     ),
     Param('rate_window', _POUR.rate_window, 'readings used for the H_a rate (s)', (0.05, 5.0)),
+    Param(
+        'lock_on_time',
+        _POUR.lock_on_time,
+        'readings this soon after the pour is first heard are not used to stop (s)',
+        (0.0, 5.0),
+    ),
     Param('control_rate', 100.0, 'command/heartbeat rate (Hz)', (10.0, 500.0), read_only=True),
 )
 

@@ -16,6 +16,7 @@ pour_controller_node:
     hear_timeout: 20.0
     no_reading_timeout: 0.4
     stop_compensation: true
-    stop_lead_time: 0.35
+    stop_lead_time: 0.4
     rate_window: 0.5
+    lock_on_time: 0.5
     control_rate: 100.0

@@ -146,3 +146,13 @@ def test_done_after_return():
 def test_validate_target(target, height, ok):
     reason = validate_target(target, (0.005, 0.26), height)
     assert (reason is None) == ok
+
+
+def test_the_lock_on_swing_neither_stops_nor_fakes_a_rate():
+    # The first readings of a pour swing from a wrong guess to the truth fast:
+    # that must not read as a fill rate that stops the pour at once.
+    c = started()
+    swing = lambda t: 0.2 - 0.25 * t if t < 0.45 else 0.09 - 0.001 * t  # noqa: E731
+    feed(c, 0.0, 1.5, swing)
+    assert c.state == PourState.POURING
+    assert c.rate() == pytest.approx(-0.001, abs=0.0005)

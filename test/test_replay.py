@@ -45,7 +45,7 @@ def test_replayed_pour_is_tracked(bag, container, _seed):
             n = s.node
             # the monitor must see every reading: wait for inference_node first
             s.spin_until(lambda: s.node.count_publishers('air_column') > 0, 60.0, 'inference_node')
-            procs.start('bag_replay_node', {'bag': str(DATA / bag), 'rate': 2.0})
+            procs.start('bag_replay_node', {'bag': str(DATA / bag), 'rate': 1.0}, one_shot=True)
             s.spin_until(
                 lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read'
             )

@@ -14,7 +14,9 @@ Stop compensation: liquid in flight and the arm's deceleration keep filling
 after the stop command, and perception lags the sound. The controller measures
 the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
 when H_a + rate * stop_lead_time reaches the target, so that the final H_a
-lands on it; the paper just stops at the target and overshoots.
+lands on it; the paper just stops at the target and overshoots. Readings from
+the first `lock_on_time` after the pour is heard are not used for either: the
+network is still locking on, and a swing there would read as a huge rate.
 """
 
 from collections import deque
@@ -58,7 +60,8 @@ class PourConfig:
     hear_timeout: float = 20.0  # s from start until the pour must be heard
     no_reading_timeout: float = 0.4  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
-    stop_lead_time: float = 0.35  # s of filling after the stop command
+    stop_lead_time: float = 0.40  # s of filling after the stop command (bench-measured)
+    lock_on_time: float = 0.5  # s after the pour is first heard before readings count
     rate_window: float = 0.5  # s of readings for the H_a rate
     settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
     position_tolerance: float = 0.005  # rad: the arm is back at the start pose
@@ -117,6 +120,8 @@ class PourController:
         if self._heard_at is None:
             self._heard_at = now
         self.result.last_reading = air_column
+        if now - self._heard_at < self.cfg.lock_on_time:
+            return  # the network is still locking on: its first readings swing widely
         self._readings.append((now, air_column))
         while self._readings and self._readings[0][0] < now - self.cfg.rate_window:
             self._readings.popleft()

@@ -20,6 +20,9 @@ from ..bags import read_messages
 from ..params import REPLAY
 
 
+SETTLE_S = 0.5
+
+
 def message_class(msgtype: str):
     pkg, kind, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
@@ -55,11 +58,16 @@ class BagReplayNode(Node):
         return all(p.get_subscription_count() > 0 for p in self.pubs.values())
 
     def on_timer(self):
+        now = self.get_clock().now().nanoseconds
         if self.t0 is None:
             if self.p['wait_for_subscribers'] and not self.wait_for_subscribers():
                 return  # replay to an empty graph would lose the start of the bag
-            self.t0 = self.get_clock().now().nanoseconds
-        elapsed = (self.get_clock().now().nanoseconds - self.t0) * self.p['rate']
+            # Best-effort samples sent in the first moments after a match can
+            # be dropped while the new reader settles: start a little later.
+            self.t0 = now + int(SETTLE_S * 1e9)
+        if now < self.t0:
+            return
+        elapsed = (now - self.t0) * self.p['rate']
         while self.next < len(self.msgs) and self.msgs[self.next][2] - self.t0_bag <= elapsed:
             topic, _, _, raw = self.msgs[self.next]
             self.pubs[topic].publish(raw)
