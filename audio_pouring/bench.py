@@ -231,7 +231,8 @@ def main(argv=None):
         res = perception(model)
         write('perception', res)
         print(
-            f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, p99 {res['per_hop_ms']['p99']:.3f} ms; "
+            f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, "
+            f"p99 {res['per_hop_ms']['p99']:.3f} ms; "
             f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
             f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
             f"speedup (p50) {res['speedup_p50']:.1f}x"

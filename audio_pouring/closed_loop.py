@@ -65,6 +65,7 @@ def simulate_pour(
     ctl = PourController(cfg)
     t = 0.0
     ctl.on_joints(t, arm.pos, arm.vel)
+    ctl.on_air_column(t, None)  # in lockstep, perception is alive by construction
     ctl.start(t)
     est.reset()
     trace = {k: [] for k in ('t', 'true', 'pred', 'flow', 'tilt')}

@@ -4,6 +4,7 @@ The README's figures, from bench/results/*.json (written by `make bench`).
 `python -m audio_pouring.figures` prints them; `--write` puts them in the
 README between its FIGURES markers. A test holds the README equal to this.
 """
+
 import json
 from pathlib import Path
 
@@ -22,74 +23,117 @@ def _f(x, fmt='.2f'):
 
 
 def markdown() -> str:
-    out = ['## Figures', '',
-           'Every number here is in `bench/results/` as `make bench` wrote it on this 2-core CPU '
-           '(`python -m audio_pouring.figures` prints this section from those files).', '']
+    out = [
+        '## Figures',
+        '',
+        'Every number here is in `bench/results/` as `make bench` wrote it on this 2-core CPU '
+        '(`python -m audio_pouring.figures` prints this section from those files).',
+        '',
+    ]
     acc = _load('accuracy.json')
     if acc:
         from .evaluate import format_table
-        out += ['### Perception accuracy: held-out synthetic test set', '',
-                'Containers and seeds never used in training (taller than 150 mm, mouths wider and '
-                'narrower than trained), streamed from the start of each clip, scored from 0.5 s '
-                'into the pour. Cells: MAE for H_a 10-150 mm (share within 2 mm), and MAE for '
-                '150-250 mm ("tall"). `lstm_no_radius`: the same model not told the mouth radius. '
-                '`physics`: the resonance tracker, given the radius.', '',
-                format_table(acc).split('\n\n')[0], '']
+
+        out += [
+            '### Perception accuracy: held-out synthetic test set',
+            '',
+            'Containers and seeds never used in training (taller than 150 mm, mouths wider and '
+            'narrower than trained), streamed from the start of each clip, scored from 0.5 s '
+            'into the pour. Cells: MAE for H_a 10-150 mm (share within 2 mm), and MAE for '
+            '150-250 mm ("tall"). `lstm_no_radius`: the same model not told the mouth radius. '
+            '`physics`: the resonance tracker, given the radius.',
+            '',
+            format_table(acc).split('\n\n')[0],
+            '',
+        ]
         r = acc.get('robustness')
         if r:
-            out += ['### Robustness (PouringNet)', '',
-                    '| test | result |', '|---|---|',
-                    f'| gain change -20, -10, +6 dB: median shift of H_a | {_f(r["gain_shift_mm"])} mm |',
-                    f'| background noise at 10 dB SNR: mean error | {_f(r["snr10_mae_mm"])} mm |',
-                    f'| "no reading" on silence / noise / speech / hum clips | '
-                    f'{100 * r["no_reading_on_non_pour"]:.2f} % of frames |',
-                    f'| "no reading" during pours (from 0.5 s in) | '
-                    f'{100 * r["no_reading_during_pour"]:.2f} % of frames |', '']
+            out += [
+                '### Robustness (PouringNet)',
+                '',
+                '| test | result |',
+                '|---|---|',
+                '| gain change -20, -10, +6 dB: median shift of H_a | '
+                f'{_f(r["gain_shift_mm"])} mm |',
+                f'| background noise at 10 dB SNR: mean error | {_f(r["snr10_mae_mm"])} mm |',
+                f'| "no reading" on silence / noise / speech / hum clips | '
+                f'{100 * r["no_reading_on_non_pour"]:.2f} % of frames |',
+                f'| "no reading" during pours (from 0.5 s in) | '
+                f'{100 * r["no_reading_during_pour"]:.2f} % of frames |',
+                '',
+            ]
     real = _load('real_audio.json')
     if real:
-        out += ['### The real recording (`../shared/data/real`, told a 30 mm mouth radius)', '',
-                f'- locks on {_f(real["lock_on_s"])} s after the pour starts; a reading on '
-                f'{100 * real["reading_fraction_during_pour"]:.1f} % of the frames after that',
-                f'- H_a from {_f(real["start_mm"], ".0f")} mm to {_f(real["end_mm"], ".0f")} mm, '
-                f'trend {_f(real["trend_mm_per_s"])} mm/s; largest jump between consecutive '
-                f'readings {_f(real["max_jump_mm"])} mm ({real["jumps_over_10mm"]} over 10 mm)',
-                f'- outside the pour: a reading on {100 * real["reading_fraction_outside_pour"]:.2f} % '
-                'of frames', '']
+        out += [
+            '### The real recording (`../shared/data/real`, told a 30 mm mouth radius)',
+            '',
+            f'- first reading {_f(real["lock_on_s"])} s after the pour starts; judged from '
+            f'0.75 s after that: a reading on '
+            f'{100 * real["reading_fraction_during_pour"]:.1f} % of the frames,',
+            f'- H_a from {_f(real["start_mm"], ".0f")} mm to {_f(real["end_mm"], ".0f")} mm, '
+            f'trend {_f(real["trend_mm_per_s"])} mm/s; largest jump between consecutive '
+            f'readings {_f(real["max_jump_mm"])} mm ({real["jumps_over_10mm"]} over 10 mm)',
+            '- outside the pour: a reading on '
+            f'{100 * real["reading_fraction_outside_pour"]:.2f} % '
+            'of frames',
+            '',
+        ]
     perf = _load('perception.json')
     if perf:
-        out += ['### Per-hop cost (one thread)', '',
-                '| path | p50 | p99 |', '|---|---|---|',
-                f'| streaming: resample one 16 ms hop of 44.1 kHz + STFT frame + LSTM step | '
-                f'{_f(perf["per_hop_ms"]["p50"], ".3f")} ms | {_f(perf["per_hop_ms"]["p99"], ".3f")} ms |',
-                f'| the paper\'s loop: resample the last 4 s, STFT all, LSTM over 251 frames | '
-                f'{_f(perf["paper_loop_ms"]["p50"])} ms | {_f(perf["paper_loop_ms"]["p99"])} ms |',
-                '', f'Speed-up (p50, same run): {_f(perf["speedup_p50"], ".1f")}x.', '']
+        out += [
+            '### Per-hop cost (one thread)',
+            '',
+            '| path | p50 | p99 |',
+            '|---|---|---|',
+            f'| streaming: resample one 16 ms hop of 44.1 kHz + STFT frame + LSTM step | '
+            f'{_f(perf["per_hop_ms"]["p50"], ".3f")} ms | '
+            f'{_f(perf["per_hop_ms"]["p99"], ".3f")} ms |',
+            "| the paper's loop: resample the last 4 s, STFT all, LSTM over 251 frames | "
+            f'{_f(perf["paper_loop_ms"]["p50"])} ms | {_f(perf["paper_loop_ms"]["p99"])} ms |',
+            '',
+            f'Speed-up (p50, same run): {_f(perf["speedup_p50"], ".1f")}x.',
+            '',
+        ]
     cl = _load('closed_loop.json')
     if cl:
-        out += ['### Closed loop (lockstep simulation, `closed_loop.py`)', '',
-                'Targets 40-100 mm in 5 containers (wide_jar and tall_vase outside the training '
-                'geometry), the same pours with and without stop compensation.', '',
-                '| | pours | mean error | max error | mean error | max error | DONE | spilled |',
-                '|---|---|---|---|---|---|---|---|']
+        out += [
+            '### Closed loop (lockstep simulation, `closed_loop.py`)',
+            '',
+            'Targets 40-100 mm in 5 containers (wide_jar and tall_vase outside the training '
+            'geometry), the same pours with and without stop compensation.',
+            '',
+            '| | pours | mean error | max error | mean error | max error | DONE | spilled |',
+            '|---|---|---|---|---|---|---|---|',
+        ]
         for mode in ('compensated', 'uncompensated'):
             c = cl[mode]
-            out.append(f'| {mode} | {c["n"]} | {_f(c["mean_mm"])} mm | {_f(c["max_mm"])} mm | '
-                       f'{_f(c["mean_ml"], ".1f")} mL | {_f(c["max_ml"], ".1f")} mL | {c["done"]} | '
-                       f'{c["spilled"]} |')
-        out += ['', f'Stop lead time measured from the uncompensated pours: '
-                f'{_f(cl["measured_stop_lead_time_s"], ".3f")} s (configured: '
-                f'{_f(cl["configured_stop_lead_time_s"], ".3f")} s). The paper\'s Table I: '
-                '6-14 mL.', '']
+            out.append(
+                f'| {mode} | {c["n"]} | {_f(c["mean_mm"])} mm | {_f(c["max_mm"])} mm | '
+                f'{_f(c["mean_ml"], ".1f")} mL | {_f(c["max_ml"], ".1f")} mL | {c["done"]} | '
+                f'{c["spilled"]} |'
+            )
+        out += [
+            '',
+            f'Stop lead time measured from the uncompensated pours: '
+            f'{_f(cl["measured_stop_lead_time_s"], ".3f")} s (configured: '
+            f'{_f(cl["configured_stop_lead_time_s"], ".3f")} s). The paper\'s Table I: '
+            '6-14 mL.',
+            '',
+        ]
     lat = _load('latency.json')
     if lat:
         e2e = lat.get('e2e_ms') or {}
-        out += ['### Latency across processes (DDS on loopback)', '',
-                f'- audio chunk received -> its frame\'s air_column received: p50 '
-                f'{_f(lat["audio_to_air_column_ms"]["p50"])} ms, p99 '
-                f'{_f(lat["audio_to_air_column_ms"]["p99"])} ms over {lat["frames"]} frames',
-                f'- audio chunk -> stop command: p50 {_f(e2e.get("p50"))} ms, p99 '
-                f'{_f(e2e.get("p99"))} ms over {lat["stop_events"]} stops; on top of the '
-                f'{_f(lat["hop_ms"], ".0f")} ms hop', '']
+        out += [
+            '### Latency across processes (DDS on loopback)',
+            '',
+            "- audio chunk received -> its frame's air_column received: p50 "
+            f'{_f(lat["audio_to_air_column_ms"]["p50"])} ms, p99 '
+            f'{_f(lat["audio_to_air_column_ms"]["p99"])} ms over {lat["frames"]} frames',
+            f'- audio chunk -> stop command: p50 {_f(e2e.get("p50"))} ms, p99 '
+            f'{_f(e2e.get("p99"))} ms over {lat["stop_events"]} stops; on top of the '
+            f'{_f(lat["hop_ms"], ".0f")} ms hop',
+            '',
+        ]
     return '\n'.join(out)
 
 
@@ -100,6 +144,7 @@ def readme_with_figures(readme: str) -> str:
 
 def main(argv=None):
     import sys
+
     argv = sys.argv[1:] if argv is None else argv
     if '--write' in argv:
         p = ROOT / 'README.md'

@@ -327,6 +327,10 @@ class Session:
                 timeout,
                 'the controller (start service, pour_state)',
             )
+        # Past the start-up burst (every process importing and loading at once):
+        # a second of readings (~62 frames) after everything is connected.
+        settled = n.counts['air_column'] + 62
+        self.spin_until(lambda: n.counts['air_column'] >= settled, timeout, 'a steady stream')
 
     def call(self, client, request, timeout=10.0):
         future = client.call_async(request)
@@ -370,9 +374,15 @@ class Session:
         if not all(r.successful for r in results):
             raise ValueError('; '.join(r.reason for r in results))
         n.record = rec = Record(target_m, start_t=n.t())
-        reply = self.call(n.start_client, Trigger.Request())
-        if not reply.success:
-            raise RuntimeError(f'start refused: {reply.message}')
+        deadline = time.monotonic() + 30.0
+        while True:  # until the controller sees the arm, perception and reset
+            reply = self.call(n.start_client, Trigger.Request())
+            if reply.success:
+                break
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'start refused: {reply.message}')
+            self.spin_for(0.1)
+        rec.start_t = n.t()
         # (judged on this pour's own state messages: the latched DONE of the
         # previous pour must not end this one)
         self.spin_until(

@@ -10,13 +10,13 @@ pour_controller_node:
     max_tilt: 1.0
     tilt_speed: 0.05
     return_speed: 1.0
-    perception_timeout: 0.25
-    joint_state_timeout: 0.1
+    perception_timeout: 0.5
+    joint_state_timeout: 0.2
     max_pour_duration: 40.0
     hear_timeout: 20.0
-    no_reading_timeout: 0.4
+    no_reading_timeout: 1.0
     stop_compensation: true
-    stop_lead_time: 0.4
+    stop_lead_time: 0.3
     rate_window: 0.5
     lock_on_time: 0.5
     control_rate: 100.0

@@ -1,4 +1,5 @@
 import csv
+from pathlib import Path
 
 from audio_pouring.cli import main
 from audio_pouring.core.containers import cylinder
@@ -83,3 +84,24 @@ def test_a_missing_model_is_a_clear_error(stereo_wav, tmp_path, capsys):
         == 2
     )
     assert 'model file not found' in capsys.readouterr().err
+
+
+REAL = (
+    Path(__file__).resolve().parents[2]
+    / 'shared'
+    / 'data'
+    / 'real'
+    / 'pouring_water_in_a_glass.wav'
+)
+
+
+def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
+    """The shipped model on the one real pour (../shared/data/real, in CI too)."""
+    from audio_pouring.bench import real_recording
+    from audio_pouring.config_paths import default_model_path
+
+    assert REAL.is_file(), f'{REAL} is missing: CI and developers have ../shared beside the repo'
+    r = real_recording(default_model_path(), REAL)
+    assert r['reading_fraction_outside_pour'] < 0.01
+    assert r['reading_fraction_during_pour'] > 0.5
+    assert r['trend_mm_per_s'] < -3.0 and r['start_mm'] - r['end_mm'] > 30.0

@@ -56,7 +56,7 @@ def _mid_pour(s, min_fill_s=1.0):
     n = s.node
     s.reset_world()
     s.set_controller_params(target_air_column=0.03)
-    assert s.call(n.start_client, Trigger.Request()).success
+    s.spin_until(lambda: s.call(n.start_client, Trigger.Request()).success, 30.0, 'a start')
     s.spin_until(lambda: n.flow > 0.0 or n.state.startswith('ABORTED'), 30.0, 'the stream')
     s.spin_for(min_fill_s)
     assert n.state == 'POURING', n.state

@@ -21,6 +21,7 @@ HOME = CFG.start_pose
 def started(cfg=CFG):
     c = PourController(cfg)
     c.on_joints(0.0, HOME, [0.0] * 6)
+    c.on_air_column(0.0, None)  # perception is alive (no pour heard yet)
     c.start(0.0)
     return c
 
@@ -35,9 +36,12 @@ def feed(c, t0, t1, ha_fn, dt=0.016):
     return cmd, t
 
 
-def test_start_needs_joint_states():
+def test_start_needs_joint_states_and_perception():
     c = PourController(CFG)
     with pytest.raises(PourError, match='joint_states'):
+        c.start(0.0)
+    c.on_joints(0.0, HOME, [0.0] * 6)
+    with pytest.raises(PourError, match='air_column'):
         c.start(0.0)
 
 
@@ -112,6 +116,8 @@ def test_abort_tilts_back_and_ends_at_rest():
     c.on_joints(0.8, HOME, [0.0] * 6)
     c.tick(0.8)
     assert c.state == PourState.ABORTED
+    c.on_joints(0.9, HOME, [0.0] * 6)
+    c.on_air_column(0.9, None)
     c.start(0.9)  # at rest again: a new pour may start
     assert c.state == PourState.POURING
 
@@ -125,9 +131,10 @@ def test_done_after_return():
     c.on_joints(3.7, HOME, [0.0] * 6)
     c.tick(3.7)
     assert c.state == PourState.DONE
-    with pytest.raises(PourError):
-        c.on_joints(3.8, HOME, [0.0] * 6)
-        c.start(3.8)
+    c.on_joints(3.8, HOME, [0.0] * 6)
+    c.on_air_column(3.8, None)
+    c.start(3.8)  # DONE and at rest: the next pour may start
+    with pytest.raises(PourError, match='already running'):
         c.start(3.9)
 
 

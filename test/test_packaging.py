@@ -112,5 +112,8 @@ def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly():
 
 def test_readme_figures_are_the_recorded_bench_results():
     from audio_pouring.figures import readme_with_figures
+
     readme = (ROOT / 'README.md').read_text()
-    assert readme == readme_with_figures(readme), 'regenerate with: python -m audio_pouring.figures --write'
+    assert readme == readme_with_figures(
+        readme
+    ), 'regenerate with: python -m audio_pouring.figures --write'

@@ -54,13 +54,13 @@ class PourConfig:
     max_tilt: float = 1.0  # rad beyond the start pose
     tilt_speed: float = 0.05  # rad/s
     return_speed: float = 1.0  # rad/s
-    perception_timeout: float = 0.25  # s without any air_column message
-    joint_state_timeout: float = 0.1  # s without joint_states
+    perception_timeout: float = 0.5  # s without any air_column message
+    joint_state_timeout: float = 0.2  # s without joint_states
     max_pour_duration: float = 40.0  # s from start
     hear_timeout: float = 20.0  # s from start until the pour must be heard
-    no_reading_timeout: float = 0.4  # s of "no reading" tolerated once heard
+    no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
-    stop_lead_time: float = 0.40  # s of filling after the stop command (bench-measured)
+    stop_lead_time: float = 0.30  # s of filling after the stop command (bench-measured)
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
     rate_window: float = 0.5  # s of readings for the H_a rate
     settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
@@ -133,9 +133,10 @@ class PourController:
             raise PourError('the arm is still returning from the last pour')
         if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
             raise PourError('no fresh joint_states from the arm')
+        if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
+            raise PourError('no fresh air_column: is inference_node running and connected?')
         self._readings.clear()
         self._heard_at = self._last_reading_at = None
-        self._last_message = now
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = 'tilt'

@@ -79,8 +79,10 @@ class PourControllerNode(Node):
     def validate(self, values) -> str:
         name = values['container']
         if name and name not in self.containers:
-            return (f'container {name!r} is not in the containers file '
-                    f'(known: {sorted(self.containers)})')
+            return (
+                f'container {name!r} is not in the containers file '
+                f'(known: {sorted(self.containers)})'
+            )
         height = self.containers[name].height if name else None
         reason = validate_target(values['target_air_column'], self.span_m, height)
         if reason:
@@ -131,17 +133,16 @@ class PourControllerNode(Node):
             self.step()
 
     def on_start(self, request, response):
+        if not self.reset_client.service_is_ready():
+            # a pour heard with the last pour's LSTM state would start wrong
+            response.success, response.message = False, 'inference reset service not available'
+            return response
         try:
             self.ctl.start(self.now())
         except PourError as exc:
             response.success, response.message = False, str(exc)
             return response
-        if self.reset_client.service_is_ready():
-            self.reset_client.call_async(Trigger.Request())
-        else:
-            self.get_logger().warn(
-                'inference reset service not available; its state is not cleared'
-            )
+        self.reset_client.call_async(Trigger.Request())
         self.get_logger().info(f'pour started, target {self.ctl.cfg.target_air_column:.4f} m')
         self.step()
         response.success, response.message = True, 'pouring'
