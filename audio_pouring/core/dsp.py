@@ -70,21 +70,15 @@ def spectrogram_db(samples: np.ndarray, cfg: DspConfig = DspConfig()) -> np.ndar
     return frames_to_db(samples[idx], cfg)
 
 
-def normalise(frames_db: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    return ((frames_db - mean) / std).astype(np.float32)
-
-
 class StftFramer:
     """Chunks of 16 kHz samples in, dB frames out as soon as each is complete."""
 
     def __init__(self, cfg: DspConfig = DspConfig()):
         self.cfg = cfg
         self._buf = np.zeros(0, np.float64)
-        self.samples_in = 0  # total samples pushed; frame k ends at sample k*hop + n_fft
 
     def reset(self) -> None:
         self._buf = np.zeros(0, np.float64)
-        self.samples_in = 0
 
     @property
     def samples_since_last_frame(self) -> int:
@@ -93,7 +87,6 @@ class StftFramer:
 
     def push(self, samples: np.ndarray) -> np.ndarray:
         self._buf = np.concatenate([self._buf, np.asarray(samples, np.float64)])
-        self.samples_in += len(samples)
         frames = spectrogram_db(self._buf, self.cfg)
         consumed = len(frames) * self.cfg.hop
         self._buf = self._buf[consumed:]
