@@ -56,8 +56,29 @@ def plot_record(rec, container, path):
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
+    from .core.dsp import DspConfig
+    from .core.dsp import Resampler
+    from .core.dsp import spectrogram_db
+
     t0 = rec.start_t
-    fig, ax = plt.subplots(figsize=(10, 4.5))
+    fig, (spec_ax, ax) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    if rec.audio:  # the spectrogram the graph heard (chunks as the monitor got them)
+        dsp = DspConfig()
+        rate = rec.audio[0][2]
+        frames = spectrogram_db(Resampler(rate).push(np.concatenate([a for _, a, _ in rec.audio])))
+        start = rec.audio[0][0] - t0
+        top = int(4000 / (dsp.sample_rate / dsp.n_fft))
+        spec_ax.imshow(
+            frames[:, :top].T,
+            origin='lower',
+            aspect='auto',
+            cmap='magma',
+            extent=[start, start + len(frames) * dsp.hop_s, 0, 4.0],
+            vmin=frames.max() - 70,
+            vmax=frames.max(),
+        )
+    spec_ax.set_ylabel('frequency (kHz)')
+    spec_ax.set_title('what the microphone heard')
     tt, tv = np.array(rec.truth).T if rec.truth else ([], [])
     ax.plot(np.asarray(tt) - t0, np.asarray(tv) * 1e3, label='true H_a', lw=2)
     if rec.readings:
@@ -66,6 +87,7 @@ def plot_record(rec, container, path):
     ax.axhline(rec.target_m * 1e3, color='k', ls='--', lw=1, label='target')
     for t in rec.stop_commands[:1]:
         ax.axvline(t - t0, color='r', lw=1, label='stop command')
+        spec_ax.axvline(t - t0, color='w', lw=1)
     ax.set_xlabel('time since start (s)')
     ax.set_ylabel('air column H_a (mm)')
     ax.set_title(

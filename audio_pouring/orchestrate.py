@@ -141,6 +141,7 @@ class Record:
     flow: list = field(default_factory=list)
     spilled_m3: float = 0.0
     start_t: float = 0.0
+    audio: list = field(default_factory=list)  # (t received, samples, rate): for plots
 
     @property
     def final_state(self) -> str:
@@ -165,6 +166,7 @@ def make_monitor():
     from trajectory_msgs.msg import JointTrajectory
 
     from .messages import reading_of
+    from .messages import unpack_audio
     from .nodes.common import LATCHED_QOS
     from .nodes.common import RELIABLE_QOS
     from .nodes.common import SENSOR_QOS
@@ -230,6 +232,8 @@ def make_monitor():
         def on_audio(self, msg):
             self.counts['audio'] += 1
             self.chunk_t.append(self.t())
+            if self.record is not None:
+                self.record.audio.append((self.chunk_t[-1], *unpack_audio(msg)))
 
         def on_reading(self, msg):
             self.counts['air_column'] += 1
