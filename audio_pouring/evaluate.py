@@ -16,7 +16,7 @@ from .core.dsp import DspConfig
 from .core.model import load_model
 from .core.model import StreamingModel
 from .core.physics import ResonanceTracker
-from .datasets import cached
+from .datacache import cached
 from .sim.dataset import held_out_containers
 
 TEST_SEED = 1_000_000

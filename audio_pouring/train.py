@@ -23,8 +23,8 @@ from .core.dsp import DspConfig
 from .core.model import ModelConfig
 from .core.model import PouringNet
 from .core.model import save_model
-from .datasets import cached
-from .datasets import FrameSet
+from .datacache import cached
+from .datacache import FrameSet
 
 WINDOW = 251
 MONO_WEIGHT = 0.01
