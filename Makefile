@@ -32,14 +32,14 @@ demo: setup
 	$(PY) -m audio_pouring.cli demo
 
 # The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
-# The baselines get a third of PouringNet's steps: on this 2-core machine all three
-# at 12000 steps would take well over an hour.
+# AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min on
+# this 2-core machine. AudioFC is cheap (~5 min for 12000).
 TRAIN_STEPS ?= 12000
 BASELINE_STEPS ?= 4000
 train: setup
 	$(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --out models/pouringnet_lstm.pt
 	$(PY) -m audio_pouring.cli train --kind gru --steps $(BASELINE_STEPS) --out models/audio_gru.pt
-	$(PY) -m audio_pouring.cli train --kind fc --steps $(BASELINE_STEPS) --out models/audio_fc.pt
+	$(PY) -m audio_pouring.cli train --kind fc --steps $(TRAIN_STEPS) --out models/audio_fc.pt
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

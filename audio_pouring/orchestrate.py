@@ -168,6 +168,7 @@ def make_monitor():
     from .messages import reading_of
     from .messages import unpack_audio
     from .nodes.common import LATCHED_QOS
+    from .nodes.common import LOSSLESS_STREAM_QOS
     from .nodes.common import RELIABLE_QOS
     from .nodes.common import SENSOR_QOS
     from .nodes.common import STREAM_QOS
@@ -193,7 +194,8 @@ def make_monitor():
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/spilled', self.on_spilled, RELIABLE_QOS)
-            self.create_subscription(Range, 'air_column', self.on_reading, RELIABLE_QOS)
+            # deep: a replay test counts every reading
+            self.create_subscription(Range, 'air_column', self.on_reading, LOSSLESS_STREAM_QOS)
             self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
             self.create_subscription(
                 JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS

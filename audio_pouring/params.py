@@ -28,6 +28,13 @@ class Param:
 
 SPECTROGRAM = (
     Param(
+        'lossless',
+        False,
+        'reliable QoS on the input and output streams instead of best effort: nothing is '
+        'dropped, a slow consumer slows the stream (for bag replays in tests)',
+        read_only=True,
+    ),
+    Param(
         'expected_sample_rate',
         0,
         'refuse audio at any other rate (Hz); 0 accepts any rate ' 'and resamples it',
@@ -37,6 +44,13 @@ SPECTROGRAM = (
 )
 
 INFERENCE = (
+    Param(
+        'lossless',
+        False,
+        'reliable QoS on the input and output streams instead of best effort: nothing is '
+        'dropped, a slow consumer slows the stream (for bag replays in tests)',
+        read_only=True,
+    ),
     Param('model_path', '', 'model file (.pt); empty: the shipped PouringNet', read_only=True),
     Param(
         'container',

@@ -81,6 +81,8 @@ def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly():
         [
             str(exe),
             '--ros-args',
+            '--params-file',
+            str(ROOT / 'config' / 'spectrogram_node.yaml'),
             '-r',
             '__node:=resolution_probe',
             '-p',

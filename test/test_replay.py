@@ -39,8 +39,8 @@ def recorded_truth(bag):
 def test_replayed_pour_is_tracked(bag, container, _seed):
     truth, n_frames = recorded_truth(DATA / bag)
     with NodeProcesses() as procs:
-        procs.start('spectrogram_node')
-        procs.start('inference_node', {'container': container})
+        procs.start('spectrogram_node', {'lossless': True})
+        procs.start('inference_node', {'container': container, 'lossless': True})
         with Session(procs) as s:
             n = s.node
             # the monitor must see every reading: wait for inference_node first

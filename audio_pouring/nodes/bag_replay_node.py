@@ -13,12 +13,13 @@ import rclpy
 from rclpy.node import Node
 
 from .common import declare
-from .common import RELIABLE_QOS
+from .common import Diagnostics
+from .common import LOSSLESS_STREAM_QOS
+from .common import OK
 from .common import run
-from .common import STREAM_QOS
+from .common import WARN
 from ..bags import read_messages
 from ..params import REPLAY
-
 
 SETTLE_S = 0.5
 
@@ -42,7 +43,8 @@ class BagReplayNode(Node):
         self.pubs = {}
         for topic, msgtype, _, _ in self.msgs:
             if topic not in self.pubs:
-                qos = STREAM_QOS if msgtype == 'std_msgs/msg/Float32MultiArray' else RELIABLE_QOS
+                # reliable serves best-effort and reliable subscribers alike
+                qos = LOSSLESS_STREAM_QOS
                 self.pubs[topic] = self.create_publisher(
                     message_class(msgtype), topic.lstrip('/'), qos
                 )
@@ -50,9 +52,15 @@ class BagReplayNode(Node):
         self.t0 = None
         self.next = 0
         self.create_timer(0.001, self.on_timer)
+        Diagnostics(self, self.diagnostics)
         self.get_logger().info(
             f'replaying {len(self.msgs)} messages from {self.p["bag"]} at x{self.p["rate"]}'
         )
+
+    def diagnostics(self):
+        waiting = self.t0 is None
+        return WARN if waiting else OK, 'waiting for subscribers' if waiting else 'replaying', {
+            'published': self.next, 'total': len(self.msgs)}
 
     def wait_for_subscribers(self) -> bool:
         return all(p.get_subscription_count() > 0 for p in self.pubs.values())

@@ -39,6 +39,13 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 SENSOR_QOS = qos_profile_sensor_data
+LOSSLESS_STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE
+)
+
+
+def stream_qos(lossless: bool) -> QoSProfile:
+    return LOSSLESS_STREAM_QOS if lossless else STREAM_QOS
 
 
 def declare(node, specs) -> dict:

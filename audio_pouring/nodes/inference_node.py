@@ -17,11 +17,12 @@ from std_srvs.srv import Trigger
 
 from .common import declare
 from .common import Diagnostics
+from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
-from .common import STREAM_QOS
+from .common import stream_qos
 from .common import WARN
 from ..config_paths import default_containers_file
 from ..config_paths import default_model_path
@@ -53,8 +54,12 @@ class InferenceNode(Node):
         self.counts = {'frames': 0, 'readings': 0, 'no_reading': 0, 'invalid': 0, 'resets': 0}
         self.step_ms = 0.0
         self.last_presence = 0.0
-        self.pub = self.create_publisher(Range, 'air_column', RELIABLE_QOS)
-        self.create_subscription(Image, 'spectrogram', self.on_spectrogram, STREAM_QOS)
+        self.pub = self.create_publisher(
+            Range, 'air_column', LOSSLESS_STREAM_QOS if self.p['lossless'] else RELIABLE_QOS
+        )
+        self.create_subscription(
+            Image, 'spectrogram', self.on_spectrogram, stream_qos(self.p['lossless'])
+        )
         self.create_service(Trigger, 'reset', self.on_reset)
         Diagnostics(self, self.diagnostics)
         self.get_logger().info(

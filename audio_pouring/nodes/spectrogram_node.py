@@ -19,7 +19,7 @@ from .common import ERROR
 from .common import OK
 from .common import on_set
 from .common import run
-from .common import STREAM_QOS
+from .common import stream_qos
 from .common import WARN
 from ..core.dsp import DspConfig
 from ..core.dsp import Resampler
@@ -41,8 +41,9 @@ class SpectrogramNode(Node):
         self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
         self.last_error = ''
         self.proc_ms = 0.0
-        self.pub = self.create_publisher(Image, 'spectrogram', STREAM_QOS)
-        self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
+        qos = stream_qos(self.p['lossless'])
+        self.pub = self.create_publisher(Image, 'spectrogram', qos)
+        self.create_subscription(Float32MultiArray, 'audio', self.on_audio, qos)
         Diagnostics(self, self.diagnostics)
 
     def on_audio(self, msg):
