@@ -19,7 +19,6 @@ from pathlib import Path
 import sys
 import time
 
-
 import numpy as np
 from scipy import signal
 import torch

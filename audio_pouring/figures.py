@@ -138,8 +138,9 @@ def markdown() -> str:
 
 
 def readme_with_figures(readme: str) -> str:
-    a, b = readme.index(START) + len(START), readme.index(END)
-    return readme[:a] + '\n' + markdown() + '\n' + readme[b:]
+    from .params import replace_section
+
+    return replace_section(readme, START, END, markdown() + '\n')
 
 
 def main(argv=None):

@@ -26,31 +26,27 @@ class Param:
     read_only: bool = False
 
 
+_LOSSLESS = Param(
+    'lossless',
+    False,
+    'reliable QoS on the input and output streams instead of best effort: nothing is '
+    'dropped, a slow consumer slows the stream (for bag replays in tests)',
+    read_only=True,
+)
+
 SPECTROGRAM = (
-    Param(
-        'lossless',
-        False,
-        'reliable QoS on the input and output streams instead of best effort: nothing is '
-        'dropped, a slow consumer slows the stream (for bag replays in tests)',
-        read_only=True,
-    ),
+    _LOSSLESS,
     Param(
         'expected_sample_rate',
         0,
-        'refuse audio at any other rate (Hz); 0 accepts any rate ' 'and resamples it',
+        'refuse audio at any other rate (Hz); 0 accepts any rate and resamples it',
         (0, 384000),
     ),
     Param('frame_id', 'microphone', 'frame_id of the spectrogram header'),
 )
 
 INFERENCE = (
-    Param(
-        'lossless',
-        False,
-        'reliable QoS on the input and output streams instead of best effort: nothing is '
-        'dropped, a slow consumer slows the stream (for bag replays in tests)',
-        read_only=True,
-    ),
+    _LOSSLESS,
     Param('model_path', '', 'model file (.pt); empty: the shipped PouringNet', read_only=True),
     Param(
         'container',
@@ -316,9 +312,14 @@ def params_yaml(node: str) -> str:
 README_START, README_END = '<!-- PARAMS START -->', '<!-- PARAMS END -->'
 
 
+def replace_section(text: str, start: str, end: str, body: str) -> str:
+    """Put body between the start and end markers of text (generated README parts)."""
+    a, b = text.index(start) + len(start), text.index(end)
+    return text[:a] + '\n' + body + text[b:]
+
+
 def readme_with_tables(readme: str) -> str:
-    a, b = readme.index(README_START) + len(README_START), readme.index(README_END)
-    return readme[:a] + '\n' + markdown_tables() + readme[b:]
+    return replace_section(readme, README_START, README_END, markdown_tables())
 
 
 def main(argv=None):

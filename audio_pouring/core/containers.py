@@ -104,6 +104,13 @@ def bottle(name, height, r_body, r_neck, shoulder_h, neck_start_h):
     )
 
 
+def unknown_container(containers: dict, name: str):
+    """None if name is a profile in containers, else the reason it is not."""
+    if name in containers:
+        return None
+    return f'container {name!r} is not in the containers file (known: {sorted(containers)})'
+
+
 def load_containers(path) -> dict:
     """config/containers.yaml -> {name: Container}."""
     data = yaml.safe_load(Path(path).read_text())

@@ -108,6 +108,10 @@ class PourController:
         """Take new parameters; a new target applies at once, even mid-pour."""
         self.cfg = cfg
 
+    @property
+    def has_joints(self) -> bool:
+        return self._joints is not None
+
     def on_joints(self, now, positions, velocities) -> None:
         self._joints = (now, tuple(positions), tuple(velocities))
 

@@ -25,6 +25,7 @@ from .common import STREAM_QOS
 from .common import WARN
 from ..config_paths import default_containers_file
 from ..core.containers import load_containers
+from ..core.containers import unknown_container
 from ..messages import air_column_range
 from ..messages import pack_audio
 from ..params import FAKE_MIC
@@ -37,11 +38,9 @@ class FakeMicNode(Node):
         super().__init__('fake_mic_node', **node_kwargs)
         p = self.p = declare(self, FAKE_MIC)
         containers = load_containers(p['containers_file'] or default_containers_file())
-        if p['container'] not in containers:
-            raise ValueError(
-                f'container {p["container"]!r} is not in the containers file '
-                f'(known: {sorted(containers)})'
-            )
+        reason = unknown_container(containers, p['container'])
+        if reason:
+            raise ValueError(reason)
         self.container = containers[p['container']]
         self.rate = p['sample_rate']
         self.scene = PouringScene(

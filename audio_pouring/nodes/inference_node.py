@@ -27,6 +27,7 @@ from .common import WARN
 from ..config_paths import default_containers_file
 from ..config_paths import default_model_path
 from ..core.containers import load_containers
+from ..core.containers import unknown_container
 from ..core.dsp import DspConfig
 from ..core.model import load_model
 from ..core.model import StreamingModel
@@ -72,10 +73,7 @@ class InferenceNode(Node):
 
     def validate(self, values):
         name = values.get('container', '')
-        if name and name not in self.containers:
-            return (f'container {name!r} is not in the containers file '
-                    f'(known: {sorted(self.containers)})')
-        return None
+        return unknown_container(self.containers, name) if name else None
 
     def apply(self, changes):
         self.p.update(changes)

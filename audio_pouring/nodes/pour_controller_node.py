@@ -33,6 +33,7 @@ from .common import WARN
 from ..config_paths import default_containers_file
 from ..config_paths import default_model_path
 from ..core.containers import load_containers
+from ..core.containers import unknown_container
 from ..core.control import PourConfig
 from ..core.control import PourController
 from ..core.control import PourError
@@ -78,11 +79,9 @@ class PourControllerNode(Node):
     # --- parameters -------------------------------------------------------
     def validate(self, values) -> str:
         name = values['container']
-        if name and name not in self.containers:
-            return (
-                f'container {name!r} is not in the containers file '
-                f'(known: {sorted(self.containers)})'
-            )
+        reason = unknown_container(self.containers, name) if name else None
+        if reason:
+            return reason
         height = self.containers[name].height if name else None
         reason = validate_target(values['target_air_column'], self.span_m, height)
         if reason:
@@ -197,7 +196,7 @@ class PourControllerNode(Node):
     def diagnostics(self):
         r = self.ctl.result
         level = ERROR if self.ctl.state == PourState.ABORTED else OK
-        if self.ctl.state == PourState.IDLE and not self.ctl._joints:
+        if self.ctl.state == PourState.IDLE and not self.ctl.has_joints:
             level = WARN
         return (
             level,
