@@ -26,11 +26,15 @@ def started(cfg=CFG):
     return c
 
 
-def feed(c, t0, t1, ha_fn, dt=0.016):
+def feed(c, t0, t1, ha_fn, dt=0.016, joints=True):
+    """Tick every dt s from t0 to t1; ha_fn(t) is the reading (... = no message)."""
     t = t0
     while t < t1:
-        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
-        c.on_air_column(t, ha_fn(t))
+        if joints:
+            c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        ha = ha_fn(t)
+        if ha is not ...:
+            c.on_air_column(t, ha)
         cmd = c.tick(t)
         t += dt
     return cmd, t
@@ -87,18 +91,31 @@ def test_aborts(situation, reason):
     c = started()
     _, t = feed(c, 0.0, 1.0, lambda t: None if situation == 'never_heard' else 0.09)
     if situation == 'stale':
-        c.on_joints(t + 0.2, HOME, [0.0] * 6)
-        c.tick(t + 0.2)
+        _, t = feed(c, t, t + 0.2, lambda t: ...)
         assert c.state == PourState.POURING
-        c.on_joints(t + 0.26, HOME, [0.0] * 6)
-        c.tick(t + 0.26)
+        feed(c, t, t + 0.1, lambda t: ...)
     elif situation == 'no_reading':
         feed(c, t, t + 0.6, lambda t: None)
     elif situation == 'never_heard':
         feed(c, t, 6.0, lambda t: None)
     else:
-        c.tick(t + 0.2)
+        feed(c, t, t + 0.2, lambda t: 0.09, joints=False)
     assert c.state == PourState.ABORTED and reason in c.result.reason
+
+
+def test_a_controller_that_was_itself_asleep_reads_its_queue_before_judging():
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
+    # the process was descheduled for 0.3 s: the first callback after it is a tick,
+    # while the joint_states and readings of those 0.3 s wait in the queue
+    c.tick(t + 0.3)
+    assert c.state == PourState.POURING
+    _, t = feed(c, t + 0.3, t + 0.5, lambda t: 0.09)
+    assert c.state == PourState.POURING
+    # data that is really missing is still caught on the next tick after waking
+    c.tick(t + 0.3)
+    c.tick(t + 0.31)
+    assert c.state == PourState.ABORTED and 'arm fault' in c.result.reason
 
 
 def test_abort_tilts_back_and_ends_at_rest():

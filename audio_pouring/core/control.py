@@ -102,6 +102,7 @@ class PourController:
         self._heard_at = None
         self._last_reading_at = None
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest'
+        self._last_tick = None
 
     # --- inputs -----------------------------------------------------------
     def configure(self, cfg: PourConfig) -> None:
@@ -182,14 +183,18 @@ class PourController:
                 return True
         return False
 
-    def _fault(self, now) -> Optional[str]:
+    def _fault(self, now, was_asleep: bool) -> Optional[str]:
         cfg = self.cfg
+        if self.state == PourState.POURING and now - self.result.start_time > cfg.max_pour_duration:
+            return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
+        if was_asleep:
+            # The controller itself did not run for a while: the messages that arrived
+            # meanwhile wait unread in its queue, so their ages say nothing yet.
+            return None
         if self._joints is None or now - self._joints[0] > cfg.joint_state_timeout:
             return f'arm fault: no joint_states for more than {cfg.joint_state_timeout:.3f} s'
         if self.state != PourState.POURING:
             return None
-        if now - self.result.start_time > cfg.max_pour_duration:
-            return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
         if self._last_message is None or now - self._last_message > cfg.perception_timeout:
             return f'stale perception: no air_column for more than {cfg.perception_timeout:.3f} s'
         if self._heard_at is None and now - self.result.start_time > cfg.hear_timeout:
@@ -200,10 +205,14 @@ class PourController:
 
     def tick(self, now) -> Optional[Command]:
         """Advance the state machine; the command to send now (None: nothing)."""
-        fault = self._fault(now) if self._phase != 'rest' else None
+        cfg = self.cfg
+        was_asleep = self._last_tick is None or now - self._last_tick > 0.5 * min(
+            cfg.joint_state_timeout, cfg.perception_timeout
+        )
+        self._last_tick = now
+        fault = self._fault(now, was_asleep) if self._phase != 'rest' else None
         if fault:
             self.abort(now, fault)
-        cfg = self.cfg
         if self.state == PourState.POURING and self._should_stop():
             self.state = self.result.state = PourState.STOPPING
             self.result.stop_time = now
