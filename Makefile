@@ -8,7 +8,20 @@ export OMP_NUM_THREADS ?= 1
 
 PKG_FILES := setup.py setup.cfg package.xml $(shell find audio_pouring config models launch -type f -not -name '*.pyc' 2>/dev/null)
 
-$(VENV)/.deps: requirements.txt
+# Debian packages: PortAudio for sounddevice, PulseAudio for the virtual
+# microphone that mic_node's tests and benchmark capture from.
+SYSTEM_PACKAGES := libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins
+
+$(VENV)/.system: Makefile
+	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	  else echo "missing Debian packages: sudo apt-get install $$missing" >&2; exit 1; fi; \
+	fi
+	mkdir -p $(VENV) && touch $@
+
+$(VENV)/.deps: requirements.txt $(VENV)/.system
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade 'pip<26' 'setuptools<80' wheel
 	$(PY) -m pip install --quiet -r requirements.txt

@@ -25,6 +25,11 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-soundfile</exec_depend>
   <exec_depend>python3-pytorch-pip</exec_depend>
+  <!-- mic_node; rosdep installs PortAudio with it -->
+  <exec_depend>python3-sounddevice-pip</exec_depend>
+  <exec_depend>libportaudio2</exec_depend>
+  <!-- ur5_arm_node: the ur_rtde Python bindings (PyPI ur-rtde) -->
+  <exec_depend>python3-ur-rtde-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -12,6 +12,7 @@ NODES = [
     'fake_arm_node',
     'fake_mic_node',
     'bag_replay_node',
+    'mic_node',
 ]
 
 

@@ -92,8 +92,8 @@ def deserialize(raw, msgtype):
 TEST_BAGS = (('pour_glass', 'glass', 11), ('pour_tall_vase', 'tall_vase', 12))
 
 
-def write_test_bags(folder):
-    """Render and record the pours the replay tests play back."""
+def render_test_pour(name):
+    """Render one of TEST_BAGS' pours: (sim.synth.Clip, container name)."""
     from .config_paths import default_containers_file
     from .core.containers import load_containers
     from .sim.dataset import random_acoustics
@@ -102,26 +102,24 @@ def write_test_bags(folder):
     from .sim.synth import render_pour
     from .sim.synth import Room
 
-    containers = load_containers(default_containers_file())
+    _, cname, seed = next(b for b in TEST_BAGS if b[0] == name)
+    c = load_containers(default_containers_file())[cname]
+    rng = np.random.default_rng(seed)
+    profile = PourProfile(0.6, 3.5, 30 * ML, 0.3, 0.3, 0.1, initial_volume_m3=0.2 * c.capacity)
+    room = Room(noise={'fan': -35.0, 'hum': -40.0})
+    return render_pour(c, profile, random_acoustics(rng), room, 5.5, 44100, rng), cname
+
+
+def write_test_bags(folder):
+    """Render and record the pours the replay tests play back."""
+    import shutil
+
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    for name, cname, seed in TEST_BAGS:
-        rng = np.random.default_rng(seed)
-        c = containers[cname]
-        profile = PourProfile(0.6, 3.5, 30 * ML, 0.3, 0.3, 0.1, initial_volume_m3=0.2 * c.capacity)
-        clip = render_pour(
-            c,
-            profile,
-            random_acoustics(rng),
-            Room(noise={'fan': -35.0, 'hum': -40.0}),
-            5.5,
-            44100,
-            rng,
-        )
+    for name, _, _ in TEST_BAGS:
+        clip, _ = render_test_pour(name)
         out = folder / name
         if out.exists():
-            import shutil
-
             shutil.rmtree(out)
         write_sim_bag(out, clip)
         print(f'wrote {out}')

@@ -12,6 +12,8 @@
   the stop lead time that the uncompensated pours measure.
 - bench/results/latency.json: the node graph as separate processes over DDS:
   audio chunk published -> air_column published -> stop command published.
+- bench/results/mic_latency.json: mic_node on a PulseAudio virtual source:
+  capture (ADC time of a block's last sample) -> the block published.
 """
 
 import json
@@ -161,6 +163,50 @@ def latency(log=print, pours=2):
     return res
 
 
+def mic_latency(log=print, seconds=20.0):
+    """mic_node on the PulseAudio virtual source: ADC time of a block's last sample -> publish."""
+    import tempfile
+
+    import soundfile as sf
+
+    from .bags import render_test_pour
+    from .orchestrate import NodeProcesses
+    from .orchestrate import Session
+    from .pulse import VirtualSource
+
+    clip, _ = render_test_pour('pour_glass')
+    with VirtualSource(RATE) as vs, NodeProcesses() as procs:
+        wav = Path(tempfile.mkdtemp()) / 'pour.wav'
+        sf.write(wav, clip.audio, RATE, subtype='FLOAT')
+        procs.start(
+            'mic_node', {'device': 'pulse'}, env={'XDG_RUNTIME_DIR': vs.env['XDG_RUNTIME_DIR']}
+        )
+        with Session(procs) as s:
+            diag = s.node.diagnostics
+            s.spin_until(lambda: 'mic_node' in diag and diag['mic_node'][0] == 0, 30.0, 'capture')
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                player = vs.play(wav)
+                s.spin_until(lambda: player.poll() is not None, 30.0, 'playback')
+            first = int(diag['mic_node'][2]['blocks'])
+            s.spin_until(lambda: int(diag['mic_node'][2]['blocks']) > first, 5.0, 'diagnostics')
+            values = diag['mic_node'][2]
+    res = {
+        'capture_to_publish_ms': {
+            'p50': float(values['latency_p50_ms']),
+            'p99': float(values['latency_p99_ms']),
+        },
+        'blocks': int(values['blocks']),
+        'block_ms': 1e3 * 512 / RATE,
+        'lost_time_s': float(values['lost_time_s']),
+    }
+    log(
+        f"mic_node capture -> publish: p50 {res['capture_to_publish_ms']['p50']:.2f} ms, "
+        f"p99 {res['capture_to_publish_ms']['p99']:.2f} ms over {res['blocks']} blocks"
+    )
+    return res
+
+
 REAL_RECORDING = (
     Path(__file__).resolve().parent.parent.parent
     / 'shared'
@@ -207,7 +253,7 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
     }
 
 
-SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency')
+SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency', 'mic')
 
 
 def main(argv=None):
@@ -259,6 +305,8 @@ def main(argv=None):
         print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
     if 'latency' in todo:
         write('latency', latency())
+    if 'mic' in todo:
+        write('mic_latency', mic_latency())
     return 0
 
 

@@ -21,17 +21,11 @@ import time
 
 import numpy as np
 
+from .params import NODES
 from .rosenv import apply_to_this_process
 from .rosenv import ros_env
 
-NODE_MODULES = {
-    'spectrogram_node': 'audio_pouring.nodes.spectrogram_node',
-    'inference_node': 'audio_pouring.nodes.inference_node',
-    'pour_controller_node': 'audio_pouring.nodes.pour_controller_node',
-    'fake_arm_node': 'audio_pouring.nodes.fake_arm_node',
-    'fake_mic_node': 'audio_pouring.nodes.fake_mic_node',
-    'bag_replay_node': 'audio_pouring.nodes.bag_replay_node',
-}
+NODE_MODULES = {node: f'audio_pouring.nodes.{node}' for node in NODES}
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -55,8 +49,8 @@ class NodeProcesses:
         self.procs = {}
         self.one_shot = set()
 
-    def start(self, exe, params=None, remaps=None, name=None, one_shot=False):
-        """Start a node; one_shot: it may end by itself (exit 0), e.g. a replay."""
+    def start(self, exe, params=None, remaps=None, name=None, one_shot=False, env=None):
+        """Start a node; one_shot: it may end by itself (exit 0), e.g. a replay; env: extra."""
         name = name or exe
         if one_shot:
             self.one_shot.add(name)
@@ -67,7 +61,11 @@ class NodeProcesses:
             args += ['-r', f'{a}:={b}']
         log = open(self.workdir / f'{name}.log', 'w')
         self.procs[name] = subprocess.Popen(
-            args, env=self.env, cwd=SOURCE_ROOT, stdout=log, stderr=subprocess.STDOUT
+            args,
+            env={**self.env, **(env or {})},
+            cwd=SOURCE_ROOT,
+            stdout=log,
+            stderr=subprocess.STDOUT,
         )
         return self.procs[name]
 
@@ -154,6 +152,7 @@ class Record:
 
 def make_monitor():
     """Define the monitor: an rclpy node in this process that watches the graph."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.srv import SetParameters
     import rclpy
     from rclpy.node import Node
@@ -202,6 +201,9 @@ def make_monitor():
             )
             self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
             self.joint_speed = []  # (t, max |joint velocity|)
+            self.diagnostics = {}  # node name -> (level, message, {key: value})
+            self.diagnostics_count = {}
+            self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 50)
             self.start_client = self.create_client(Trigger, 'start')
             self.abort_client = self.create_client(Trigger, 'abort')
             self.sim_reset_client = self.create_client(Trigger, 'sim/reset')
@@ -263,6 +265,16 @@ def make_monitor():
             self.joint_speed.append((self.t(), max(map(abs, msg.velocity), default=0.0)))
             if len(self.joint_speed) > 20000:
                 del self.joint_speed[:10000]
+
+        def on_diagnostics(self, msg):
+            for st in msg.status:
+                name = st.hardware_id
+                self.diagnostics[name] = (
+                    st.level[0] if isinstance(st.level, bytes) else st.level,
+                    st.message,
+                    {kv.key: kv.value for kv in st.values},
+                )
+                self.diagnostics_count[name] = self.diagnostics_count.get(name, 0) + 1
 
         def frame_latencies(self):
             """Return, per frame, audio chunk received -> its air_column received (s)."""

@@ -244,6 +244,54 @@ FAKE_MIC = (
     ),
 )
 
+MIC = (
+    Param(
+        'device',
+        '',
+        'input device: a PortAudio index or a name substring (e.g. "pulse"); '
+        'empty: the system default',
+        read_only=True,
+    ),
+    Param('sample_rate', 44100, 'capture sample rate (Hz)', (8000, 192000), read_only=True),
+    Param('channels', 1, 'channels to open', (1, 32), read_only=True),
+    Param(
+        'channel',
+        -1,
+        'channel to publish (0-based); -1: the mean of all (downmix)',
+        (-1, 31),
+        read_only=True,
+    ),
+    Param(
+        'block_size',
+        512,
+        'frames per PortAudio block and audio message',
+        (32, 16384),
+        read_only=True,
+    ),
+    Param(
+        'max_latency',
+        0.25,
+        'audio that reaches the node later than this is dropped and counted as lost time (s)',
+        (0.01, 5.0),
+        read_only=True,
+    ),
+    Param(
+        'stall_timeout',
+        2.0,
+        'an open stream that delivers nothing this long is reopened (s)',
+        (0.1, 60.0),
+        read_only=True,
+    ),
+    Param(
+        'retry_max_interval',
+        10.0,
+        'longest wait between attempts to open the device (s; the wait doubles from 0.5 s)',
+        (0.5, 300.0),
+        read_only=True,
+    ),
+    _LOSSLESS,
+)
+
 REPLAY = (
     Param('bag', '', 'path of a Jazzy rosbag2 (MCAP or sqlite3) to replay', read_only=True),
     Param(
@@ -273,6 +321,7 @@ NODES = {
     'pour_controller_node': CONTROLLER,
     'fake_arm_node': FAKE_ARM,
     'fake_mic_node': FAKE_MIC,
+    'mic_node': MIC,
     'bag_replay_node': REPLAY,
 }
 

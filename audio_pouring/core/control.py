@@ -185,7 +185,10 @@ class PourController:
 
     def _fault(self, now, was_asleep: bool) -> Optional[str]:
         cfg = self.cfg
-        if self.state == PourState.POURING and now - self.result.start_time > cfg.max_pour_duration:
+        if (
+            self.state == PourState.POURING
+            and now - self.result.start_time > cfg.max_pour_duration
+        ):
             return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
         if was_asleep:
             # The controller itself did not run for a while: the messages that arrived

@@ -1,0 +1,122 @@
+"""
+mic_node: a microphone (sounddevice/PortAudio) publishing `audio` like fake_mic_node.
+
+The PortAudio callback only queues the block and triggers a guard condition;
+the executor drains the queue and publishes, one message per block, with the
+sample rate in the layout label. A missing or vanished device is an error
+that lists the devices that exist; the node stays up and retries with a
+doubling back-off. Lost time (late or missing audio, counted against the
+clock) is in /diagnostics with the level, clipping and the capture-to-publish
+latency.
+"""
+
+import time
+
+from rclpy.node import Node
+from std_msgs.msg import Float32MultiArray
+
+from .common import declare
+from .common import Diagnostics
+from .common import ERROR
+from .common import OK
+from .common import run
+from .common import stream_qos
+from .common import WARN
+from ..capture import Capture
+from ..capture import DeviceError
+from ..messages import pack_audio
+from ..params import MIC
+
+FIRST_RETRY_S = 0.5
+
+
+class MicNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('mic_node', **node_kwargs)
+        p = self.p = declare(self, MIC)
+        self.capture = Capture(
+            device=p['device'],
+            sample_rate=p['sample_rate'],
+            channels=p['channels'],
+            channel=p['channel'],
+            block_size=p['block_size'],
+            max_latency=p['max_latency'],
+            on_block=lambda: self.wake.trigger(),
+        )
+        self.pub = self.create_publisher(Float32MultiArray, 'audio', stream_qos(p['lossless']))
+        self.wake = self.create_guard_condition(self.publish_blocks)
+        self.error = ''
+        self.retry_s = FIRST_RETRY_S
+        self.next_try = 0.0  # time.monotonic()
+        self.create_timer(0.1, self.watch)
+        # the first tick opens the device: blocks queued before the executor
+        # spins would count as lost
+        Diagnostics(self, self.diagnostics)
+
+    def publish_blocks(self):
+        for block in self.capture.read():
+            self.pub.publish(pack_audio(block.samples, self.capture.rate))
+
+    def watch(self):
+        """Open the device when it is not open; reopen a stream that went silent."""
+        cap, now = self.capture, time.monotonic()
+        if cap.is_open:
+            if not cap.stream.active or now - cap.last_block_at > self.p['stall_timeout']:
+                self.fail(f'input {cap.device_name!r} stopped delivering audio; reopening')
+            return
+        if now < self.next_try:
+            return
+        try:
+            cap.start()
+        except DeviceError as exc:
+            self.fail(str(exc))
+            return
+        self.error, self.retry_s = '', FIRST_RETRY_S
+        self.get_logger().info(
+            f'capturing from {cap.device_name!r} at {cap.rate} Hz, '
+            f'{cap.channels} ch, blocks of {cap.block_size}'
+        )
+
+    def fail(self, reason: str):
+        self.capture.stop()
+        self.error = reason
+        self.get_logger().error(f'{reason} (next try in {self.retry_s:.1f} s)')
+        self.next_try = time.monotonic() + self.retry_s
+        self.retry_s = min(2 * self.retry_s, self.p['retry_max_interval'])
+
+    def diagnostics(self):
+        cap = self.capture
+        p50, p99 = cap.latency_percentiles_ms()
+        if self.error:
+            level, message = ERROR, self.error
+        elif cap.clipped or cap.lost_s:
+            level, message = WARN, 'capturing; audio was clipped or lost'
+        else:
+            level, message = OK, 'capturing'
+        return (
+            level,
+            message,
+            {
+                'device': cap.device_name,
+                'sample_rate': cap.rate,
+                'level_dbfs': cap.level_dbfs,
+                'clipped_samples': cap.clipped,
+                'lost_time_s': cap.lost_s,
+                'overflows': cap.overflows,
+                'blocks': cap.blocks,
+                'latency_p50_ms': p50,
+                'latency_p99_ms': p99,
+            },
+        )
+
+    def destroy_node(self):
+        self.capture.stop()
+        super().destroy_node()
+
+
+def main(args=None):
+    run(MicNode, args)
+
+
+if __name__ == '__main__':
+    main()
