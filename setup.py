@@ -13,6 +13,7 @@ NODES = [
     'fake_mic_node',
     'bag_replay_node',
     'mic_node',
+    'ur5_arm_node',
 ]
 
 

@@ -14,6 +14,8 @@
   audio chunk published -> air_column published -> stop command published.
 - bench/results/mic_latency.json: mic_node on a PulseAudio virtual source:
   capture (ADC time of a block's last sample) -> the block published.
+- bench/results/ur5_loop.json: pours through ur5_arm_node, the real ur_rtde
+  client and the loopback UR stand-in (audio_pouring.sim.ur_standin).
 """
 
 import json
@@ -207,6 +209,52 @@ def mic_latency(log=print, seconds=20.0):
     return res
 
 
+UR5_TARGETS = (0.04, 0.06, 0.08, 0.10)
+
+
+def ur5_loop(log=print, targets=UR5_TARGETS, host='127.0.0.19'):
+    """Pour through ur5_arm_node, ur_rtde and the loopback UR stand-in."""
+    from .core.control import PourConfig
+    from .orchestrate import NodeProcesses
+    from .orchestrate import pour_graph
+    from .orchestrate import Session
+    from .sim.ur_standin import URStandInProcess
+
+    pours = []
+    with URStandInProcess(host, q0=PourConfig().start_pose) as standin, NodeProcesses() as procs:
+        standin.start()
+        pour_graph(procs, 'glass', arm_node=None)
+        with Session(procs) as s:
+            s.add_ur5_arm(host, {'link_timeout': 0.3})
+            for target in targets:
+                s.reset_world()
+                rec = s.pour(target)
+                pours.append(
+                    {
+                        'target_mm': target * 1e3,
+                        'final_mm': rec.final_m * 1e3,
+                        'error_mm': (rec.final_m - target) * 1e3,
+                        'state': rec.final_state,
+                    }
+                )
+                log(f'ur5 stand-in: {pours[-1]}')
+            diag = s.node.diagnostics
+            lead = float(
+                diag.get('pour_controller_node', (0, '', {}))[2].get('stop_lead_time_s', 'nan')
+            )
+            gap = float(diag.get('ur5_arm_node', (0, '', {}))[2].get('max_clock_gap_ms', 'nan'))
+    errors = np.abs([p['error_mm'] for p in pours])
+    return {
+        'container': 'glass',
+        'pours': pours,
+        'mean_abs_mm': float(errors.mean()),
+        'max_abs_mm': float(errors.max()),
+        'within_3mm': int((errors <= 3.0).sum()),
+        'learned_stop_lead_time_s': lead,
+        'max_robot_clock_gap_ms': gap,
+    }
+
+
 REAL_RECORDING = (
     Path(__file__).resolve().parent.parent.parent
     / 'shared'
@@ -253,7 +301,7 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
     }
 
 
-SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency', 'mic')
+SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency', 'mic', 'ur5')
 
 
 def main(argv=None):
@@ -307,6 +355,8 @@ def main(argv=None):
         write('latency', latency())
     if 'mic' in todo:
         write('mic_latency', mic_latency())
+    if 'ur5' in todo:
+        write('ur5_loop', ur5_loop())
     return 0
 
 

@@ -134,6 +134,28 @@ def markdown() -> str:
             f'{_f(lat["hop_ms"], ".0f")} ms hop',
             '',
         ]
+    mic, ur5 = _load('mic_latency.json'), _load('ur5_loop.json')
+    if mic or ur5:
+        out += ['### Hardware adapters (no hardware: a virtual source, a UR stand-in)', '']
+    if mic:
+        out += [
+            '- mic_node on a PulseAudio virtual source, capture (ADC time of a '
+            f'block\'s last sample) -> published: p50 {_f(mic["capture_to_publish_ms"]["p50"])} '
+            f'ms, p99 {_f(mic["capture_to_publish_ms"]["p99"])} ms over {mic["blocks"]} '
+            f'blocks of {_f(mic["block_ms"], ".1f")} ms; '
+            f'lost time {_f(mic["lost_time_s"], ".3f")} s',
+        ]
+    if ur5:
+        pours = ', '.join(f'{p["target_mm"]:.0f} mm: {p["error_mm"]:+.1f}' for p in ur5['pours'])
+        out += [
+            f'- the loop through ur5_arm_node + ur_rtde + the UR stand-in ({ur5["container"]}): '
+            f'final H_a error {pours} mm; mean {_f(ur5["mean_abs_mm"], ".1f")} mm, '
+            f'{ur5["within_3mm"]} of {len(ur5["pours"])} within 3 mm; stop lead learned: '
+            f'{_f(ur5["learned_stop_lead_time_s"], ".3f")} s; longest stall of the stand-in\'s '
+            f'RTDE clock: {_f(ur5["max_robot_clock_gap_ms"], ".0f")} ms',
+        ]
+    if mic or ur5:
+        out.append('')
     return '\n'.join(out)
 
 

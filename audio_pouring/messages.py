@@ -22,6 +22,9 @@ SPECTROGRAM_ENCODING = '32FC1'
 # REP 117: +inf = nothing detected (no pour audible), nan = the input was invalid.
 NO_READING = math.inf
 INVALID = math.nan
+# arm_state (std_msgs/String, latched): READY, or why the arm cannot move now
+# ('CONNECTING: ...', 'FAULT: ...').
+ARM_READY = 'READY'
 
 
 class AudioMessageError(ValueError):

@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from .messages import ARM_READY
 from .params import NODES
 from .rosenv import apply_to_this_process
 from .rosenv import ros_env
@@ -111,12 +112,22 @@ class NodeProcesses:
         self.stop_all()
 
 
-def pour_graph(procs: NodeProcesses, container='glass', controller=None, mic=None, arm=None):
-    """Start the five nodes of the simulated pour loop."""
+def pour_graph(
+    procs: NodeProcesses,
+    container='glass',
+    controller=None,
+    mic=None,
+    arm=None,
+    arm_node='fake_arm_node',
+):
+    """Start the five nodes of the simulated pour loop; arm_node None: all but the arm."""
     from .core.control import PourConfig
 
     start_pose = list(PourConfig().start_pose)
-    procs.start('fake_arm_node', {'initial_positions': start_pose, **(arm or {})})
+    if arm_node == 'fake_arm_node':
+        arm = {'initial_positions': start_pose, **(arm or {})}
+    if arm_node:
+        procs.start(arm_node, arm)
     procs.start('fake_mic_node', {'container': container, **(mic or {})})
     procs.start('spectrogram_node')
     procs.start('inference_node', {'container': container})
@@ -201,6 +212,8 @@ def make_monitor():
             )
             self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
             self.joint_speed = []  # (t, max |joint velocity|)
+            self.arm_states = []  # (t, text)
+            self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
             self.diagnostics = {}  # node name -> (level, message, {key: value})
             self.diagnostics_count = {}
             self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 50)
@@ -265,6 +278,9 @@ def make_monitor():
             self.joint_speed.append((self.t(), max(map(abs, msg.velocity), default=0.0)))
             if len(self.joint_speed) > 20000:
                 del self.joint_speed[:10000]
+
+        def on_arm_state(self, msg):
+            self.arm_states.append((self.t(), msg.data))
 
         def on_diagnostics(self, msg):
             for st in msg.status:
@@ -350,6 +366,21 @@ class Session:
         settled = n.counts['air_column'] + 62
         self.spin_until(lambda: n.counts['air_column'] >= settled, timeout, 'a steady stream')
 
+    def add_ur5_arm(self, host, params=None, timeout=60.0):
+        """
+        Start ur5_arm_node on the robot at host once the rest of the graph runs.
+
+        (Five processes importing torch and rclpy at once on two cores is the
+        worst stall a Python UR stand-in sees.)
+        """
+        n = self.node
+        self.wait_connected(timeout, need_controller=False)
+        self.procs.start('ur5_arm_node', {'robot_ip': host, **(params or {})})
+        self.spin_until(
+            lambda: n.arm_states and n.arm_states[-1][1] == ARM_READY, timeout, 'the arm'
+        )
+        self.wait_connected(timeout)
+
     def call(self, client, request, timeout=10.0):
         future = client.call_async(request)
         self.spin_until(future.done, timeout, f'a reply from {client.srv_name}')
@@ -382,6 +413,21 @@ class Session:
         self.spin_until(n.sim_reset_client.service_is_ready, 10.0, 'sim/reset')
         self.call(n.sim_reset_client, Trigger.Request())
         self.spin_until(lambda: n.truth is not None and n.flow == 0.0, 10.0, 'an empty world')
+
+    def pour_until_heard(self, min_fill_s=1.0, target_m=0.03):
+        """Start a pour and return once the stream has run for min_fill_s (for fault tests)."""
+        from std_srvs.srv import Trigger
+
+        n = self.node
+        self.reset_world()
+        self.set_controller_params(target_air_column=target_m)
+        self.spin_until(
+            lambda: self.call(n.start_client, Trigger.Request()).success, 30.0, 'a start'
+        )
+        self.spin_until(lambda: n.flow > 0.0 or n.state.startswith('ABORTED'), 30.0, 'the stream')
+        self.spin_for(min_fill_s)
+        if n.state != 'POURING':
+            raise RuntimeError(f'the pour did not run: {n.state}')
 
     def pour(self, target_m, timeout=90.0, settle_s=1.0) -> Record:
         """One pour to target_m: start, wait for DONE/ABORTED and the last drop."""

@@ -144,6 +144,12 @@ CONTROLLER = (
         'how long the container keeps filling after ' 'the stop command (s)',
         (0.0, 3.0),
     ),
+    Param(
+        'adapt_stop_lead',
+        _POUR.adapt_stop_lead,
+        'learn stop_lead_time from each pour that ends DONE (the level heard after the '
+        'stop against the reading and rate at the stop); setting stop_lead_time restarts it',
+    ),
     Param('rate_window', _POUR.rate_window, 'readings used for the H_a rate (s)', (0.05, 5.0)),
     Param(
         'lock_on_time',
@@ -154,37 +160,95 @@ CONTROLLER = (
     Param('control_rate', 100.0, 'command/heartbeat rate (Hz)', (10.0, 500.0), read_only=True),
 )
 
+# The arm interface: fake_arm_node and ur5_arm_node take the same commands.
+_JOINT_NAMES = Param('joint_names', list(UR5_JOINTS), 'joint names, UR5 order', read_only=True)
+_ACCELERATION = Param(
+    'acceleration',
+    _ARM.acceleration,
+    'joint acceleration while following goals (rad/s^2)',
+    (0.1, 40.0),
+)
+_STOP_DECELERATION = Param(
+    'stop_deceleration', _ARM.stop_deceleration, 'deceleration of a stop (rad/s^2)', (0.1, 40.0)
+)
+_DEADMAN = Param(
+    'deadman_timeout',
+    _ARM.deadman_timeout,
+    'stop when no command arrives for this long while moving (s)',
+    (0.01, 5.0),
+)
+
 FAKE_ARM = (
-    Param('joint_names', list(UR5_JOINTS), 'joint names, UR5 order', read_only=True),
+    _JOINT_NAMES,
     Param(
         'initial_positions',
         list(_POUR.start_pose),
         'joint positions at start (rad)',
         read_only=True,
     ),
-    Param(
-        'acceleration',
-        _ARM.acceleration,
-        'joint acceleration while following goals (rad/s^2)',
-        (0.1, 40.0),
-    ),
-    Param(
-        'stop_deceleration',
-        _ARM.stop_deceleration,
-        'deceleration of a stop (rad/s^2)',
-        (0.1, 40.0),
-    ),
-    Param(
-        'deadman_timeout',
-        _ARM.deadman_timeout,
-        'stop when no command arrives for this long ' 'while moving (s)',
-        (0.01, 5.0),
-    ),
+    _ACCELERATION,
+    _STOP_DECELERATION,
+    _DEADMAN,
     Param(
         'publish_rate',
         250.0,
         'joint_states rate and simulation step (Hz)',
         (125.0, 1000.0),
+        read_only=True,
+    ),
+)
+
+UR5_ARM = (
+    Param('robot_ip', '', 'IP address of the UR controller', read_only=True),
+    _JOINT_NAMES,
+    _ACCELERATION,
+    _STOP_DECELERATION,
+    _DEADMAN,
+    Param('max_speed', 1.0, 'joint speed cap for every move (rad/s)', (0.01, 3.15)),
+    Param(
+        'move_horizon',
+        0.5,
+        'the robot is never sent further ahead than this much travel time (s): a UR '
+        'finishes a move even when the link is lost',
+        (0.05, 10.0),
+    ),
+    Param(
+        'lower_limits',
+        [-6.28] * 6,
+        'lowest joint positions a goal may have (rad); a goal outside is refused',
+    ),
+    Param(
+        'upper_limits',
+        [6.28] * 6,
+        'highest joint positions a goal may have (rad); a goal outside is refused',
+    ),
+    Param(
+        'rtde_frequency',
+        500.0,
+        'RTDE update rate (Hz): 500 for e-Series, 125 for CB3',
+        (10.0, 500.0),
+        read_only=True,
+    ),
+    Param('publish_rate', 250.0, 'joint_states rate (Hz)', (125.0, 500.0), read_only=True),
+    Param(
+        'link_timeout',
+        0.06,
+        'fault when the robot clock has not advanced for this long (s)',
+        (0.01, 2.0),
+        read_only=True,
+    ),
+    Param(
+        'connect_timeout',
+        5.0,
+        'give up a connection attempt that has not completed after this long (s)',
+        (0.5, 300.0),
+        read_only=True,
+    ),
+    Param(
+        'retry_max_interval',
+        10.0,
+        'longest wait between connection attempts (s; the wait doubles from 0.5 s)',
+        (0.5, 300.0),
         read_only=True,
     ),
 )
@@ -320,6 +384,7 @@ NODES = {
     'inference_node': INFERENCE,
     'pour_controller_node': CONTROLLER,
     'fake_arm_node': FAKE_ARM,
+    'ur5_arm_node': UR5_ARM,
     'fake_mic_node': FAKE_MIC,
     'mic_node': MIC,
     'bag_replay_node': REPLAY,

@@ -17,6 +17,7 @@ pour_controller_node:
     no_reading_timeout: 1.0
     stop_compensation: true
     stop_lead_time: 0.3
+    adapt_stop_lead: true
     rate_window: 0.5
     lock_on_time: 0.5
     control_rate: 100.0

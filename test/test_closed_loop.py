@@ -49,26 +49,13 @@ def test_pours_stop_on_target(container):
                 assert rec.spilled_m3 == 0.0
 
 
-def _mid_pour(s, min_fill_s=1.0):
-    """Start a pour and return once the pour has been heard for a while."""
-    from std_srvs.srv import Trigger
-
-    n = s.node
-    s.reset_world()
-    s.set_controller_params(target_air_column=0.03)
-    s.spin_until(lambda: s.call(n.start_client, Trigger.Request()).success, 30.0, 'a start')
-    s.spin_until(lambda: n.flow > 0.0 or n.state.startswith('ABORTED'), 30.0, 'the stream')
-    s.spin_for(min_fill_s)
-    assert n.state == 'POURING', n.state
-
-
 def test_killing_the_mic_aborts_within_perception_timeout():
     timeout = 0.25
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass', controller={'perception_timeout': timeout})
         with Session(procs) as s:
             s.wait_connected()
-            _mid_pour(s)
+            s.pour_until_heard()
             procs.kill('fake_mic_node', signal.SIGKILL)
             killed = time.monotonic()
             s.spin_until(lambda: s.node.state.startswith('ABORTED'), 5.0, 'ABORTED')
@@ -84,7 +71,7 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
         pour_graph(procs, 'glass', arm={'deadman_timeout': deadman, 'stop_deceleration': decel})
         with Session(procs) as s:
             s.wait_connected()
-            _mid_pour(s, 0.5)
+            s.pour_until_heard(0.5)
             n = s.node
             assert n.joint_speed[-1][1] > 0.01  # it is tilting
             procs.kill('pour_controller_node', signal.SIGKILL)

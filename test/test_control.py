@@ -180,3 +180,54 @@ def test_the_lock_on_swing_neither_stops_nor_fakes_a_rate():
     feed(c, 0.0, 1.5, swing)
     assert c.state == PourState.POURING
     assert c.rate() == pytest.approx(-0.001, abs=0.0005)
+
+
+def test_an_arm_fault_aborts_halts_and_returns_only_once_the_arm_is_ready():
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
+    c.on_arm_state('FAULT: protective stop')
+    assert c.tick(t) is None
+    assert c.state == PourState.ABORTED and 'protective stop' in c.result.reason
+    _, t = feed(c, t, t + 1.0, lambda t: 0.09)
+    with pytest.raises(PourError, match='not ready'):
+        c.start(t)
+    c.on_arm_state(None)  # the arm was reset
+    tilted = list(HOME)
+    tilted[5] += 0.3
+    c.on_joints(t, tilted, [0.0] * 6)
+    cmd = c.tick(t)
+    assert cmd.kind == 'move' and cmd.positions == HOME
+
+
+def _pour_with_overshoot(c, t0, lead_true, rate=-0.01):
+    """One pour whose level keeps falling lead_true s after the stop; returns the end time."""
+    c.on_air_column(t0, None)
+    c.on_joints(t0, HOME, [0.0] * 6)
+    c.start(t0)
+    level = lambda t: 0.08 + rate * (t - t0)  # noqa: E731
+    _, t = feed(c, t0, t0 + 6.0, lambda t: level(t) if c.state == PourState.POURING else ...)
+    stop = c.result.stop_time
+    assert stop is not None
+    final = level(stop + lead_true)
+    feed(c, t, t + 0.3, lambda t: level(min(t, stop + lead_true)))  # the last drops land
+    feed(c, t + 0.3, t + 0.5, lambda t: None)  # then the pour falls silent
+    c.on_joints(t + 0.5, HOME, [0.0] * 6)
+    c.tick(t + 0.5)
+    assert c.state == PourState.DONE, c.state
+    return t + 0.6, final
+
+
+def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
+    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.1})
+    c = PourController(cfg)
+    t, lead_true, errors = 0.0, 0.4, []
+    for _ in range(4):
+        t, final = _pour_with_overshoot(c, t, lead_true)
+        errors.append(abs(final - cfg.target_air_column))
+        assert c.result.stop_lead_observed == pytest.approx(lead_true, abs=0.05)
+    assert c.stop_lead_time == pytest.approx(lead_true, abs=0.03)
+    assert errors[-1] < 0.3 * errors[0]
+    # with adaptation off the configured value stays
+    fixed = PourController(PourConfig(**{**cfg.__dict__, 'adapt_stop_lead': False}))
+    _pour_with_overshoot(fixed, 0.0, lead_true)
+    assert fixed.stop_lead_time == 0.1

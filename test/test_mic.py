@@ -6,6 +6,8 @@ spectrogram_node -> inference_node, each its own process, must track it as
 well as the same audio fed straight into the pipeline (fake_mic's path).
 """
 
+import os
+
 from audio_pouring.bags import render_test_pour
 from audio_pouring.config_paths import default_containers_file
 from audio_pouring.config_paths import default_model_path
@@ -163,3 +165,22 @@ def test_a_stalled_source_shows_up_as_lost_time(source):
             blocks = int(values['blocks'])
             _diag(s, 'mic_node', lambda lv, m, v: int(v['blocks']) > blocks + 50, 10.0, 'resume')
             procs.check_alive()
+
+
+@pytest.mark.skipif(
+    not os.environ.get('AUDIO_POURING_MIC'),
+    reason='AUDIO_POURING_MIC is not set: no real microphone named (see README, Hardware tests)',
+)
+def test_a_real_microphone_captures():
+    device = os.environ['AUDIO_POURING_MIC']
+    with NodeProcesses() as procs:
+        procs.start('mic_node', {'device': device})
+        with Session(procs) as s:
+            _, _, values = _diag(
+                s,
+                'mic_node',
+                lambda lv, m, v: int(v['blocks']) > 100,
+                30.0,
+                f'audio from {device}',
+            )
+            print(f'{device}: {values}')

@@ -14,7 +14,12 @@ Stop compensation: liquid in flight and the arm's deceleration keep filling
 after the stop command, and perception lags the sound. The controller measures
 the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
 when H_a + rate * stop_lead_time reaches the target, so that the final H_a
-lands on it; the paper just stops at the target and overshoots. Readings from
+lands on it; the paper just stops at the target and overshoots. The lead time
+learns from each finished pour: the last reading after the stop (taken
+before the pour falls silent) against the reading and rate at the stop says
+how long the container really kept filling, on this robot with this
+perception latency; an exponential average of that replaces the configured
+value (`adapt_stop_lead`). Readings from
 the first `lock_on_time` after the pour is heard are not used for either: the
 network is still locking on, and a swing there would read as a huge rate.
 """
@@ -34,6 +39,10 @@ UR5_JOINTS = (
     'wrist_2_joint',
     'wrist_3_joint',
 )
+
+
+LEAD_GAIN = 0.5  # weight of the newest pour in the learned stop lead time
+MAX_STOP_LEAD_S = 2.0  # an observation beyond this is a misreading, not a lead
 
 
 class PourState(str, enum.Enum):
@@ -61,6 +70,7 @@ class PourConfig:
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
     stop_lead_time: float = 0.30  # s of filling after the stop command (bench-measured)
+    adapt_stop_lead: bool = True  # learn stop_lead_time from each pour that ends DONE
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
     rate_window: float = 0.5  # s of readings for the H_a rate
     settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
@@ -85,6 +95,8 @@ class PourResult:
     air_column_at_stop: Optional[float] = None
     rate_at_stop: Optional[float] = None  # m/s (negative while filling)
     last_reading: Optional[float] = None
+    last_reading_after_stop: Optional[float] = None  # the settled level, as heard
+    stop_lead_observed: Optional[float] = None  # s: what this pour says the lead is
 
 
 class PourError(RuntimeError):
@@ -101,12 +113,16 @@ class PourController:
         self._last_message = None
         self._heard_at = None
         self._last_reading_at = None
-        self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest'
+        self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
+        self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
+        self.stop_lead_time = cfg.stop_lead_time  # learned across pours
 
     # --- inputs -----------------------------------------------------------
     def configure(self, cfg: PourConfig) -> None:
         """Take new parameters; a new target applies at once, even mid-pour."""
+        if cfg.stop_lead_time != self.cfg.stop_lead_time:
+            self.stop_lead_time = cfg.stop_lead_time  # set by the user: start over from it
         self.cfg = cfg
 
     @property
@@ -115,6 +131,10 @@ class PourController:
 
     def on_joints(self, now, positions, velocities) -> None:
         self._joints = (now, tuple(positions), tuple(velocities))
+
+    def on_arm_state(self, fault: Optional[str]) -> None:
+        """Take the arm's own report: None when it is ready, else why it cannot move."""
+        self._arm_fault = fault
 
     def on_air_column(self, now, air_column: Optional[float]) -> None:
         """Take a reading in metres, or None for 'no reading'."""
@@ -125,6 +145,8 @@ class PourController:
         if self._heard_at is None:
             self._heard_at = now
         self.result.last_reading = air_column
+        if self.result.stop_time is not None and self.state != PourState.ABORTED:
+            self.result.last_reading_after_stop = air_column
         if now - self._heard_at < self.cfg.lock_on_time:
             return  # the network is still locking on: its first readings swing widely
         self._readings.append((now, air_column))
@@ -134,6 +156,8 @@ class PourController:
     def start(self, now) -> None:
         if self.state in (PourState.POURING, PourState.STOPPING, PourState.RETURNING):
             raise PourError(f'a pour is already running ({self.state.value})')
+        if self._arm_fault:
+            raise PourError(f'the arm is not ready: {self._arm_fault}')
         if self._phase != 'rest':
             raise PourError('the arm is still returning from the last pour')
         if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
@@ -179,12 +203,14 @@ class PourController:
             return True
         if self.cfg.stop_compensation:
             r = self.rate()
-            if r is not None and r < 0 and h + r * self.cfg.stop_lead_time <= target:
+            if r is not None and r < 0 and h + r * self.stop_lead_time <= target:
                 return True
         return False
 
     def _fault(self, now, was_asleep: bool) -> Optional[str]:
         cfg = self.cfg
+        if self._arm_fault:
+            return f'arm fault: {self._arm_fault}'
         if (
             self.state == PourState.POURING
             and now - self.result.start_time > cfg.max_pour_duration
@@ -216,6 +242,12 @@ class PourController:
         fault = self._fault(now, was_asleep) if self._phase != 'rest' else None
         if fault:
             self.abort(now, fault)
+        if self._arm_fault and self._phase != 'rest':
+            # a faulted arm takes no motion; once it is reset, stop and go back
+            self._phase = 'halted'
+            return None
+        if self._phase == 'halted':
+            self._phase = 'stop'
         if self.state == PourState.POURING and self._should_stop():
             self.state = self.result.state = PourState.STOPPING
             self.result.stop_time = now
@@ -242,9 +274,19 @@ class PourController:
                 self._phase = 'rest'
                 if self.state == PourState.RETURNING:
                     self.state = self.result.state = PourState.DONE
+                    self._learn_stop_lead()
                 return Command('stop')
             return self._move_toward(cfg.start_pose, cfg.return_speed)
         return None
+
+    def _learn_stop_lead(self):
+        r = self.result
+        if r.rate_at_stop is None or r.rate_at_stop >= 0 or r.last_reading_after_stop is None:
+            return
+        observed = (r.air_column_at_stop - r.last_reading_after_stop) / -r.rate_at_stop
+        r.stop_lead_observed = float(np.clip(observed, 0.0, MAX_STOP_LEAD_S))
+        if self.cfg.adapt_stop_lead:
+            self.stop_lead_time += LEAD_GAIN * (r.stop_lead_observed - self.stop_lead_time)
 
     def _tilt_goal(self):
         goal = list(self.cfg.start_pose)

@@ -8,10 +8,12 @@ publish_rate. A deadman stops the arm when commands stop arriving.
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
 from .common import declare
 from .common import Diagnostics
+from .common import LATCHED_QOS
 from .common import OK
 from .common import on_set
 from .common import RELIABLE_QOS
@@ -20,6 +22,7 @@ from .common import SENSOR_QOS
 from .common import WARN
 from ..arm.sim_arm import ArmLimits
 from ..arm.sim_arm import SimArm
+from ..messages import ARM_READY
 from ..params import FAKE_ARM
 
 
@@ -33,6 +36,9 @@ class FakeArmNode(Node):
         self.rejected = 0
         self.last_error = ''
         self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        # the simulated arm never faults: it is ready from the start
+        self.state_pub = self.create_publisher(String, 'arm_state', LATCHED_QOS)
+        self.state_pub.publish(String(data=ARM_READY))
         self.create_subscription(
             JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS
         )

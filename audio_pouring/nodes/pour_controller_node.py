@@ -40,6 +40,7 @@ from ..core.control import PourError
 from ..core.control import PourState
 from ..core.control import UR5_JOINTS
 from ..core.control import validate_target
+from ..messages import ARM_READY
 from ..messages import reading_of
 from ..params import CONTROLLER
 
@@ -68,6 +69,7 @@ class PourControllerNode(Node):
         self.state_pub = self.create_publisher(String, 'pour_state', LATCHED_QOS)
         self.create_subscription(Range, 'air_column', self.on_air_column, RELIABLE_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
+        self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
         self.create_service(Trigger, 'start', self.on_start)
         self.create_service(Trigger, 'abort', self.on_abort)
         self.reset_client = self.create_client(Trigger, 'reset')
@@ -126,6 +128,10 @@ class PourControllerNode(Node):
         )
         self.ctl.on_joints(self.now(), pos, vel)
 
+    def on_arm_state(self, msg):
+        self.ctl.on_arm_state(None if msg.data == ARM_READY else msg.data)
+        self.step()
+
     def on_air_column(self, msg):
         self.ctl.on_air_column(self.now(), reading_of(msg))
         if self.ctl.state == PourState.POURING:
@@ -142,7 +148,10 @@ class PourControllerNode(Node):
             response.success, response.message = False, str(exc)
             return response
         self.reset_client.call_async(Trigger.Request())
-        self.get_logger().info(f'pour started, target {self.ctl.cfg.target_air_column:.4f} m')
+        self.get_logger().info(
+            f'pour started, target {self.ctl.cfg.target_air_column:.4f} m, '
+            f'stop lead {self.ctl.stop_lead_time:.3f} s'
+        )
         self.step()
         response.success, response.message = True, 'pouring'
         return response
@@ -192,6 +201,14 @@ class PourControllerNode(Node):
                 self.get_logger().error(f'state {text}')
             else:
                 self.get_logger().info(f'state {text}')
+            if self.ctl.state == PourState.DONE and r.stop_lead_observed is not None:
+                self.get_logger().info(
+                    f'stopped at {r.air_column_at_stop * 1e3:.1f} mm '
+                    f'({r.rate_at_stop * 1e3:+.1f} mm/s), heard settling at '
+                    f'{r.last_reading_after_stop * 1e3:.1f} mm: '
+                    f'lead {r.stop_lead_observed:.3f} s, '
+                    f'stop_lead_time now {self.ctl.stop_lead_time:.3f} s'
+                )
 
     def diagnostics(self):
         r = self.ctl.result
@@ -206,6 +223,7 @@ class PourControllerNode(Node):
                 'target_air_column': self.ctl.cfg.target_air_column,
                 'last_reading': r.last_reading if r.last_reading is not None else float('nan'),
                 'rate_m_s': self.ctl.rate() or 0.0,
+                'stop_lead_time_s': self.ctl.stop_lead_time,
                 'reason': r.reason,
             },
         )
