@@ -69,6 +69,13 @@ CONTROLLER = (
         (0.0, 0.5),
     ),
     Param(
+        'target_volume',
+        0.0,
+        'stop when the target holds this much (mL), through the container profile; '
+        'when > 0 it is used instead of target_air_column; 0: unset',
+        (0.0, 10000.0),
+    ),
+    Param(
         'container',
         '',
         'target container profile from containers_file; empty: none '

@@ -2,6 +2,7 @@
 pour_controller_node:
   ros__parameters:
     target_air_column: 0.05
+    target_volume: 0.0
     container: ''
     containers_file: ''
     model_path: ''

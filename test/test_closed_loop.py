@@ -117,3 +117,25 @@ def test_bad_targets_are_refused_at_start_up(value):
         assert p.wait(timeout=60) != 0
         log = procs.log('pour_controller_node')
         assert 'target_air_column' in log, log[-2000:]
+
+
+def test_a_target_volume_sets_the_air_column_target_through_the_container():
+    glass = load_containers(default_containers_file())['glass']
+    with NodeProcesses() as procs:
+        procs.start('pour_controller_node', {'container': 'glass'})
+        with Session(procs) as s:
+            n = s.node
+            s.spin_until(n.param_client.service_is_ready, 30.0, 'the controller')
+            results = s.set_controller_params(target_volume=10000.0)
+            assert _rejected(results) and 'capacity' in results[0].reason, results
+            assert s.set_controller_params(target_volume=100.0)[0].successful
+            want = float(glass.air_column_for_volume(100e-6))
+
+            def target():
+                d = n.diagnostics.get('pour_controller_node')
+                return float(d[2]['target_air_column']) if d else None
+
+            s.spin_until(
+                lambda: target() is not None and abs(target() - want) < 1e-5, 10.0, 'the target'
+            )
+            print(f'100 mL in the glass -> target H_a {want * 1e3:.1f} mm')

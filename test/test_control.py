@@ -231,3 +231,21 @@ def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
     fixed = PourController(PourConfig(**{**cfg.__dict__, 'adapt_stop_lead': False}))
     _pour_with_overshoot(fixed, 0.0, lead_true)
     assert fixed.stop_lead_time == 0.1
+
+
+def test_a_target_volume_becomes_an_air_column_through_the_container():
+    from audio_pouring.config_paths import default_containers_file
+    from audio_pouring.core.containers import load_containers
+    from audio_pouring.core.control import resolve_target
+
+    glass = load_containers(default_containers_file())['glass']
+    span = (0.005, 0.25)
+    h, reason = resolve_target(0.05, 100.0, glass, span)
+    assert reason is None
+    assert glass.volume_for_air_column(h) * 1e6 == pytest.approx(100.0, rel=1e-3)
+    assert resolve_target(0.05, 0.0, glass, span) == (0.05, None)  # 0: unset
+    assert 'needs `container`' in resolve_target(0.05, 100.0, None, span)[1]
+    assert 'capacity' in resolve_target(0.05, glass.capacity * 1e6 + 1, glass, span)[1]
+    # a volume so small that its H_a is beyond the model's span
+    _, reason = resolve_target(0.05, 1.0, glass, (0.005, 0.05))
+    assert 'target_volume 1.0 mL is H_a' in reason and 'model span' in reason

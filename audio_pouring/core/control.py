@@ -314,3 +314,28 @@ def validate_target(target_m, span_m, container_height_m=None) -> Optional[str]:
             f'{container_height_m:.3f} m'
         )
     return None
+
+
+def resolve_target(target_air_column, target_volume_ml, container, span_m):
+    """
+    Return (the H_a target in m, None) or (None, the reason it is unusable).
+
+    A target volume (mL, when > 0) wins over target_air_column and needs the
+    container profile, which turns it into H_a.
+    """
+    if target_volume_ml > 0:
+        if container is None:
+            return None, 'target_volume needs `container`: its profile turns mL into H_a'
+        capacity_ml = container.capacity * 1e6
+        if target_volume_ml >= capacity_ml:
+            return None, (
+                f'target_volume {target_volume_ml:.1f} mL is not below the capacity of '
+                f'{container.name} ({capacity_ml:.1f} mL)'
+            )
+        target_air_column = float(container.air_column_for_volume(target_volume_ml * 1e-6))
+    reason = validate_target(target_air_column, span_m, container.height if container else None)
+    if reason and target_volume_ml > 0:
+        reason = (
+            f'target_volume {target_volume_ml:.1f} mL is H_a {target_air_column:.4f} m: {reason}'
+        )
+    return (None, reason) if reason else (target_air_column, None)

@@ -38,8 +38,8 @@ from ..core.control import PourConfig
 from ..core.control import PourController
 from ..core.control import PourError
 from ..core.control import PourState
+from ..core.control import resolve_target
 from ..core.control import UR5_JOINTS
-from ..core.control import validate_target
 from ..messages import ARM_READY
 from ..messages import reading_of
 from ..params import CONTROLLER
@@ -84,8 +84,7 @@ class PourControllerNode(Node):
         reason = unknown_container(self.containers, name) if name else None
         if reason:
             return reason
-        height = self.containers[name].height if name else None
-        reason = validate_target(values['target_air_column'], self.span_m, height)
+        _, reason = self.target(values)
         if reason:
             return reason
         if len(values['start_pose']) != len(UR5_JOINTS):
@@ -95,16 +94,30 @@ class PourControllerNode(Node):
     def validate_update(self, changes):
         return self.validate({**self.p, **changes})
 
+    def target(self, values):
+        name = values['container']
+        return resolve_target(
+            values['target_air_column'],
+            values['target_volume'],
+            self.containers[name] if name else None,
+            self.span_m,
+        )
+
     def apply_update(self, changes):
         self.p.update(changes)
         self.ctl.configure(self.pour_config(self.p))
-        if 'target_air_column' in changes:
-            self.get_logger().info(f'target_air_column = {self.p["target_air_column"]:.4f} m')
+        if {'target_air_column', 'target_volume'} & set(changes):
+            via = (
+                f' (target_volume {self.p["target_volume"]:.1f} mL)'
+                if self.p['target_volume'] > 0
+                else ''
+            )
+            self.get_logger().info(f'target H_a = {self.ctl.cfg.target_air_column:.4f} m{via}')
 
-    @staticmethod
-    def pour_config(values) -> PourConfig:
+    def pour_config(self, values) -> PourConfig:
         kw = {k: v for k, v in values.items() if k in CONFIG_FIELDS}
         kw['start_pose'] = tuple(float(v) for v in kw['start_pose'])
+        kw['target_air_column'], _ = self.target(values)
         return PourConfig(**kw)
 
     # --- inputs -----------------------------------------------------------
@@ -201,6 +214,8 @@ class PourControllerNode(Node):
                 self.get_logger().error(f'state {text}')
             else:
                 self.get_logger().info(f'state {text}')
+            if self.ctl.state == PourState.DONE and r.last_reading_after_stop is not None:
+                self.get_logger().info(f'done: heard settling at {self.level_text(r)}')
             if self.ctl.state == PourState.DONE and r.stop_lead_observed is not None:
                 self.get_logger().info(
                     f'stopped at {r.air_column_at_stop * 1e3:.1f} mm '
@@ -209,6 +224,17 @@ class PourControllerNode(Node):
                     f'lead {r.stop_lead_observed:.3f} s, '
                     f'stop_lead_time now {self.ctl.stop_lead_time:.3f} s'
                 )
+
+    def level_text(self, r) -> str:
+        """Describe the heard final level and its error: mm of H_a and, with a container, mL."""
+        h, target = r.last_reading_after_stop, self.ctl.cfg.target_air_column
+        text = f'H_a {h * 1e3:.1f} mm ({(h - target) * 1e3:+.1f} mm)'
+        name = self.p['container']
+        if name:
+            c = self.containers[name]
+            v, vt = c.volume_for_air_column(h) * 1e6, c.volume_for_air_column(target) * 1e6
+            text += f', {v:.0f} mL ({v - vt:+.1f} mL)'
+        return text
 
     def diagnostics(self):
         r = self.ctl.result
