@@ -14,6 +14,7 @@ NODES = [
     'bag_replay_node',
     'mic_node',
     'ur5_arm_node',
+    'pour_recorder_node',
 ]
 
 

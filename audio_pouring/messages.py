@@ -10,11 +10,17 @@ import array
 import math
 import re
 
+from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from sensor_msgs.msg import Image
+from sensor_msgs.msg import JointState
 from sensor_msgs.msg import Range
+from std_msgs.msg import Float32
 from std_msgs.msg import Float32MultiArray
+from std_msgs.msg import Float64
 from std_msgs.msg import MultiArrayDimension
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
 
 AUDIO_LABEL = 'mono@{rate}Hz'
 _AUDIO_LABEL_RE = re.compile(r'^mono@(\d+)Hz$')
@@ -25,6 +31,29 @@ INVALID = math.nan
 # arm_state (std_msgs/String, latched): READY, or why the arm cannot move now
 # ('CONNECTING: ...', 'FAULT: ...').
 ARM_READY = 'READY'
+
+
+def _entry(cls):
+    return cls, cls.__module__.split('.')[0] + '/msg/' + cls.__name__
+
+
+# What each topic of the graph carries (README, Topics): for the recorder,
+# which subscribes to them as raw bytes and writes their type into the bag.
+RECORDED_TOPICS = {
+    'audio': _entry(Float32MultiArray),
+    'spectrogram': _entry(Image),
+    'air_column': _entry(Range),
+    'joint_states': _entry(JointState),
+    'joint_trajectory': _entry(JointTrajectory),
+    'pour_state': _entry(String),
+    'arm_state': _entry(String),
+    'sim/air_column': _entry(Range),
+    'sim/flow': _entry(Float64),
+    'sim/volume': _entry(Float64),
+    'sim/spilled': _entry(Float64),
+    'scale/weight': _entry(Float32),  # grams on the scale
+    'scale/wrench': _entry(WrenchStamped),  # force.z in N, as the paper's scale
+}
 
 
 class AudioMessageError(ValueError):

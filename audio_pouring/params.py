@@ -363,6 +363,47 @@ MIC = (
     _LOSSLESS,
 )
 
+RECORDER = (
+    Param(
+        'folder',
+        'pours',
+        'where each pour gets its own bag, pour_<date>_<time>_<n> (relative: to the '
+        'working directory)',
+        read_only=True,
+    ),
+    Param(
+        'topics',
+        [
+            'audio',
+            'air_column',
+            'joint_states',
+            'pour_state',
+            'arm_state',
+            'sim/air_column',
+            'sim/flow',
+            'sim/volume',
+            'scale/weight',
+            'scale/wrench',
+        ],
+        'topics to record when they exist (types: README, Topics)',
+        read_only=True,
+    ),
+    Param(
+        'segment_s',
+        0.5,
+        'the bag is written in files of this long: a killed recorder loses at most one (s)',
+        (0.05, 10.0),
+        read_only=True,
+    ),
+    Param(
+        'tail_s',
+        1.5,
+        'keep recording this long after DONE or ABORTED: the last drops land (s)',
+        (0.0, 30.0),
+        read_only=True,
+    ),
+)
+
 REPLAY = (
     Param('bag', '', 'path of a Jazzy rosbag2 (MCAP or sqlite3) to replay', read_only=True),
     Param(
@@ -395,6 +436,7 @@ NODES = {
     'fake_mic_node': FAKE_MIC,
     'mic_node': MIC,
     'bag_replay_node': REPLAY,
+    'pour_recorder_node': RECORDER,
 }
 
 

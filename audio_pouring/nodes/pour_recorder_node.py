@@ -1,0 +1,156 @@
+"""
+pour_recorder_node: every pour, from POURING to DONE or ABORTED, in its own bag.
+
+It subscribes to the graph's topics as raw CDR (nothing is decoded but
+pour_state) and writes them with their receipt times through
+recording.SegmentedBagWriter: a multi-file Jazzy MCAP rosbag2 that stays
+readable if this node is killed (at most the open `segment_s` is lost). A bag
+that cannot be written (folder, disk full) is an error in the log and in
+/diagnostics; the pour itself never waits on the recorder. The path of each
+finished bag is published on `recorder/bag` (latched).
+"""
+
+from datetime import datetime
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import String
+
+from .common import declare
+from .common import Diagnostics
+from .common import ERROR
+from .common import LATCHED_QOS
+from .common import OK
+from .common import run
+from ..messages import RECORDED_TOPICS
+from ..params import RECORDER
+from ..recording import RecordError
+from ..recording import SegmentedBagWriter
+
+END_STATES = ('DONE', 'ABORTED')
+# best effort matches every publisher (a reliable subscriber would not hear a
+# best-effort stream); deep, so a slow write never drops a message
+RECORD_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+
+
+class PourRecorderNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__('pour_recorder_node', **node_kwargs)
+        self.p = declare(self, RECORDER)
+        unknown = [t for t in self.p['topics'] if t not in RECORDED_TOPICS]
+        if unknown:
+            raise ValueError(
+                f'no known type for topics {unknown}; known: {sorted(RECORDED_TOPICS)}'
+            )
+        self.folder = Path(self.p['folder']).expanduser()
+        self.bag = None
+        self.close_at = None
+        self.error = ''
+        self.pours = 0
+        self.last_counts = {}
+        self.bag_pub = self.create_publisher(String, 'recorder/bag', LATCHED_QOS)
+        for topic in self.p['topics']:
+            msg_cls, msgtype = RECORDED_TOPICS[topic]
+            self.create_subscription(
+                msg_cls,
+                topic,
+                lambda raw, topic=topic, msg_cls=msg_cls: self.on_message(topic, msg_cls, raw),
+                RECORD_QOS,
+                raw=True,
+            )
+        self.create_timer(self.p['segment_s'], self.on_timer)
+        Diagnostics(self, self.diagnostics)
+
+    def now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def on_message(self, topic, msg_cls, raw):
+        if topic == 'pour_state':
+            self.on_pour_state(deserialize_message(raw, msg_cls).data)
+        if self.bag is None:
+            return
+        try:
+            self.bag.write('/' + topic, self.now_ns(), raw)
+        except RecordError as exc:
+            self.fail(exc)
+
+    def on_pour_state(self, state):
+        if state == 'POURING' and (self.bag is None or self.close_at is not None):
+            self.finish()
+            self.begin()
+        elif state.startswith(END_STATES) and self.bag is not None and self.close_at is None:
+            self.close_at = self.now_ns() + int(self.p['tail_s'] * 1e9)
+
+    def begin(self):
+        stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
+        path = self.folder / f'pour_{stamp}_{self.pours + 1:03d}'
+        try:
+            self.bag = SegmentedBagWriter(path, self.p['segment_s'])
+        except RecordError as exc:
+            self.fail(exc)
+            return
+        for topic in self.p['topics']:
+            self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic][1])
+        self.close_at = None
+        self.get_logger().info(f'recording the pour to {path}')
+
+    def on_timer(self):
+        if self.bag is None:
+            return
+        try:
+            self.bag.flush()  # bounds what a kill can lose
+        except RecordError as exc:
+            self.fail(exc)
+            return
+        if self.close_at is not None and self.now_ns() >= self.close_at:
+            self.finish()
+
+    def finish(self):
+        if self.bag is None:
+            return
+        bag, self.bag, self.close_at = self.bag, None, None
+        try:
+            bag.close()
+        except RecordError as exc:
+            self.fail(exc)
+            return
+        self.pours += 1
+        self.last_counts = {t.lstrip('/'): n for t, n in bag.counts.items() if n}
+        self.bag_pub.publish(String(data=str(bag.path)))
+        self.get_logger().info(f'recorded {bag.path}: {self.last_counts}')
+
+    def fail(self, exc):
+        """Give up this pour's bag (what is on disk stays readable); the pour goes on."""
+        self.error = str(exc)
+        self.get_logger().error(f'{exc}; not recording this pour')
+        self.bag, self.close_at = None, None
+
+    def diagnostics(self):
+        return (
+            ERROR if self.error else OK,
+            self.error or ('recording' if self.bag else 'waiting for a pour'),
+            {
+                'folder': str(self.folder),
+                'recording': self.bag is not None,
+                'pours_recorded': self.pours,
+                **{f'last_{t}': n for t, n in self.last_counts.items()},
+            },
+        )
+
+    def destroy_node(self):
+        self.finish()  # SIGINT/SIGTERM: the pour so far is kept
+        super().destroy_node()
+
+
+def main(args=None):
+    run(PourRecorderNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,147 @@
+"""
+pour_recorder_node and the bag writer under it.
+
+Nothing published is lost, and a killed recorder loses at most a segment.
+"""
+
+import signal
+import subprocess
+import sys
+import time
+
+from audio_pouring.bags import deserialize
+from audio_pouring.bags import read_messages
+from audio_pouring.orchestrate import NodeProcesses
+from audio_pouring.orchestrate import pour_graph
+from audio_pouring.orchestrate import Session
+from audio_pouring.recording import RecordError
+from audio_pouring.recording import SegmentedBagWriter
+import numpy as np
+import pytest
+
+WRITER = """
+import sys, time
+from audio_pouring.bags import TYPESTORE
+from audio_pouring.recording import SegmentedBagWriter
+T = TYPESTORE.types['std_msgs/msg/Float64']
+w = SegmentedBagWriter(sys.argv[1], float(sys.argv[2]))
+w.add_topic('/t', 'std_msgs/msg/Float64')
+print('ready', flush=True)
+while True:  # one message per ms, its data = its wall time
+    now = time.time()
+    w.write('/t', int(now * 1e9), TYPESTORE.serialize_cdr(T(data=now), 'std_msgs/msg/Float64'))
+    time.sleep(0.001)
+"""
+
+
+def test_a_killed_writer_leaves_a_bag_that_opens_with_all_but_the_last_segment(tmp_path):
+    segment_s = 0.25
+    bag = tmp_path / 'pour'
+    p = subprocess.Popen(
+        [sys.executable, '-c', WRITER, str(bag), str(segment_s)], stdout=subprocess.PIPE, text=True
+    )
+    assert p.stdout.readline().strip() == 'ready'
+    started = time.time()
+    time.sleep(2.0)  # the writer runs on its own; this is how long it records
+    killed = time.time()
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    values = np.array([deserialize(raw, t).data for _, t, _, raw in read_messages(bag)])
+    lost_s = killed - values[-1]
+    print(
+        f'SIGKILL after {killed - started:.2f} s: {len(values)} messages kept, '
+        f'the last {lost_s:.3f} s lost'
+    )
+    assert values[0] - started < 0.1  # from the first message on
+    # (the writer's own loop pauses while it writes a segment, no longer)
+    assert np.diff(values).max() < segment_s
+    # the open segment, plus the write of the one before it at most
+    assert lost_s <= 2 * segment_s + 0.1
+
+
+def test_an_unwritable_folder_is_a_clear_error():
+    with pytest.raises(RecordError, match='cannot record to /proc/pour'):
+        SegmentedBagWriter('/proc/pour')  # not writable, not even for root
+
+
+def _publishers(node):
+    from audio_pouring.nodes.common import LATCHED_QOS
+    from audio_pouring.nodes.common import RELIABLE_QOS
+    from audio_pouring.nodes.common import SENSOR_QOS
+    from audio_pouring.nodes.common import STREAM_QOS
+    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import Float32
+    from std_msgs.msg import Float32MultiArray
+    from std_msgs.msg import String
+
+    # each with the QoS its real publisher has
+    return {
+        'audio': (
+            node.create_publisher(Float32MultiArray, 'audio', STREAM_QOS),
+            Float32MultiArray,
+        ),
+        'air_column': (node.create_publisher(Range, 'air_column', RELIABLE_QOS), Range),
+        'joint_states': (
+            node.create_publisher(JointState, 'joint_states', SENSOR_QOS),
+            JointState,
+        ),
+        'scale/weight': (node.create_publisher(Float32, 'scale/weight', RELIABLE_QOS), Float32),
+    }, node.create_publisher(String, 'pour_state', LATCHED_QOS)
+
+
+def test_every_message_published_during_20_pours_is_recorded(tmp_path):
+    from std_msgs.msg import String
+
+    per_pour = {'audio': 60, 'air_column': 60, 'joint_states': 150, 'scale/weight': 3}
+    with NodeProcesses() as procs:
+        procs.start('pour_recorder_node', {'folder': str(tmp_path), 'tail_s': 0.2})
+        with Session(procs) as s:
+            n = s.node
+            pubs, state = _publishers(n)
+            bags = []
+            n.create_subscription(String, 'recorder/bag', lambda m: bags.append(m.data), 10)
+            s.spin_until(
+                lambda: all(p.get_subscription_count() for p, _ in pubs.values()),
+                30.0,
+                'the recorder',
+            )
+            for pour in range(20):
+                state.publish(String(data='POURING'))
+                s.spin_for(0.05)
+                for i in range(max(per_pour.values())):
+                    for topic, (pub, cls) in pubs.items():
+                        if i < per_pour[topic]:
+                            pub.publish(cls())
+                    s.spin_for(0.002)
+                state.publish(String(data='DONE'))
+                s.spin_until(lambda: len(bags) > pour, 10.0, f'bag {pour + 1}')
+    for bag in bags:
+        got = {}
+        for topic, _, _, _ in read_messages(bag):
+            got[topic.lstrip('/')] = got.get(topic.lstrip('/'), 0) + 1
+        assert got.pop('pour_state') == 2  # POURING, DONE
+        assert got == per_pour, bag
+    print(f'{len(bags)} pours, each recorded complete: {per_pour}')
+
+
+def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
+    from std_msgs.msg import String
+
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass')
+        procs.start('pour_recorder_node', {'folder': str(tmp_path)})
+        with Session(procs) as s:
+            bags = []
+            s.node.create_subscription(String, 'recorder/bag', lambda m: bags.append(m.data), 10)
+            s.wait_connected()
+            s.reset_world()
+            rec = s.pour(0.06)
+            s.spin_until(lambda: bags, 10.0, 'the bag')
+    msgs = read_messages(bags[0])
+    topics = {t for t, _, _, _ in msgs}
+    assert {'/audio', '/air_column', '/joint_states', '/pour_state', '/sim/air_column'} <= topics
+    states = [deserialize(raw, t).data for topic, t, _, raw in msgs if topic == '/pour_state']
+    assert states[0] == 'POURING' and states[-1] == 'DONE', states
+    truth = [deserialize(raw, t).range for topic, t, _, raw in msgs if topic == '/sim/air_column']
+    assert truth[-1] == pytest.approx(rec.final_m, abs=1e-3)
