@@ -1,4 +1,4 @@
-"""The `audio-pouring` command: train, evaluate, estimate, demo."""
+"""The `audio-pouring` command: train, evaluate, estimate, demo, report."""
 
 import argparse
 import os
@@ -50,9 +50,22 @@ def cmd_demo(a):
     _threads(1)
     from .demo import run_demo
 
-    rec = run_demo(a.container, a.target, a.png)
+    rec = run_demo(a.container, a.target, a.png, record=a.record)
     if not rec.final_state.startswith('DONE'):
         raise RuntimeError(f'the pour ended {rec.final_state}')
+
+
+def cmd_report(a):
+    from .report import report
+
+    if a.summary:
+        print(report(a.bags, summary=True, containers_file=a.containers))
+        return
+    if len(a.bags) != 1 or not a.output:
+        raise ValueError('one BAG and -o PNG, or --summary over any number of bags')
+    s = report(a.bags, a.output, containers_file=a.containers)
+    print(', '.join(f'{k} {v:.2f}' if isinstance(v, float) else f'{k} {v}' for k, v in s.items()))
+    print(f'plot -> {a.output}')
 
 
 def build_parser():
@@ -85,7 +98,14 @@ def build_parser():
     d.add_argument('--container', default='glass')
     d.add_argument('--target', type=float, default=0.05, help='target air column H_a (m)')
     d.add_argument('--png', default='pour_demo.png')
+    d.add_argument('--record', metavar='FOLDER', help='record the pour to a bag in FOLDER')
     d.set_defaults(func=cmd_demo)
+    r = sub.add_parser('report', help='plot a recorded pour, or tabulate many (--summary)')
+    r.add_argument('bags', nargs='+', help='pour_recorder_node bags')
+    r.add_argument('-o', '--output', help='PNG for one pour')
+    r.add_argument('--summary', action='store_true', help='per-bag and per-container table')
+    r.add_argument('--containers', help='container profiles YAML (default: the shipped one)')
+    r.set_defaults(func=cmd_report)
     return p
 
 

@@ -18,11 +18,14 @@ from .orchestrate import pour_graph
 from .orchestrate import Session
 
 
-def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
+def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print, record=None):
+    """One pour; record: a folder for pour_recorder_node to put the pour's bag in."""
     c = load_containers(default_containers_file())[container]
     with NodeProcesses() as procs:
         log(f'starting 5 nodes (logs in {procs.workdir}) ...')
         pour_graph(procs, container)
+        if record:
+            procs.start('pour_recorder_node', {'folder': str(Path(record).resolve())})
         with Session(procs) as s:
             s.wait_connected()
             s.reset_world()
@@ -31,6 +34,12 @@ def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print):
                 f'target H_a {target_m * 1e3:.1f} mm ...'
             )
             rec = s.pour(target_m)
+            if record:
+                s.spin_until(
+                    lambda: 'recorded ' in procs.log('pour_recorder_node'), 10.0, 'the bag'
+                )
+                bag = procs.log('pour_recorder_node').split('recorded ')[-1].split(':')[0]
+                log(f'recorded -> {bag}')
     final = rec.final_m
     err_ml = (c.volume_for_air_column(final) - c.volume_for_air_column(target_m)) * 1e6
     stop_t = (rec.stop_commands[0] - rec.start_t) if rec.stop_commands else float('nan')

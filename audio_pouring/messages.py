@@ -10,6 +10,7 @@ import array
 import math
 import re
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from sensor_msgs.msg import Image
@@ -51,6 +52,7 @@ RECORDED_TOPICS = {
     'sim/flow': _entry(Float64),
     'sim/volume': _entry(Float64),
     'sim/spilled': _entry(Float64),
+    'diagnostics': _entry(DiagnosticArray),  # the controller's target, every node's health
     'scale/weight': _entry(Float32),  # grams on the scale
     'scale/wrench': _entry(WrenchStamped),  # force.z in N, as the paper's scale
 }

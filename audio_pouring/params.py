@@ -307,6 +307,21 @@ FAKE_MIC = (
         read_only=True,
     ),
     Param(
+        'scale_rate',
+        1.0,
+        'a kitchen scale under the target: scale/weight (grams of liquid) at this rate '
+        '(Hz; the paper used 1 Hz); 0: no scale',
+        (0.0, 100.0),
+        read_only=True,
+    ),
+    Param(
+        'scale_noise_g',
+        1.0,
+        'noise of the scale, standard deviation (g)',
+        (0.0, 100.0),
+        read_only=True,
+    ),
+    Param(
         'seed',
         0,
         'random seed of the sound (deterministic by seed)',
@@ -384,6 +399,7 @@ RECORDER = (
             'sim/volume',
             'scale/weight',
             'scale/wrench',
+            'diagnostics',
         ],
         'topics to record when they exist (types: README, Topics)',
         read_only=True,

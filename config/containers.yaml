@@ -2,6 +2,9 @@
 # inside bottom to the mouth, joined by straight lines (audio_pouring.core.containers).
 # The model was trained on mouth radii 20-45 mm (bottle necks 12-20 mm) and
 # heights 60-260 mm (sim/dataset.py RANGES); profiles marked "unseen" are outside.
+# Optional `calibration: [[grams, air_column_m], ...]` (>= 3 pairs, e.g. ~15 read
+# off a kitchen scale while filling) turns scale readings into H_a by a fitted
+# quadratic instead of through the profile.
 containers:
   glass:            # a straight drinking glass
     profile: [[0.0, 0.030], [0.120, 0.030]]

@@ -11,4 +11,6 @@ fake_mic_node:
     noise: [fan, hum]
     snr_db: 30.0
     gain_db: -30.0
+    scale_rate: 1.0
+    scale_noise_g: 1.0
     seed: 0

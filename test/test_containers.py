@@ -48,3 +48,20 @@ def test_load_containers(tmp_path):
     p.write_text('containers:\n  glass: {radius: 3}\n')
     with pytest.raises(ValueError, match='profile'):
         cont.load_containers(p)
+
+
+def test_a_scale_reading_becomes_h_a_through_the_profile_or_a_calibration():
+    from audio_pouring.core.containers import Container
+
+    glass = Container('glass', ((0.0, 0.03), (0.12, 0.03)))
+    grams = 150.0  # of water
+    h = glass.air_column_for_weight(grams)
+    assert glass.volume_for_air_column(h) * 1e6 == pytest.approx(grams, rel=1e-3)
+    # a calibration (a quadratic through weight/H_a pairs) wins over the profile
+    pairs = tuple((w, 0.12 - 1e-4 * w - 1e-7 * w**2) for w in range(0, 301, 20))
+    calibrated = Container('glass', glass.profile, pairs)
+    assert calibrated.air_column_for_weight(grams) == pytest.approx(
+        0.12 - 1e-4 * grams - 1e-7 * grams**2, abs=1e-9
+    )
+    with pytest.raises(ValueError, match='calibration needs'):
+        Container('bad', glass.profile, ((0.0, 0.1), (10.0, 0.09)))

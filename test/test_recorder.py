@@ -11,11 +11,16 @@ import time
 
 from audio_pouring.bags import deserialize
 from audio_pouring.bags import read_messages
+from audio_pouring.config_paths import default_containers_file
+from audio_pouring.core.containers import load_containers
 from audio_pouring.orchestrate import NodeProcesses
 from audio_pouring.orchestrate import pour_graph
 from audio_pouring.orchestrate import Session
+from audio_pouring.pour_bags import load_pour
+from audio_pouring.pour_bags import scale_labels
 from audio_pouring.recording import RecordError
 from audio_pouring.recording import SegmentedBagWriter
+from audio_pouring.report import report
 import numpy as np
 import pytest
 
@@ -145,3 +150,16 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     assert states[0] == 'POURING' and states[-1] == 'DONE', states
     truth = [deserialize(raw, t).range for topic, t, _, raw in msgs if topic == '/sim/air_column']
     assert truth[-1] == pytest.approx(rec.final_m, abs=1e-3)
+
+    # the simulated 1 Hz scale labels the pour; the report reads it all back
+    pour = load_pour(bags[0])
+    glass = load_containers(default_containers_file())['glass']
+    labels, true = scale_labels(pour, glass), pour.at_frames(pour.truth)
+    settled = pour.frame_t > pour.state_time('DONE')
+    assert np.nanmax(np.abs(labels - true)[settled]) < 0.002  # 1 g noise ~ 0.35 mm
+    png = tmp_path / 'pour.png'
+    s = report([bags[0]], png)
+    assert png.stat().st_size > 10000
+    assert s['container'] == 'glass' and s['state'] == 'DONE' and s['reference'] == 'truth'
+    assert s['final_error_mm'] == pytest.approx((rec.final_m - 0.06) * 1e3, abs=0.5)
+    print(f'report: {s}')

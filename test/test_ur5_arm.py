@@ -58,6 +58,11 @@ def test_the_loop_on_ur5_arm_node_lands_on_three_targets(standin):
         pour_graph(procs, 'glass', arm_node=None)
         with Session(procs) as s:
             s.add_ur5_arm(standin.host, LOOSE_LINK)
+            # a first pour, not scored: the controller learns its stop lead time
+            # from it, as it does on a new robot (README, "The stop lead time learns")
+            s.reset_world()
+            first = s.pour(0.06)
+            print(f'ur5 stand-in, first pour to 60 mm: {(first.final_m - 0.06) * 1e3:+.1f} mm')
             for target in (0.04, 0.07, 0.10):
                 s.reset_world()
                 rec = s.pour(target)

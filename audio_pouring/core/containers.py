@@ -3,8 +3,10 @@ Container geometry: an axisymmetric inner profile, volume <-> level <-> H_a.
 
 A profile is a list of (height, radius) points from the inside bottom to the
 mouth, in metres, joined by straight lines (frustums). That covers cylinders,
-tapered cups, mugs and bottles with a neck; a scale calibration can be fitted
-on top later without changing the interface.
+tapered cups, mugs and bottles with a neck. A scale calibration (the paper
+fits a quadratic to ~15 weight/height pairs per container) turns the weight
+of liquid into H_a where the profile is not known well enough; without one,
+the weight goes through the profile (grams / density = volume).
 """
 
 from dataclasses import dataclass
@@ -18,6 +20,7 @@ import yaml
 class Container:
     name: str
     profile: tuple  # ((height_m, radius_m), ...) from the bottom up; heights increasing
+    calibration: tuple = ()  # ((grams of liquid, H_a m), ...): >= 3 pairs, fitted quadratic
 
     def __post_init__(self):
         pts = np.asarray(self.profile, float)
@@ -29,6 +32,18 @@ class Container:
             raise ValueError(f'container {self.name!r}: heights must start at 0 and increase')
         if np.any(pts[:, 1] <= 0):
             raise ValueError(f'container {self.name!r}: radii must be positive')
+        if self.calibration and (np.ndim(self.calibration) != 2 or len(self.calibration) < 3):
+            raise ValueError(
+                f'container {self.name!r}: calibration needs >= 3 [grams, air_column_m] pairs'
+            )
+
+    def air_column_for_weight(self, grams, density_g_ml=1.0):
+        """H_a (m) with this much liquid in: the calibration fit, else the profile."""
+        grams = np.asarray(grams, float)
+        if self.calibration:
+            w, h = np.asarray(self.calibration, float).T
+            return np.clip(np.polyval(np.polyfit(w, h, 2), grams), 0.0, self.height)
+        return self.air_column_for_volume(grams / density_g_ml * 1e-6)
 
     @property
     def height(self) -> float:
@@ -119,7 +134,11 @@ def load_containers(path) -> dict:
     out = {}
     for name, spec in data['containers'].items():
         try:
-            out[name] = Container(name, tuple(tuple(map(float, p)) for p in spec['profile']))
+            out[name] = Container(
+                name,
+                tuple(tuple(map(float, p)) for p in spec['profile']),
+                tuple(tuple(map(float, p)) for p in spec.get('calibration', ())),
+            )
         except (KeyError, TypeError) as exc:
             raise ValueError(
                 f'{path}: container {name!r} needs a "profile" of [height, radius] pairs'

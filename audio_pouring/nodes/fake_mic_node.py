@@ -5,12 +5,15 @@ Follows the tilt joint in joint_states and steps a sim.scene.PouringScene (the
 liquid world: source flow, transport delay, level in the target; and its sound)
 one 16 ms block per timer tick, in real time on the node clock. Publishes `audio` like mic_node and
 the truth under sim/: air_column (Range, m), flow (m^3/s), volume (m^3),
-spilled (m^3).
+spilled (m^3); and, like a kitchen scale under the target, scale/weight
+(grams, noisy, at scale_rate).
 """
 
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from sensor_msgs.msg import Range
+from std_msgs.msg import Float32
 from std_msgs.msg import Float32MultiArray
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -63,6 +66,10 @@ class FakeMicNode(Node):
         self.spill_pub = self.create_publisher(Float64, 'sim/spilled', RELIABLE_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         self.create_service(Trigger, 'sim/reset', self.on_reset)
+        if p['scale_rate'] > 0:
+            self.scale_pub = self.create_publisher(Float32, 'scale/weight', RELIABLE_QOS)
+            self.scale_rng = np.random.default_rng(p['seed'] + 1)
+            self.create_timer(1.0 / p['scale_rate'], self.on_scale)
         self.create_timer(self.scene.block_s, self.on_timer)
         Diagnostics(self, self.diagnostics)
 
@@ -77,6 +84,12 @@ class FakeMicNode(Node):
         if len(msg.position) > j:
             self.tilt = msg.position[j] - self.p['upright_angle']
             self.joints_seen = True
+
+    def on_scale(self):
+        """Publish the weight of liquid in the target (water: 1 g/mL), as a noisy scale."""
+        grams = self.scene.world.target_volume * 1e6
+        noise = self.scale_rng.normal(0.0, self.p['scale_noise_g'])
+        self.scale_pub.publish(Float32(data=float(grams + noise)))
 
     def on_timer(self):
         audio = self.scene.step(self.tilt)

@@ -247,6 +247,7 @@ class PourControllerNode(Node):
             {
                 'state': self.ctl.state.value,
                 'target_air_column': self.ctl.cfg.target_air_column,
+                'container': self.p['container'],
                 'last_reading': r.last_reading if r.last_reading is not None else float('nan'),
                 'rate_m_s': self.ctl.rate() or 0.0,
                 'stop_lead_time_s': self.ctl.stop_lead_time,
