@@ -18,6 +18,27 @@ def _threads(n):
 
 def cmd_train(a):
     _threads(a.threads)
+    if a.bags:
+        from .finetune import finetune
+
+        if not a.init:
+            raise ValueError('--bags fine-tunes a model: give it with --init')
+        res = finetune(
+            a.init,
+            a.bags,
+            a.out,
+            held_out=a.held_out,
+            steps=a.steps,
+            synthetic=a.synthetic,
+            container=a.container,
+            seed=a.seed,
+        )
+        for k, v in res['before'].items():
+            print(
+                f'held-out mean |H_a error| {k}: {v:.2f} -> {res["after"][k]:.2f} mm '
+                f'({res["after"][k] - v:+.2f} mm)'
+            )
+        return
     from .train import train
 
     train(kind=a.kind, steps=a.steps, batch=a.batch, seed=a.seed, out=a.out, threads=a.threads)
@@ -25,6 +46,27 @@ def cmd_train(a):
 
 def cmd_evaluate(a):
     _threads(1)
+    if a.bags:
+        from .config_paths import default_containers_file
+        from .core.containers import load_containers
+        from .core.model import load_model
+        from .finetune import score
+        from .pour_bags import load_pour
+
+        mean, per_bag = score(
+            load_model(a.model),
+            [load_pour(b) for b in a.bags],
+            load_containers(default_containers_file()),
+            a.container,
+        )
+        for row in per_bag:
+            print(row)
+        print(f'{a.model}: {len(per_bag)} pours, mean |H_a error| {mean}')
+        if a.json:
+            import json
+
+            Path(a.json).write_text(json.dumps({'mean': mean, 'pours': per_bag}, indent=1))
+        return
     from .evaluate import evaluate
 
     models = {k: v for k, v in (('lstm', a.model), ('gru', a.gru), ('fc', a.fc)) if v}
@@ -50,7 +92,7 @@ def cmd_demo(a):
     _threads(1)
     from .demo import run_demo
 
-    rec = run_demo(a.container, a.target, a.png, record=a.record)
+    rec = run_demo(a.container, a.target, a.png, record=a.record, pours=a.pours)
     if not rec.final_state.startswith('DONE'):
         raise RuntimeError(f'the pour ended {rec.final_state}')
 
@@ -78,12 +120,23 @@ def build_parser():
     t.add_argument('--seed', type=int, default=0)
     t.add_argument('--threads', type=int, default=2)
     t.add_argument('--out', required=True, help='where to save the model (.pt)')
+    t.add_argument('--bags', nargs='+', help='fine-tune on these recorded, scale-labelled pours')
+    t.add_argument('--init', help='the model to fine-tune (with --bags)')
+    t.add_argument(
+        '--held-out', nargs='+', help='bags to score on (default: the last quarter of --bags)'
+    )
+    t.add_argument(
+        '--synthetic', type=float, default=0.0, help='share of each batch from the simulator'
+    )
+    t.add_argument('--container', help="the bags' container (default: as recorded)")
     t.set_defaults(func=cmd_train)
     e = sub.add_parser('evaluate', help='score models on the held-out synthetic test set')
     e.add_argument('--model', default=str(default_model_path()), help='the LSTM model')
     e.add_argument('--gru', help='an AudioGRU model to compare')
     e.add_argument('--fc', help='an AudioFC model to compare')
     e.add_argument('--json', help='write the figures here')
+    e.add_argument('--bags', nargs='+', help='score --model on recorded, scale-labelled pours')
+    e.add_argument('--container', help="the bags' container (default: as recorded)")
     e.set_defaults(func=cmd_evaluate)
     s = sub.add_parser('estimate', help='run the streaming estimator over a recording')
     s.add_argument('recording', help='a WAV/FLAC/OGG file, any common rate, mono or stereo')
@@ -98,7 +151,10 @@ def build_parser():
     d.add_argument('--container', default='glass')
     d.add_argument('--target', type=float, default=0.05, help='target air column H_a (m)')
     d.add_argument('--png', default='pour_demo.png')
-    d.add_argument('--record', metavar='FOLDER', help='record the pour to a bag in FOLDER')
+    d.add_argument('--record', metavar='FOLDER', help='record each pour to a bag in FOLDER')
+    d.add_argument(
+        '--pours', type=int, default=1, help='pour N times, to targets spread +-50 %% around'
+    )
     d.set_defaults(func=cmd_demo)
     r = sub.add_parser('report', help='plot a recorded pour, or tabulate many (--summary)')
     r.add_argument('bags', nargs='+', help='pour_recorder_node bags')

@@ -18,9 +18,17 @@ from .orchestrate import pour_graph
 from .orchestrate import Session
 
 
-def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print, record=None):
-    """One pour; record: a folder for pour_recorder_node to put the pour's bag in."""
+def run_demo(
+    container='glass', target_m=0.05, png='pour_demo.png', log=print, record=None, pours=1
+):
+    """
+    Pour to target_m, or `pours` times to targets spread around it (+-50 %).
+
+    record: a folder for pour_recorder_node to put each pour's bag in (how the
+    fine-tuning data of README "Fine-tuning" was made).
+    """
     c = load_containers(default_containers_file())[container]
+    targets = [target_m] if pours == 1 else list(np.linspace(0.5, 1.5, pours) * target_m)
     with NodeProcesses() as procs:
         log(f'starting 5 nodes (logs in {procs.workdir}) ...')
         pour_graph(procs, container)
@@ -28,18 +36,21 @@ def run_demo(container='glass', target_m=0.05, png='pour_demo.png', log=print, r
             procs.start('pour_recorder_node', {'folder': str(Path(record).resolve())})
         with Session(procs) as s:
             s.wait_connected()
-            s.reset_world()
-            log(
-                f'pouring into {container!r} (height {c.height * 1e3:.0f} mm), '
-                f'target H_a {target_m * 1e3:.1f} mm ...'
-            )
-            rec = s.pour(target_m)
-            if record:
-                s.spin_until(
-                    lambda: 'recorded ' in procs.log('pour_recorder_node'), 10.0, 'the bag'
+            for i, target_m in enumerate(targets):
+                s.reset_world()
+                log(
+                    f'pouring into {container!r} (height {c.height * 1e3:.0f} mm), '
+                    f'target H_a {target_m * 1e3:.1f} mm ...'
                 )
-                bag = procs.log('pour_recorder_node').split('recorded ')[-1].split(':')[0]
-                log(f'recorded -> {bag}')
+                rec = s.pour(target_m)
+                if record:
+                    s.spin_until(
+                        lambda: procs.log('pour_recorder_node').count('recorded ') > i,
+                        10.0,
+                        'the bag',
+                    )
+                    bag = procs.log('pour_recorder_node').split('recorded ')[-1].split(':')[0]
+                    log(f'{rec.final_state}, final {rec.final_m * 1e3:.1f} mm; recorded -> {bag}')
     final = rec.final_m
     err_ml = (c.volume_for_air_column(final) - c.volume_for_air_column(target_m)) * 1e6
     stop_t = (rec.stop_commands[0] - rec.start_t) if rec.stop_commands else float('nan')

@@ -41,6 +41,19 @@ def ros_arg(value) -> str:
     return str(value)
 
 
+def _die_with_parent():
+    """
+    Have the kernel SIGTERM a node when the process that started it dies.
+
+    Without it a test runner killed mid-test leaves its graph running, and the
+    next runs share the CPU with it.
+    """
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
 class NodeProcesses:
     """Node processes of one isolated ROS graph; a context manager that kills them."""
 
@@ -67,6 +80,7 @@ class NodeProcesses:
             cwd=SOURCE_ROOT,
             stdout=log,
             stderr=subprocess.STDOUT,
+            preexec_fn=_die_with_parent,
         )
         return self.procs[name]
 

@@ -12,7 +12,10 @@ import time
 from audio_pouring.bags import deserialize
 from audio_pouring.bags import read_messages
 from audio_pouring.config_paths import default_containers_file
+from audio_pouring.config_paths import default_model_path
 from audio_pouring.core.containers import load_containers
+from audio_pouring.core.model import load_model
+from audio_pouring.finetune import finetune
 from audio_pouring.orchestrate import NodeProcesses
 from audio_pouring.orchestrate import pour_graph
 from audio_pouring.orchestrate import Session
@@ -126,6 +129,7 @@ def test_every_message_published_during_20_pours_is_recorded(tmp_path):
         for topic, _, _, _ in read_messages(bag):
             got[topic.lstrip('/')] = got.get(topic.lstrip('/'), 0) + 1
         assert got.pop('pour_state') == 2  # POURING, DONE
+        got.pop('diagnostics', None)  # the recorder's own, at 1 Hz
         assert got == per_pour, bag
     print(f'{len(bags)} pours, each recorded complete: {per_pour}')
 
@@ -163,3 +167,11 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     assert s['container'] == 'glass' and s['state'] == 'DONE' and s['reference'] == 'truth'
     assert s['final_error_mm'] == pytest.approx((rec.final_m - 0.06) * 1e3, abs=0.5)
     print(f'report: {s}')
+
+    # fine-tuning learns from it: trained and scored on this one bag, the error falls
+    res = finetune(
+        default_model_path(), [bags[0]], tmp_path / 'ft.pt', held_out=[bags[0]], steps=40,
+        batch=4, log=print,
+    )
+    assert res['after']['vs_scale_mm'] < res['before']['vs_scale_mm']
+    assert load_model(tmp_path / 'ft.pt').cfg.trained['fine_tuned']['bags'] == 1

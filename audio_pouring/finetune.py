@@ -1,0 +1,180 @@
+"""
+Fine-tuning on a user's own recorded pours (`audio-pouring train --bags`).
+
+Each pour_recorder_node bag becomes one training example: its frames
+recomputed from the recorded audio, H_a labelled from the scale through the
+container (pour_bags.scale_labels), "pour audible" where the scale rises. The
+shipped model is trained further on windows of these (optionally mixed with
+the synthetic set), with the same loss as train.py and a lower learning
+rate; a held-out part of the bags scores it before and after. Scoring is
+against the scale labels, and against the simulator's truth when the bag has
+it (`evaluate --bags`).
+"""
+
+import datetime
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from .config_paths import default_containers_file
+from .core.containers import load_containers
+from .core.containers import unknown_container
+from .core.model import load_model
+from .core.model import ModelConfig
+from .core.model import save_model
+from .pour_bags import load_pour
+from .pour_bags import pouring_frames
+from .pour_bags import scale_labels
+from .train import GAIN_AUG_DB
+from .train import loss_fn
+from .train import WINDOW
+from .train import WindowSampler
+
+
+def bag_example(pour, container):
+    """Frames, H_a labels (mm), 'pour audible' mask and mouth radius of one recorded pour."""
+    if len(pour.scale[0]) < 2:
+        raise ValueError(f'{pour.path}: no scale readings (scale/weight or scale/wrench) to label')
+    ha = scale_labels(pour, container) * 1e3
+    pour_mask = pouring_frames(pour) & np.isfinite(ha)
+    return pour.frames.astype(np.float32), np.nan_to_num(ha), pour_mask, container.mouth_radius
+
+
+def _container_of(pour, containers, name=None):
+    name = name or pour.container
+    reason = unknown_container(containers, name) if name else f'{pour.path}: no container'
+    if reason:
+        raise ValueError(f'{reason} (pass --container)')
+    return containers[name]
+
+
+@torch.no_grad()
+def score(model, pours, containers, container=None):
+    """Mean |H_a error| (mm) over the pouring frames, against the scale and the truth."""
+    model.eval()
+    per_bag = []
+    for pour in pours:
+        c = _container_of(pour, containers, container)
+        x, ha, mask, radius = bag_example(pour, c)
+        y = model(torch.from_numpy(x)[None], torch.tensor([radius]))[0]
+        pred = model.to_mm(y).numpy()
+        row = {'bag': pour.path.name, 'vs_scale_mm': float(np.mean(np.abs(pred - ha)[mask]))}
+        if len(pour.truth[0]):
+            truth = pour.at_frames(pour.truth) * 1e3
+            ok = mask & np.isfinite(truth)
+            row['vs_truth_mm'] = float(np.mean(np.abs(pred - truth)[ok]))
+        per_bag.append(row)
+    mean = {
+        k: float(np.mean([r[k] for r in per_bag if k in r]))
+        for k in ('vs_scale_mm', 'vs_truth_mm')
+        if any(k in r for r in per_bag)
+    }
+    return mean, per_bag
+
+
+class BagSampler:
+    """Windows of recorded pours, with the gain shift of train.py."""
+
+    def __init__(self, examples, db_floor, rng):
+        self.examples, self.db_floor, self.rng = examples, db_floor, rng
+
+    def batch(self, size, window=WINDOW):
+        bins = self.examples[0][0].shape[1]
+        x = np.full((size, window, bins), self.db_floor, np.float32)
+        ha = np.zeros((size, window), np.float32)
+        pour = np.zeros((size, window), bool)
+        radius = np.zeros(size, np.float32)
+        for j in range(size):
+            fx, fha, fpour, r = self.examples[self.rng.integers(len(self.examples))]
+            n = len(fx)
+            start = 0 if n <= window else self.rng.integers(0, n - window)
+            m = min(window, n - start)
+            gain = self.rng.uniform(*GAIN_AUG_DB)
+            x[j, :m] = np.maximum(fx[start:start + m] + gain, self.db_floor)
+            ha[j, :m], pour[j, :m], radius[j] = fha[start:start + m], fpour[start:start + m], r
+        return tuple(map(torch.from_numpy, (x, ha, pour, radius)))
+
+
+def finetune(
+    init,
+    bags,
+    out,
+    held_out=None,
+    steps=400,
+    batch=16,
+    lr=3e-4,
+    synthetic=0.0,
+    container=None,
+    seed=0,
+    log=print,
+):
+    """
+    Fine-tune the model at `init` on recorded bags; returns the before/after scores.
+
+    held_out: bags to score on (default: the last quarter of `bags`, not trained on).
+    synthetic: the share of each batch drawn from the synthetic training set.
+    """
+    torch.manual_seed(seed)
+    torch.set_flush_denormal(True)
+    rng = np.random.default_rng(seed)
+    containers = load_containers(default_containers_file())
+    pours = [load_pour(b) for b in bags]
+    if held_out is None:
+        k = max(1, len(pours) // 4)
+        pours, test = pours[:-k], pours[-k:]
+    else:
+        test = [load_pour(b) for b in held_out]
+    if not pours:
+        raise ValueError('no bags left to train on')
+    model = load_model(init)
+    before, _ = score(model, test, containers, container)
+    log(f'before: {len(test)} held-out pours, mean |H_a error| {before}')
+    examples = [bag_example(p, _container_of(p, containers, container)) for p in pours]
+    db_floor = model.cfg.dsp.db_floor
+    bag_sampler = BagSampler(examples, db_floor, rng)
+    syn_sampler = None
+    n_syn = int(round(batch * synthetic))
+    if n_syn:
+        from .datacache import cached
+        from .train import TRAIN_SEEDS
+
+        syn_sampler = WindowSampler(cached('train', TRAIN_SEEDS), model.cfg.dsp, rng)
+    model.train()
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)
+    for _ in tqdm(range(steps), desc='fine-tune', mininterval=2.0):
+        parts = [bag_sampler.batch(batch - n_syn)]
+        if syn_sampler:
+            parts.append(syn_sampler.batch(n_syn))
+        x, ha, pour, radius = (torch.cat(t) for t in zip(*parts))
+        loss, _ = loss_fn(model, x, ha, pour, radius)
+        opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+    after, per_bag = score(model, test, containers, container)
+    log(f'after: mean |H_a error| {after}')
+    model.cfg = ModelConfig(
+        **{
+            **model.cfg.__dict__,
+            'trained': {
+                **(model.cfg.trained or {}),
+                'fine_tuned': {
+                    'from': str(init),
+                    'bags': len(pours),
+                    'held_out': len(test),
+                    'steps': steps,
+                    'synthetic_share': synthetic,
+                    'date': datetime.date.today().isoformat(),
+                    'held_out_before': before,
+                    'held_out_after': after,
+                },
+            },
+        }
+    )
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    save_model(model.eval(), out)
+    log(f'saved {out}')
+    return {'before': before, 'after': after, 'held_out': per_bag}
