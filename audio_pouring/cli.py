@@ -28,11 +28,16 @@ def cmd_train(a):
             a.bags,
             a.out,
             held_out=a.held_out,
+            hold_out_every=a.hold_out_every,
             steps=a.steps,
             synthetic=a.synthetic,
             container=a.container,
             seed=a.seed,
         )
+        if a.json:
+            import json
+
+            Path(a.json).write_text(json.dumps(res, indent=1))
         for k, v in res['before'].items():
             print(
                 f'held-out mean |H_a error| {k}: {v:.2f} -> {res["after"][k]:.2f} mm '
@@ -126,9 +131,13 @@ def build_parser():
         '--held-out', nargs='+', help='bags to score on (default: the last quarter of --bags)'
     )
     t.add_argument(
+        '--hold-out-every', type=int, metavar='N', help='score on every N-th bag instead'
+    )
+    t.add_argument(
         '--synthetic', type=float, default=0.0, help='share of each batch from the simulator'
     )
     t.add_argument('--container', help="the bags' container (default: as recorded)")
+    t.add_argument('--json', help='with --bags: write the before/after scores here')
     t.set_defaults(func=cmd_train)
     e = sub.add_parser('evaluate', help='score models on the held-out synthetic test set')
     e.add_argument('--model', default=str(default_model_path()), help='the LSTM model')

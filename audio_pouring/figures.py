@@ -156,6 +156,20 @@ def markdown() -> str:
         ]
     if mic or ur5:
         out.append('')
+    ft = _load('finetune_tall_vase.json')
+    if ft:
+        rows = ', '.join(
+            f'{k.replace("vs_", "against the ").replace("_mm", "")} '
+            f'{ft["before"][k]:.2f} -> {ft["after"][k]:.2f} mm'
+            for k in ft['before']
+        )
+        out += [
+            '### Fine-tuning on recorded pours (tall_vase: outside the training geometry)',
+            '',
+            f'Mean |H_a error| over the pour on {len(ft["held_out"])} held-out recorded pours, '
+            f'before -> after fine-tuning on the other 30: {rows}.',
+            '',
+        ]
     return '\n'.join(out)
 
 

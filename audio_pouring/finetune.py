@@ -103,6 +103,7 @@ def finetune(
     bags,
     out,
     held_out=None,
+    hold_out_every=None,
     steps=400,
     batch=16,
     lr=3e-4,
@@ -114,7 +115,8 @@ def finetune(
     """
     Fine-tune the model at `init` on recorded bags; returns the before/after scores.
 
-    held_out: bags to score on (default: the last quarter of `bags`, not trained on).
+    held_out: bags to score on; hold_out_every: score on every n-th of `bags` instead
+    (neither: the last quarter of `bags`); held-out bags are not trained on.
     synthetic: the share of each batch drawn from the synthetic training set.
     """
     torch.manual_seed(seed)
@@ -122,11 +124,15 @@ def finetune(
     rng = np.random.default_rng(seed)
     containers = load_containers(default_containers_file())
     pours = [load_pour(b) for b in bags]
-    if held_out is None:
+    if held_out is not None:
+        test = [load_pour(b) for b in held_out]
+    elif hold_out_every:
+        n = hold_out_every
+        test = pours[n - 1::n]
+        pours = [p for i, p in enumerate(pours) if i % n != n - 1]
+    else:
         k = max(1, len(pours) // 4)
         pours, test = pours[:-k], pours[-k:]
-    else:
-        test = [load_pour(b) for b in held_out]
     if not pours:
         raise ValueError('no bags left to train on')
     model = load_model(init)

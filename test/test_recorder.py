@@ -170,8 +170,13 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
 
     # fine-tuning learns from it: trained and scored on this one bag, the error falls
     res = finetune(
-        default_model_path(), [bags[0]], tmp_path / 'ft.pt', held_out=[bags[0]], steps=40,
-        batch=4, log=print,
+        default_model_path(),
+        [bags[0]],
+        tmp_path / 'ft.pt',
+        held_out=[bags[0]],
+        steps=40,
+        batch=4,
+        log=print,
     )
     assert res['after']['vs_scale_mm'] < res['before']['vs_scale_mm']
     assert load_model(tmp_path / 'ft.pt').cfg.trained['fine_tuned']['bags'] == 1

@@ -51,8 +51,11 @@ class UR5ArmNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('ur5_arm_node', **node_kwargs)
         self.p = declare(self, UR5_ARM)
-        on_set(self, self.validate, self.p.update)
         self.names = list(self.p['joint_names'])
+        reason = self.validate(self.p)
+        if reason:
+            raise ValueError(reason)
+        on_set(self, self.validate, self.p.update)
         self.link = None
         self.connected = False
         self.state = None  # the last RobotState
@@ -64,6 +67,7 @@ class UR5ArmNode(Node):
         self.goal = None  # (q, speed) of the move running, None when stopped
         self.segment = None  # the goal of the leg the robot was last sent
         self.segment_sent_at = 0.0
+        self.script_stopped_at = None  # time.monotonic() the control script was seen stopped
         self.counts = {
             'deadman_stops': 0,
             'rejected_commands': 0,
