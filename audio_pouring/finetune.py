@@ -33,6 +33,8 @@ from .train import loss_fn
 from .train import WINDOW
 from .train import WindowSampler
 
+BAG_WINDOW = 2 * WINDOW  # 8 s: a recording's silence before the pour, and the pour
+
 
 def bag_example(pour, container):
     """Frames, H_a labels (mm), 'pour audible' mask and mouth radius of one recorded pour."""
@@ -76,12 +78,17 @@ def score(model, pours, containers, container=None):
 
 
 class BagSampler:
-    """Windows of recorded pours, with the gain shift of train.py."""
+    """
+    Windows of recorded pours, with the gain shift of train.py.
+
+    Half start at the beginning of the recording, as in train.py: the model
+    runs from there in the node, and must lock on from silence.
+    """
 
     def __init__(self, examples, db_floor, rng):
         self.examples, self.db_floor, self.rng = examples, db_floor, rng
 
-    def batch(self, size, window=WINDOW):
+    def batch(self, size, window=BAG_WINDOW):
         bins = self.examples[0][0].shape[1]
         x = np.full((size, window, bins), self.db_floor, np.float32)
         ha = np.zeros((size, window), np.float32)
@@ -90,7 +97,8 @@ class BagSampler:
         for j in range(size):
             fx, fha, fpour, r = self.examples[self.rng.integers(len(self.examples))]
             n = len(fx)
-            start = 0 if n <= window else self.rng.integers(0, n - window)
+            from_start = n <= window or self.rng.random() < 0.5
+            start = 0 if from_start else self.rng.integers(0, n - window)
             m = min(window, n - start)
             gain = self.rng.uniform(*GAIN_AUG_DB)
             x[j, :m] = np.maximum(fx[start:start + m] + gain, self.db_floor)
@@ -153,7 +161,7 @@ def finetune(
     for _ in tqdm(range(steps), desc='fine-tune', mininterval=2.0):
         parts = [bag_sampler.batch(batch - n_syn)]
         if syn_sampler:
-            parts.append(syn_sampler.batch(n_syn))
+            parts.append(syn_sampler.batch(n_syn, BAG_WINDOW))
         x, ha, pour, radius = (torch.cat(t) for t in zip(*parts))
         loss, _ = loss_fn(model, x, ha, pour, radius)
         opt.zero_grad()

@@ -86,7 +86,10 @@ class SegmentedBagWriter:
                 'message_count': len(pending),
             }
         )
-        self._write_metadata()
+        try:
+            self._write_metadata()
+        except OSError as exc:  # the last metadata.yaml stays: the bag opens without this file
+            raise RecordError(f'cannot write {self.path}: {exc.strerror or exc}') from exc
 
     def _write_metadata(self):
         start = min(f['starting_time']['nanoseconds_since_epoch'] for f in self.files)

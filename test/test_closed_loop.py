@@ -32,6 +32,11 @@ def test_pours_stop_on_target(container):
         pour_graph(procs, container)
         with Session(procs) as s:
             s.wait_connected()
+            # a first pour, not scored: the controller learns its stop lead time
+            # from it (README, "The stop lead time learns")
+            s.reset_world()
+            first = s.pour(0.07)
+            print(f'{container} first pour to 70 mm: {(first.final_m - 0.07) * 1e3:+.1f} mm')
             for target in TARGETS[container]:
                 s.reset_world()
                 rec = s.pour(target)

@@ -67,6 +67,38 @@ def test_a_killed_writer_leaves_a_bag_that_opens_with_all_but_the_last_segment(t
     assert lost_s <= 2 * segment_s + 0.1
 
 
+FULL_DISK_WRITER = """
+import resource, signal, sys
+from audio_pouring.bags import TYPESTORE
+from audio_pouring.recording import RecordError, SegmentedBagWriter
+# a full disk, as the kernel reports a file size limit: writes fail, nothing dies
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (8000, 8000))
+T = TYPESTORE.types['std_msgs/msg/Float64']
+w = SegmentedBagWriter(sys.argv[1], 0.01)
+w.add_topic('/t', 'std_msgs/msg/Float64')
+try:
+    for i in range(10**6):
+        w.write('/t', i * 10**6, TYPESTORE.serialize_cdr(T(data=float(i)), 'std_msgs/msg/Float64'))
+except RecordError as exc:
+    print(exc)
+"""
+
+
+def test_a_full_disk_is_a_clear_error_and_what_was_written_still_opens(tmp_path):
+    bag = tmp_path / 'pour'
+    out = subprocess.run(
+        [sys.executable, '-c', FULL_DISK_WRITER, str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.stdout.startswith(f'cannot write {bag}'), out.stdout + out.stderr
+    values = [deserialize(raw, t).data for _, t, _, raw in read_messages(bag)]
+    print(f'{out.stdout.strip()}; the bag opens with {len(values)} messages')
+    assert values == [float(i) for i in range(len(values))] and len(values) > 100
+
+
 def test_an_unwritable_folder_is_a_clear_error():
     with pytest.raises(RecordError, match='cannot record to /proc/pour'):
         SegmentedBagWriter('/proc/pour')  # not writable, not even for root
@@ -104,19 +136,28 @@ def test_every_message_published_during_20_pours_is_recorded(tmp_path):
     per_pour = {'audio': 60, 'air_column': 60, 'joint_states': 150, 'scale/weight': 3}
     with NodeProcesses() as procs:
         procs.start('pour_recorder_node', {'folder': str(tmp_path), 'tail_s': 0.2})
+        # a second recorder that cannot write: an error, and nothing else changes
+        procs.start('pour_recorder_node', {'folder': '/proc/pours'}, name='bad_recorder')
         with Session(procs) as s:
             n = s.node
             pubs, state = _publishers(n)
             bags = []
             n.create_subscription(String, 'recorder/bag', lambda m: bags.append(m.data), 10)
             s.spin_until(
-                lambda: all(p.get_subscription_count() for p, _ in pubs.values()),
+                # both recorders (and this monitor, on pour_state)
+                lambda: all(p.get_subscription_count() >= 2 for p, _ in pubs.values())
+                and state.get_subscription_count() >= 3,
                 30.0,
-                'the recorder',
+                'the recorders',
             )
             for pour in range(20):
                 state.publish(String(data='POURING'))
-                s.spin_for(0.05)
+                # (a pour's messages are those after the recorder heard it start)
+                s.spin_until(
+                    lambda: procs.log('pour_recorder_node').count('recording the pour') > pour,
+                    10.0,
+                    'the recorder to start',
+                )
                 for i in range(max(per_pour.values())):
                     for topic, (pub, cls) in pubs.items():
                         if i < per_pour[topic]:
@@ -124,6 +165,9 @@ def test_every_message_published_during_20_pours_is_recorded(tmp_path):
                     s.spin_for(0.002)
                 state.publish(String(data='DONE'))
                 s.spin_until(lambda: len(bags) > pour, 10.0, f'bag {pour + 1}')
+            level, message, _ = n.diagnostics['bad_recorder']
+            assert level == 2 and 'cannot record to /proc/pours' in message, message
+            procs.check_alive()
     for bag in bags:
         got = {}
         for topic, _, _, _ in read_messages(bag):
@@ -174,7 +218,7 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
         [bags[0]],
         tmp_path / 'ft.pt',
         held_out=[bags[0]],
-        steps=40,
+        steps=60,
         batch=4,
         log=print,
     )

@@ -25,6 +25,7 @@ from .common import Diagnostics
 from .common import ERROR
 from .common import LATCHED_QOS
 from .common import OK
+from .common import RELIABLE_QOS
 from .common import run
 from ..messages import RECORDED_TOPICS
 from ..params import RECORDER
@@ -61,7 +62,8 @@ class PourRecorderNode(Node):
                 msg_cls,
                 topic,
                 lambda raw, topic=topic, msg_cls=msg_cls: self.on_message(topic, msg_cls, raw),
-                RECORD_QOS,
+                # the states decide when a bag opens and closes: reliable
+                RELIABLE_QOS if topic in ('pour_state', 'arm_state') else RECORD_QOS,
                 raw=True,
             )
         self.create_timer(self.p['segment_s'], self.on_timer)
