@@ -30,7 +30,7 @@ def pour_summary(pour, containers) -> dict:
         'target_mm': pour.target_m * 1e3 if pour.target_m is not None else np.nan,
         'reference': 'truth' if truth is not None else ('scale' if label is not None else ''),
     }
-    if ref is None:
+    if ref is None or not np.isfinite(ref).any():
         return out
     final = ref[np.isfinite(ref)][-1]
     out['final_mm'] = final * 1e3

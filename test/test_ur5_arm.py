@@ -51,11 +51,14 @@ def arm_text(s):
 # would not; past link_timeout that is a (correct) link fault. Tests that are
 # not about the link give it more room; the link test keeps the default.
 LOOSE_LINK = {'link_timeout': 0.3}
+# likewise the controller's patience with joint_states that pass through the
+# stand-in, ur_rtde, a pipe and DDS
+CONTROLLER = {'joint_state_timeout': 0.5}
 
 
 def test_the_loop_on_ur5_arm_node_lands_on_three_targets(standin):
     with NodeProcesses() as procs:
-        pour_graph(procs, 'glass', arm_node=None)
+        pour_graph(procs, 'glass', controller=CONTROLLER, arm_node=None)
         with Session(procs) as s:
             s.add_ur5_arm(standin.host, LOOSE_LINK)
             # a first pour, not scored: the controller learns its stop lead time
@@ -86,7 +89,7 @@ def _still_from(standin, seconds):
 
 def test_a_protective_stop_aborts_the_pour_and_nothing_moves_after(standin):
     with NodeProcesses() as procs:
-        pour_graph(procs, 'glass', arm_node=None)
+        pour_graph(procs, 'glass', controller=CONTROLLER, arm_node=None)
         with Session(procs) as s:
             s.add_ur5_arm(standin.host, LOOSE_LINK)
             s.pour_until_heard(0.5)
@@ -116,7 +119,7 @@ def _spinning_still(s, standin, seconds):
 
 def test_a_dropped_link_is_a_fault_within_100_ms_and_no_motion_until_reset(standin):
     with NodeProcesses() as procs:
-        pour_graph(procs, 'glass', arm_node=None)
+        pour_graph(procs, 'glass', controller=CONTROLLER, arm_node=None)
         with Session(procs) as s:
             n = s.node
             s.add_ur5_arm(standin.host)
@@ -154,7 +157,7 @@ def test_a_dropped_link_is_a_fault_within_100_ms_and_no_motion_until_reset(stand
 @pytest.mark.parametrize('deadman', [0.2, 0.6])
 def test_killing_the_controller_lets_the_deadman_stop_the_arm(standin, deadman):
     with NodeProcesses() as procs:
-        pour_graph(procs, 'glass', arm_node=None)
+        pour_graph(procs, 'glass', controller=CONTROLLER, arm_node=None)
         with Session(procs) as s:
             s.add_ur5_arm(standin.host, {'deadman_timeout': deadman, **LOOSE_LINK})
             s.pour_until_heard(0.5)
