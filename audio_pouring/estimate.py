@@ -62,6 +62,22 @@ def write_csv(readings, path):
             )
 
 
+def show_spectrogram(ax, frames, dsp, t0, t1, top_khz=5.0):
+    """Draw (n_frames, bins) dB frames from t0 to t1 s, 70 dB of range, up to top_khz."""
+    top = int(top_khz * 1e3 / (dsp.sample_rate / dsp.n_fft))
+    vmax = frames.max()
+    ax.imshow(
+        frames[:, :top].T,
+        origin='lower',
+        aspect='auto',
+        cmap='magma',
+        extent=[t0, t1, 0, top_khz],
+        vmin=vmax - 70,
+        vmax=vmax,
+    )
+    ax.set_ylabel('frequency (kHz)')
+
+
 def plot(readings, frames, cfg, path, title=''):
     import matplotlib
 
@@ -74,19 +90,8 @@ def plot(readings, frames, cfg, path, title=''):
     fig, (ax0, ax1) = plt.subplots(
         2, 1, figsize=(11, 6.5), sharex=True, gridspec_kw={'height_ratios': [3, 2]}
     )
-    top = int(5000 / (cfg.dsp.sample_rate / cfg.dsp.n_fft))
     if len(frames):
-        vmax = frames.max()
-        ax0.imshow(
-            frames[:, :top].T,
-            origin='lower',
-            aspect='auto',
-            cmap='magma',
-            extent=[t[0], t[-1], 0, 5.0],
-            vmin=vmax - 70,
-            vmax=vmax,
-        )
-    ax0.set_ylabel('frequency (kHz)')
+        show_spectrogram(ax0, frames, cfg.dsp, t[0], t[-1])
     ax0.set_title(title or 'spectrogram and air column')
     ax1.plot(t, ha, lw=1.5, label='PouringNet H_a')
     if np.isfinite(phys).any():

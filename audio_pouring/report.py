@@ -11,6 +11,8 @@ import numpy as np
 
 from .config_paths import default_containers_file
 from .core.containers import load_containers
+from .core.dsp import DspConfig
+from .estimate import show_spectrogram
 from .pour_bags import load_pour
 from .pour_bags import pouring_frames
 from .pour_bags import scale_labels
@@ -58,18 +60,7 @@ def plot_pour(pour, containers, path):
     fig, (ax0, ax1) = plt.subplots(
         2, 1, figsize=(11, 6.5), sharex=True, gridspec_kw={'height_ratios': [3, 2]}
     )
-    top = pour.frames.shape[1] * 5000 // 8000
-    vmax = pour.frames.max()
-    ax0.imshow(
-        pour.frames[:, :top].T,
-        origin='lower',
-        aspect='auto',
-        cmap='magma',
-        extent=[t[0], t[-1], 0, 5.0],
-        vmin=vmax - 70,
-        vmax=vmax,
-    )
-    ax0.set_ylabel('frequency (kHz)')
+    show_spectrogram(ax0, pour.frames, DspConfig(), t[0], t[-1])
     ax0.set_title(f'{pour.path.name}: {s["container"]}, {s["state"]}')
     rt, rv = pour.readings
     ax1.plot(rt - t0, rv * 1e3, lw=1.5, label='PouringNet H_a (as published)')
