@@ -31,6 +31,7 @@ def cmd_train(a):
             hold_out_every=a.hold_out_every,
             steps=a.steps,
             synthetic=a.synthetic,
+            **({'synthetic_clips': a.synthetic_clips} if a.synthetic_clips else {}),
             container=a.container,
             seed=a.seed,
         )
@@ -135,6 +136,11 @@ def build_parser():
     )
     t.add_argument(
         '--synthetic', type=float, default=0.0, help='share of each batch from the simulator'
+    )
+    t.add_argument(
+        '--synthetic-clips',
+        type=int,
+        help='how many simulated training clips --synthetic draws from (default 400)',
     )
     t.add_argument('--container', help="the bags' container (default: as recorded)")
     t.add_argument('--json', help='with --bags: write the before/after scores here')

@@ -158,18 +158,32 @@ def markdown() -> str:
         out.append('')
     ft = _load('finetune_tall_vase.json')
     if ft:
-        rows = ', '.join(
-            f'{k.replace("vs_", "against the ").replace("_mm", "")} '
-            f'{ft["before"][k]:.2f} -> {ft["after"][k]:.2f} mm'
-            for k in ft['before']
-        )
         out += [
             '### Fine-tuning on recorded pours (tall_vase: outside the training geometry)',
             '',
             f'Mean |H_a error| over the pour on {len(ft["held_out"])} held-out recorded pours, '
-            f'before -> after fine-tuning on the other 30: {rows}.',
+            'before -> after fine-tuning on the other 30, and the fine-tuned model on the '
+            'held-out synthetic test set of other containers (shipped model: '
+            f'{_f((_load("accuracy.json") or {}).get("lstm", {}).get("mae_mm"), ".2f")} mm):',
             '',
+            '| fine-tuned on | against the scale | against the truth '
+            '| synthetic test set, 10-150 mm |',
+            '|---|---|---|---|',
         ]
+        for label, name in (
+            ('the bags alone', 'finetune_tall_vase'),
+            ('the bags + 25 % synthetic (`--synthetic 0.25`)', 'finetune_tall_vase_synthetic'),
+        ):
+            run, test = _load(f'{name}.json'), _load(f'{name}_on_test_set.json')
+            if not run:
+                continue
+            b, a = run['before'], run['after']
+            out.append(
+                f'| {label} | {b["vs_scale_mm"]:.2f} -> {a["vs_scale_mm"]:.2f} mm '
+                f'| {b["vs_truth_mm"]:.2f} -> {a["vs_truth_mm"]:.2f} mm '
+                f'| {_f(test["lstm"]["mae_mm"] if test else None, ".2f")} mm |'
+            )
+        out.append('')
     return '\n'.join(out)
 
 

@@ -34,6 +34,10 @@ from .train import WINDOW
 from .train import WindowSampler
 
 BAG_WINDOW = 2 * WINDOW  # 8 s: a recording's silence before the pour, and the pour
+# The synthetic clips mixed in (--synthetic): the first of the training seeds.
+# Enough to keep the model from forgetting the simulator's other containers,
+# and built in ~2 min where the full 3000-clip training set takes ~12.
+SYNTHETIC_CLIPS = 400
 
 
 def bag_example(pour, container):
@@ -116,6 +120,8 @@ def finetune(
     batch=16,
     lr=3e-4,
     synthetic=0.0,
+    synthetic_clips=SYNTHETIC_CLIPS,
+    cache_dir=None,
     container=None,
     seed=0,
     log=print,
@@ -125,7 +131,8 @@ def finetune(
 
     held_out: bags to score on; hold_out_every: score on every n-th of `bags` instead
     (neither: the last quarter of `bags`); held-out bags are not trained on.
-    synthetic: the share of each batch drawn from the synthetic training set.
+    synthetic: the share of each batch drawn from the first `synthetic_clips` clips
+    of the synthetic training set.
     """
     torch.manual_seed(seed)
     torch.set_flush_denormal(True)
@@ -155,7 +162,9 @@ def finetune(
         from .datacache import cached
         from .train import TRAIN_SEEDS
 
-        syn_sampler = WindowSampler(cached('train', TRAIN_SEEDS), model.cfg.dsp, rng)
+        seeds = TRAIN_SEEDS[:synthetic_clips]
+        kw = {} if cache_dir is None else {'cache_dir': cache_dir}
+        syn_sampler = WindowSampler(cached('train', seeds, **kw), model.cfg.dsp, rng)
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)
     for _ in tqdm(range(steps), desc='fine-tune', mininterval=2.0):
@@ -181,6 +190,7 @@ def finetune(
                     'held_out': len(test),
                     'steps': steps,
                     'synthetic_share': synthetic,
+                    'synthetic_clips': synthetic_clips if n_syn else 0,
                     'date': datetime.date.today().isoformat(),
                     'held_out_before': before,
                     'held_out_after': after,

@@ -224,3 +224,19 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     )
     assert res['after']['vs_scale_mm'] < res['before']['vs_scale_mm']
     assert load_model(tmp_path / 'ft.pt').cfg.trained['fine_tuned']['bags'] == 1
+    # and with simulated clips mixed into every batch (two, built into a private cache)
+    res = finetune(
+        default_model_path(),
+        [bags[0]],
+        tmp_path / 'ft_syn.pt',
+        held_out=[bags[0]],
+        steps=20,
+        batch=4,
+        synthetic=0.5,
+        synthetic_clips=2,
+        cache_dir=tmp_path / 'cache',
+        log=print,
+    )
+    tuned = load_model(tmp_path / 'ft_syn.pt').cfg.trained['fine_tuned']
+    assert (tuned['synthetic_share'], tuned['synthetic_clips']) == (0.5, 2)
+    assert len(list((tmp_path / 'cache').glob('train-*.npz'))) == 1
