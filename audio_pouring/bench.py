@@ -210,6 +210,7 @@ def mic_latency(log=print, seconds=20.0):
 
 
 UR5_TARGETS = (0.04, 0.06, 0.08, 0.10)
+UR5_WARM_UP_TARGET = 0.07  # unscored, as a user's first pour of the day
 
 
 def ur5_loop(log=print, targets=UR5_TARGETS, host='127.0.0.19'):
@@ -226,6 +227,10 @@ def ur5_loop(log=print, targets=UR5_TARGETS, host='127.0.0.19'):
         pour_graph(procs, 'glass', arm_node=None)
         with Session(procs) as s:
             s.add_ur5_arm(host, {'link_timeout': 0.3})
+            s.reset_world()
+            warm_up = s.pour(UR5_WARM_UP_TARGET)  # the controller learns its stop lead
+            warm_up_mm = (warm_up.final_m - UR5_WARM_UP_TARGET) * 1e3
+            log(f'ur5 stand-in, warm-up pour: {warm_up_mm:+.1f} mm')
             for target in targets:
                 s.reset_world()
                 rec = s.pour(target)
@@ -235,6 +240,8 @@ def ur5_loop(log=print, targets=UR5_TARGETS, host='127.0.0.19'):
                         'final_mm': rec.final_m * 1e3,
                         'error_mm': (rec.final_m - target) * 1e3,
                         'state': rec.final_state,
+                        'perception_error_before_stop_mm': rec.perception_error_before_stop()
+                        * 1e3,
                     }
                 )
                 log(f'ur5 stand-in: {pours[-1]}')

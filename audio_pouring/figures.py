@@ -146,10 +146,20 @@ def markdown() -> str:
             f'lost time {_f(mic["lost_time_s"], ".3f")} s',
         ]
     if ur5:
-        pours = ', '.join(f'{p["target_mm"]:.0f} mm: {p["error_mm"]:+.1f}' for p in ur5['pours'])
+        pours = ', '.join(
+            f'{p["target_mm"]:.0f} mm: {p["error_mm"]:+.1f}'
+            + (
+                f' (reading {p["perception_error_before_stop_mm"]:+.1f})'
+                if 'perception_error_before_stop_mm' in p
+                else ''
+            )
+            for p in ur5['pours']
+        )
         out += [
-            f'- the loop through ur5_arm_node + ur_rtde + the UR stand-in ({ur5["container"]}): '
-            f'final H_a error {pours} mm; mean {_f(ur5["mean_abs_mm"], ".1f")} mm, '
+            f'- the loop through ur5_arm_node + ur_rtde + the UR stand-in ({ur5["container"]}), '
+            "after one unscored warm-up pour: final H_a error (and, in brackets, PouringNet's "
+            'mean reading - truth over the last second before the stop) '
+            f'{pours} mm; mean {_f(ur5["mean_abs_mm"], ".1f")} mm, '
             f'{ur5["within_3mm"]} of {len(ur5["pours"])} within 3 mm; stop lead learned: '
             f'{_f(ur5["learned_stop_lead_time_s"], ".3f")} s; longest stall of the stand-in\'s '
             f'RTDE clock: {_f(ur5["max_robot_clock_gap_ms"], ".0f")} ms',

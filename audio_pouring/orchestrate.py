@@ -174,6 +174,20 @@ class Record:
     def final_m(self) -> float:
         return self.truth[-1][1] if self.truth else float('nan')
 
+    def perception_error_before_stop(self, window_s=1.0) -> float:
+        """Mean reading - truth (m) over the window_s before the first stop command.
+
+        What the controller believed against what was there when it decided: a
+        final error of the same size and opposite sign is perception's, not the
+        stop compensation's.
+        """
+        if not self.stop_commands or not self.truth:
+            return float('nan')
+        stop = self.stop_commands[0]
+        t, h = np.array([r for r in self.readings if stop - window_s <= r[0] <= stop]).T
+        tt, th = np.array(self.truth).T
+        return float(np.nanmean(h - np.interp(t, tt, th)))
+
 
 def make_monitor():
     """Define the monitor: an rclpy node in this process that watches the graph."""
