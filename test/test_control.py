@@ -70,19 +70,6 @@ def test_compensation_stops_early_by_rate_times_lead():
     assert c.result.rate_at_stop == pytest.approx(rate, rel=0.05)
 
 
-def test_one_wild_frame_below_the_target_does_not_stop_the_pour():
-    c = started(CFG)
-    line = lambda t: 0.08 - 0.01 * t  # noqa: E731
-    _, t = feed(c, 0.0, 1.2, line)
-    c.on_air_column(t, 0.03)  # one frame misread 38 mm low, 20 mm below the target
-    c.tick(t)
-    assert c.state == PourState.POURING
-    feed(c, t + 0.01, 3.5, line)
-    assert c.state == PourState.STOPPING
-    want = 0.05 + 0.01 * CFG.stop_lead_time
-    assert c.result.air_column_at_stop == pytest.approx(want, abs=0.002)
-
-
 def test_a_new_target_applies_mid_pour():
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
     _, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)

@@ -11,9 +11,8 @@ arm's deadman stops it when they stop coming): a move toward the goal at the
 configured speed, or a stop.
 
 Stop compensation: liquid in flight and the arm's deceleration keep filling
-after the stop command, and perception lags the sound. The controller fits a
-line to the readings of the last `rate_window` s (its slope is the rate of H_a,
-its newest value H_a now: a single noisy frame does not stop the pour) and stops
+after the stop command, and perception lags the sound. The controller measures
+the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
 when H_a + rate * stop_lead_time reaches the target, so that the final H_a
 lands on it; the paper just stops at the target and overshoots. The lead time
 learns from each finished pour: the last reading after the stop (taken
@@ -186,35 +185,26 @@ class PourController:
             self._phase = 'stop'
 
     # --- the loop ---------------------------------------------------------
-    def trend(self) -> tuple:
-        """
-        (H_a now in m, dH_a/dt in m/s) from a least-squares line over the rate window.
-
-        H_a is the line's value at the newest reading: one noisy frame must not stop
-        the pour. With too few readings: (the newest reading or None, None).
-        """
+    def rate(self) -> Optional[float]:
+        """dH_a/dt (m/s) over the rate window, or None with too few readings."""
         if len(self._readings) < 5:
-            return (self._readings[-1][1] if self._readings else None), None
+            return None
         t, h = np.array(self._readings).T
         t = t - t.mean()
         denom = float(np.dot(t, t))
-        if denom <= 0:
-            return float(h[-1]), None
-        slope = float(np.dot(t, h - h.mean()) / denom)
-        return float(h.mean() + slope * t[-1]), slope
+        return float(np.dot(t, h - h.mean()) / denom) if denom > 0 else None
 
-    def rate(self) -> Optional[float]:
-        """dH_a/dt (m/s) over the rate window, or None with too few readings."""
-        return self.trend()[1]
-
-    def _should_stop(self, h, r) -> bool:
-        if h is None:
+    def _should_stop(self) -> bool:
+        if not self._readings:
             return False
+        h = self._readings[-1][1]
         target = self.cfg.target_air_column
         if h <= target:
             return True
-        if self.cfg.stop_compensation and r is not None and r < 0:
-            return h + r * self.stop_lead_time <= target
+        if self.cfg.stop_compensation:
+            r = self.rate()
+            if r is not None and r < 0 and h + r * self.stop_lead_time <= target:
+                return True
         return False
 
     def _fault(self, now, was_asleep: bool) -> Optional[str]:
@@ -258,11 +248,11 @@ class PourController:
             return None
         if self._phase == 'halted':
             self._phase = 'stop'
-        h, r = self.trend() if self.state == PourState.POURING else (None, None)
-        if self._should_stop(h, r):
+        if self.state == PourState.POURING and self._should_stop():
             self.state = self.result.state = PourState.STOPPING
             self.result.stop_time = now
-            self.result.air_column_at_stop, self.result.rate_at_stop = h, r
+            self.result.air_column_at_stop = self._readings[-1][1]
+            self.result.rate_at_stop = self.rate()
             self._phase = 'stop'
         if self._phase == 'tilt':
             return self._move_toward(self._tilt_goal(), cfg.tilt_speed)
