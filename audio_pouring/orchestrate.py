@@ -374,6 +374,23 @@ class Session:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.02)
 
+    def wait_listened(self, nodes, timeout=60.0):
+        """
+        Wait until each node's diagnostics say its output has a matched subscriber.
+
+        The graph seen from here (count_subscribers) fills in before the
+        publisher itself has matched the reader, and what a reliable, volatile
+        publisher sends before that is not delivered to it.
+        """
+        d = self.node.diagnostics
+
+        def listened(name):
+            return int(d.get(name, (0, '', {}))[2].get('subscribers', '0')) > 0
+
+        self.spin_until(
+            lambda: all(map(listened, nodes)), timeout, f'subscribers matched by {nodes}'
+        )
+
     def wait_connected(self, timeout=60.0, need_controller=True):
         n = self.node
         self.spin_until(

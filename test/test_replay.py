@@ -43,16 +43,10 @@ def test_replayed_pour_is_tracked(bag, container, _seed):
         procs.start('inference_node', {'container': container, 'lossless': True})
         with Session(procs) as s:
             n = s.node
-            # the monitor must see every reading: wait for inference_node first
-            # and spectrogram -> inference connected: reliable, but not latched
-            s.spin_until(
-                lambda: s.node.count_publishers('air_column') > 0
-                and s.node.count_subscribers('spectrogram') > 0
-                and s.node.count_publishers('spectrogram') > 0
-                and s.node.count_subscribers('audio') > 0,
-                60.0,
-                'spectrogram_node and inference_node',
-            )
+            # the monitor must see every reading: reliable but not latched, so
+            # wait until spectrogram_node's and inference_node's publishers have
+            # matched their readers (bag_replay_node waits for its own)
+            s.wait_listened(('spectrogram_node', 'inference_node'))
             procs.start('bag_replay_node', {'bag': str(DATA / bag), 'rate': 1.0}, one_shot=True)
             s.spin_until(
                 lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read'

@@ -4,12 +4,13 @@ bag_replay_node: replays topics of any Jazzy bag, in real time or faster.
 The recorded CDR bytes are published as they are (no decode/encode), on the
 recorded topic names (remap to publish elsewhere). Timing follows the bag's
 timestamps scaled by `rate`, driven by a 1 ms timer on the node clock. When
-the bag is done the node shuts down.
+the bag is done (and its subscribers have acknowledged it) the node shuts down.
 """
 
 import importlib
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from .common import declare
@@ -22,6 +23,7 @@ from ..bags import read_messages
 from ..params import REPLAY
 
 SETTLE_S = 0.5
+ACK_TIMEOUT_S = 10.0  # at the end, for the subscribers to acknowledge the last messages
 
 
 def message_class(msgtype: str):
@@ -81,7 +83,16 @@ class BagReplayNode(Node):
             self.pubs[topic].publish(raw)
             self.next += 1
         if self.next == len(self.msgs):
-            self.get_logger().info('replay finished')
+            # Reliable samples not yet acknowledged die with this process: a
+            # loaded subscriber can be a second behind (seen: 42 of 343 chunks).
+            wait = Duration(seconds=ACK_TIMEOUT_S)
+            if all(p.wait_for_all_acked(wait) for p in self.pubs.values()):
+                self.get_logger().info('replay finished')
+            else:
+                self.get_logger().warn(
+                    f'replay finished; not every message was acknowledged within '
+                    f'{ACK_TIMEOUT_S:.0f} s'
+                )
             rclpy.try_shutdown()
 
 

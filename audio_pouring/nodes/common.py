@@ -39,8 +39,14 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 SENSOR_QOS = qos_profile_sensor_data
+# Replays and tests: reliable, and transient-local so that a reader the writer
+# has matched before the reader has matched the writer (discovery is not
+# symmetric; under load the gap was ~0.8 s) still gets what was sent meanwhile.
 LOSSLESS_STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 

@@ -118,7 +118,12 @@ class InferenceNode(Node):
         return (
             level,
             'running' if self.counts['frames'] else 'no spectrogram yet',
-            {**self.counts, 'presence': self.last_presence, 'step_ms': self.step_ms},
+            {
+                **self.counts,
+                'presence': self.last_presence,
+                'step_ms': self.step_ms,
+                'subscribers': self.pub.get_subscription_count(),
+            },
         )
 
 

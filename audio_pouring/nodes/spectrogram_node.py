@@ -97,7 +97,12 @@ class SpectrogramNode(Node):
         else:
             level, msg = OK, 'streaming'
         rate = self.resampler.rate_in if self.resampler else 0
-        return level, msg, {**self.counts, 'input_rate_hz': rate, 'last_chunk_ms': self.proc_ms}
+        return level, msg, {
+            **self.counts,
+            'input_rate_hz': rate,
+            'last_chunk_ms': self.proc_ms,
+            'subscribers': self.pub.get_subscription_count(),
+        }
 
 
 def main(args=None):
