@@ -195,6 +195,8 @@ def make_monitor():
     from rcl_interfaces.srv import SetParameters
     import rclpy
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from sensor_msgs.msg import Range
     from std_msgs.msg import Float32MultiArray
@@ -206,7 +208,6 @@ def make_monitor():
     from .messages import reading_of
     from .messages import unpack_audio
     from .nodes.common import LATCHED_QOS
-    from .nodes.common import LOSSLESS_STREAM_QOS
     from .nodes.common import RELIABLE_QOS
     from .nodes.common import SENSOR_QOS
     from .nodes.common import STREAM_QOS
@@ -233,7 +234,14 @@ def make_monitor():
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/spilled', self.on_spilled, RELIABLE_QOS)
             # deep: a replay test counts every reading
-            self.create_subscription(Range, 'air_column', self.on_reading, LOSSLESS_STREAM_QOS)
+            # reliable and deep, but volatile: it must match inference_node's
+            # volatile publisher as well as its lossless (transient-local) one
+            self.reading_sub = self.create_subscription(
+                Range,
+                'air_column',
+                self.on_reading,
+                QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE),
+            )
             self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
             self.create_subscription(
                 JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS
@@ -378,9 +386,10 @@ class Session:
         """
         Wait until each node's diagnostics say its output has a matched subscriber.
 
-        The graph seen from here (count_subscribers) fills in before the
-        publisher itself has matched the reader, and what a reliable, volatile
-        publisher sends before that is not delivered to it.
+        And until the monitor's air_column reader has matched its publisher. The
+        graph seen from here (count_subscribers) fills in before either end has
+        matched the other, and what a volatile publisher sends before the match
+        is lost to that reader.
         """
         d = self.node.diagnostics
 
@@ -388,7 +397,9 @@ class Session:
             return int(d.get(name, (0, '', {}))[2].get('subscribers', '0')) > 0
 
         self.spin_until(
-            lambda: all(map(listened, nodes)), timeout, f'subscribers matched by {nodes}'
+            lambda: all(map(listened, nodes)) and self.node.reading_sub.get_publisher_count() > 0,
+            timeout,
+            f'subscribers matched by {nodes}',
         )
 
     def wait_connected(self, timeout=60.0, need_controller=True):
