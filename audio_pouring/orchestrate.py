@@ -184,7 +184,10 @@ class Record:
         if not self.stop_commands or not self.truth:
             return float('nan')
         stop = self.stop_commands[0]
-        t, h = np.array([r for r in self.readings if stop - window_s <= r[0] <= stop]).T
+        window = [r for r in self.readings if stop - window_s <= r[0] <= stop]
+        if not window:
+            return float('nan')
+        t, h = np.array(window).T
         tt, th = np.array(self.truth).T
         return float(np.nanmean(h - np.interp(t, tt, th)))
 
@@ -233,9 +236,9 @@ def make_monitor():
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/spilled', self.on_spilled, RELIABLE_QOS)
-            # deep: a replay test counts every reading
-            # reliable and deep, but volatile: it must match inference_node's
-            # volatile publisher as well as its lossless (transient-local) one
+            # reliable and deep (a replay test counts every reading), but volatile:
+            # it must match inference_node's volatile publisher as well as its
+            # lossless (transient-local) one
             self.reading_sub = self.create_subscription(
                 Range,
                 'air_column',
