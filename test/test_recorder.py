@@ -212,31 +212,17 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     assert s['final_error_mm'] == pytest.approx((rec.final_m - 0.06) * 1e3, abs=0.5)
     print(f'report: {s}')
 
-    # fine-tuning learns from it: trained and scored on this one bag, the error falls
-    res = finetune(
-        default_model_path(),
-        [bags[0]],
-        tmp_path / 'ft.pt',
-        held_out=[bags[0]],
-        steps=60,
-        batch=4,
-        log=print,
-    )
+    def tune(out, **kw):  # trained and scored on this one bag
+        return finetune(
+            default_model_path(), [bags[0]], tmp_path / out, held_out=[bags[0]], batch=4, **kw
+        )
+
+    # fine-tuning learns from it: the error falls
+    res = tune('ft.pt', steps=60)
     assert res['after']['vs_scale_mm'] < res['before']['vs_scale_mm']
     assert load_model(tmp_path / 'ft.pt').cfg.trained['fine_tuned']['bags'] == 1
     # and with simulated clips mixed into every batch (two, built into a private cache)
-    res = finetune(
-        default_model_path(),
-        [bags[0]],
-        tmp_path / 'ft_syn.pt',
-        held_out=[bags[0]],
-        steps=20,
-        batch=4,
-        synthetic=0.5,
-        synthetic_clips=2,
-        cache_dir=tmp_path / 'cache',
-        log=print,
-    )
+    tune('ft_syn.pt', steps=20, synthetic=0.5, synthetic_clips=2, cache_dir=tmp_path / 'cache')
     tuned = load_model(tmp_path / 'ft_syn.pt').cfg.trained['fine_tuned']
     assert (tuned['synthetic_share'], tuned['synthetic_clips']) == (0.5, 2)
     assert len(list((tmp_path / 'cache').glob('train-*.npz'))) == 1
