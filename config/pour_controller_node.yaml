@@ -17,8 +17,8 @@ pour_controller_node:
     hear_timeout: 20.0
     no_reading_timeout: 1.0
     stop_compensation: true
-    stop_lead_time: 0.3
+    stop_lead_time: 0.38
     adapt_stop_lead: true
-    rate_window: 0.5
+    rate_window: 1.5
     lock_on_time: 0.5
     control_rate: 100.0

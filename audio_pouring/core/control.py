@@ -69,10 +69,15 @@ class PourConfig:
     hear_timeout: float = 20.0  # s from start until the pour must be heard
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
-    stop_lead_time: float = 0.30  # s of filling after the stop command (bench-measured)
+    stop_lead_time: float = 0.38  # s of filling after the stop command (bench-measured)
     adapt_stop_lead: bool = True  # learn stop_lead_time from each pour that ends DONE
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
-    rate_window: float = 0.5  # s of readings for the H_a rate
+    # s of readings for the H_a rate. The model's error wobbles slowly (bias, not frame
+    # noise), so a 0.5 s slope was off by up to half the rate; 1.5 s averages the wobble
+    # out, and the lag it adds to a rising flow is the same from pour to pour, so the
+    # stop lead absorbs it (0.30 -> 0.38 s). Lockstep bench, same 35 pours: mean error
+    # 1.31 -> 1.21 mm, within 3 mm 89 -> 97 %.
+    rate_window: float = 1.5
     settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
     position_tolerance: float = 0.005  # rad: the arm is back at the start pose
 
