@@ -23,12 +23,11 @@ import numpy as np
 import pytest
 
 START = PourConfig().start_pose
-# The bar is 3 mm (issue 4). Through this loop the pours land 0-5 mm off
-# (bench/results/ur5_loop.json): PouringNet reads the glass a few mm high near
-# the stop, and a rate over-estimate at the stop under-fills (+7.2 mm seen in
-# one bench run; the lead here, ~0.6 s, is twice fake_arm_node's). This holds
-# 12 mm against regressions, as test_closed_loop.py does.
-TOLERANCE_M = 0.012
+# The bar is 3 mm (issue 4). Through this loop 6 of 6 pours of two runs of
+# this test landed within it; over 40-100 mm targets 10 of 14 did, worst -5.5 mm
+# at 60 mm, where PouringNet reads this glass 3-4 mm high before the stop
+# (bench/results/ur5_loop.json records that error per pour). This holds 8 mm.
+TOLERANCE_M = 0.008
 
 
 _HOSTS = (f'127.0.0.{i}' for i in itertools.count(20))
