@@ -250,7 +250,8 @@ def make_monitor():
                 JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS
             )
             self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
-            self.joint_speed = []  # (t, max |joint velocity|)
+            # (t, max |joint velocity|, joint positions, the arm's stamp)
+            self.joint_speed = []
             self.arm_states = []  # (t, text)
             self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
             self.diagnostics = {}  # node name -> (level, message, {key: value})
@@ -314,7 +315,9 @@ def make_monitor():
             return self.chunk_t[i] if i < len(self.chunk_t) else None
 
         def on_joints(self, msg):
-            self.joint_speed.append((self.t(), max(map(abs, msg.velocity), default=0.0)))
+            speed = max(map(abs, msg.velocity), default=0.0)
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.joint_speed.append((self.t(), speed, tuple(msg.position), stamp))
             if len(self.joint_speed) > 20000:
                 del self.joint_speed[:10000]
 

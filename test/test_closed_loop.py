@@ -11,9 +11,11 @@ import time
 
 from audio_pouring.config_paths import default_containers_file
 from audio_pouring.core.containers import load_containers
+from audio_pouring.core.control import PourConfig
 from audio_pouring.orchestrate import NodeProcesses
 from audio_pouring.orchestrate import pour_graph
 from audio_pouring.orchestrate import Session
+import numpy as np
 import pytest
 
 # glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
@@ -90,10 +92,22 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
                 5.0,
                 'the arm to stop',
             )
-            still = next(t for t, v in n.joint_speed if t > killed and v < 1e-4)
-            print(f'arm still {(still - killed) * 1e3:.0f} ms after the controller died')
-            # the last command's deadline + braking from the tilt speed, + one message
-            assert still - killed <= deadman + 0.05 / decel + 0.05
+            # on the arm's own stamps (same clock), so that a stall of this process
+            # does not count: a CI run once heard the stop 3 s late here
+            stamps = np.array([j[3] for j in n.joint_speed])
+            q = np.array([j[2] for j in n.joint_speed])
+            k = int(np.searchsorted(stamps, killed))  # the first state after the kill
+            still = next(i for i in range(k, len(stamps)) if n.joint_speed[i][1] < 1e-4)
+            travel = float(np.abs(q[still] - q[max(k - 1, 0)]).max())
+            print(
+                f'arm still {(stamps[still] - killed) * 1e3:.0f} ms and {travel * 1e3:.1f} mrad '
+                'after the controller died (arm stamps)'
+            )
+            # the last command's deadline + braking from the tilt speed, + one message;
+            # and no further than the tilt speed goes in that time
+            assert stamps[still] - killed <= deadman + 0.05 / decel + 0.05
+            speed = PourConfig().tilt_speed
+            assert travel <= speed * (deadman + 0.05 / decel + 0.05)
 
 
 def _rejected(results):
