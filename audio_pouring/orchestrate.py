@@ -251,7 +251,7 @@ def make_monitor():
             )
             self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
             # (t, max |joint velocity|, joint positions, the arm's stamp)
-            self.joint_speed = []
+            self.joint_log = []
             self.arm_states = []  # (t, text)
             self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
             self.diagnostics = {}  # node name -> (level, message, {key: value})
@@ -317,9 +317,9 @@ def make_monitor():
         def on_joints(self, msg):
             speed = max(map(abs, msg.velocity), default=0.0)
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            self.joint_speed.append((self.t(), speed, tuple(msg.position), stamp))
-            if len(self.joint_speed) > 20000:
-                del self.joint_speed[:10000]
+            self.joint_log.append((self.t(), speed, tuple(msg.position), stamp))
+            if len(self.joint_log) > 20000:
+                del self.joint_log[:10000]
 
         def on_arm_state(self, msg):
             self.arm_states.append((self.t(), msg.data))

@@ -87,20 +87,20 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
             s.wait_connected()
             s.pour_until_heard(0.5)
             n = s.node
-            assert n.joint_speed[-1][1] > 0.01  # it is tilting
+            assert n.joint_log[-1][1] > 0.01  # it is tilting
             procs.kill('pour_controller_node', signal.SIGKILL)
             killed = n.t()
             s.spin_until(
-                lambda: n.joint_speed[-1][0] > killed and n.joint_speed[-1][1] < 1e-4,
+                lambda: n.joint_log[-1][0] > killed and n.joint_log[-1][1] < 1e-4,
                 5.0,
                 'the arm to stop',
             )
             # on the arm's own stamps (same clock), so that a stall of this process
             # does not count: a CI run once heard the stop 3 s late here
-            stamps = np.array([j[3] for j in n.joint_speed])
-            q = np.array([j[2] for j in n.joint_speed])
+            stamps = np.array([j[3] for j in n.joint_log])
+            q = np.array([j[2] for j in n.joint_log])
             k = int(np.searchsorted(stamps, killed))  # the first state after the kill
-            still = next(i for i in range(k, len(stamps)) if n.joint_speed[i][1] < 1e-4)
+            still = next(i for i in range(k, len(stamps)) if n.joint_log[i][1] < 1e-4)
             travel = float(np.abs(q[still] - q[max(k - 1, 0)]).max())
             print(
                 f'arm still {(stamps[still] - killed) * 1e3:.0f} ms and {travel * 1e3:.1f} mrad '
@@ -108,9 +108,9 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
             )
             # the last command's deadline + braking from the tilt speed, + one message;
             # and no further than the tilt speed goes in that time
-            assert stamps[still] - killed <= deadman + 0.05 / decel + 0.05
-            speed = PourConfig().tilt_speed
-            assert travel <= speed * (deadman + 0.05 / decel + 0.05)
+            allowed_s = deadman + 0.05 / decel + 0.05
+            assert stamps[still] - killed <= allowed_s
+            assert travel <= PourConfig().tilt_speed * allowed_s
 
 
 def _rejected(results):

@@ -235,4 +235,4 @@ def test_a_real_robot_connects_and_reports_its_joints():
         procs.start('ur5_arm_node', {'robot_ip': host})
         with Session(procs) as s:
             s.spin_until(lambda: arm_text(s) == 'READY', 30.0, f'the robot at {host}')
-            s.spin_until(lambda: len(s.node.joint_speed) > 250, 5.0, 'joint_states')
+            s.spin_until(lambda: len(s.node.joint_log) > 250, 5.0, 'joint_states')
