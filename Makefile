@@ -45,12 +45,20 @@ demo: setup
 	$(PY) -m audio_pouring.cli demo
 
 # The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
-# AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min on
-# this 2-core machine. AudioFC is cheap (~5 min for 12000).
+# PouringNet is an ensemble of LSTMs trained from seeds $(LSTM_SEEDS): their
+# mean is more accurate than any one (~23 min each on this 2-core machine).
+# AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min.
+# AudioFC is cheap (~5 min for 12000).
 TRAIN_STEPS ?= 12000
 BASELINE_STEPS ?= 4000
+LSTM_SEEDS ?= 0 1
+MEMBERS := $(foreach s,$(LSTM_SEEDS),build/members/pouringnet_lstm_seed$(s).pt)
 train: setup
-	$(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --out models/pouringnet_lstm.pt
+	for s in $(LSTM_SEEDS); do \
+	  $(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --seed $$s \
+	    --out build/members/pouringnet_lstm_seed$$s.pt || exit 1; \
+	done
+	$(PY) -m audio_pouring.cli ensemble $(MEMBERS) --out models/pouringnet_lstm.pt
 	$(PY) -m audio_pouring.cli train --kind gru --steps $(BASELINE_STEPS) --out models/audio_gru.pt
 	$(PY) -m audio_pouring.cli train --kind fc --steps $(TRAIN_STEPS) --out models/audio_fc.pt
 

@@ -33,6 +33,7 @@ from .core.dsp import Resampler
 from .core.dsp import spectrogram_db
 from .core.dsp import StftFramer
 from .core.model import load_model
+from .core.model import members_of
 from .core.model import StreamingModel
 
 RESULTS = Path(__file__).resolve().parent.parent / 'bench' / 'results'
@@ -43,9 +44,8 @@ def _pct(ms):
     return {'p50': float(np.percentile(ms, 50)), 'p99': float(np.percentile(ms, 99))}
 
 
-def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
-    torch.set_num_threads(1)
-    audio = 0.05 * rng.standard_normal(RATE * 60)
+def _per_hop_ms(model, audio, n_hops):
+    """Time resample one hop + STFT frame + model step, per hop, on one thread."""
     resampler, framer, net = Resampler(RATE), StftFramer(model.cfg.dsp), StreamingModel(model)
     hop_in = model.cfg.dsp.hop * RATE / model.cfg.dsp.sample_rate  # 705.6 samples
     per_hop, pos = [], 0
@@ -59,6 +59,21 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
         dt = (time.perf_counter() - t0) * 1e3
         if k >= 50:  # the first hops only fill the window
             per_hop.append(dt)
+    return per_hop
+
+
+def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
+    """
+    Time the streaming path against the paper's loop, in one run.
+
+    The paper's loop runs one LSTM (the paper's model); the streaming path runs
+    the shipped model, an ensemble, and one of its members for comparison.
+    """
+    torch.set_num_threads(1)
+    audio = 0.05 * rng.standard_normal(RATE * 60)
+    lstm = members_of(model)[0]
+    per_hop = _per_hop_ms(model, audio, n_hops)
+    one_member = _per_hop_ms(lstm, audio, n_hops)
     paper = []
     window = 4 * RATE
     with torch.no_grad():
@@ -69,10 +84,12 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
             # centred frames as librosa's default makes them: 4 s -> 251 frames
             x16 = np.pad(x16, model.cfg.dsp.n_fft // 2)
             frames = spectrogram_db(x16, model.cfg.dsp)
-            model(torch.from_numpy(frames)[None])
+            lstm(torch.from_numpy(frames)[None])
             paper.append((time.perf_counter() - t0) * 1e3)
     res = {
         'per_hop_ms': _pct(per_hop),
+        'members': len(members_of(model)),
+        'per_hop_one_member_ms': _pct(one_member),
         'paper_loop_ms': _pct(paper),
         'frames_per_paper_decision': int(len(frames)),
         'hop_ms': 1e3 * model.cfg.dsp.hop_s,
@@ -331,8 +348,10 @@ def main(argv=None):
         res = perception(model)
         write('perception', res)
         print(
-            f"per hop: p50 {res['per_hop_ms']['p50']:.3f} ms, "
-            f"p99 {res['per_hop_ms']['p99']:.3f} ms; "
+            f"per hop ({res['members']} members): p50 {res['per_hop_ms']['p50']:.3f} ms, "
+            f"p99 {res['per_hop_ms']['p99']:.3f} ms (one member: "
+            f"{res['per_hop_one_member_ms']['p50']:.3f}, "
+            f"{res['per_hop_one_member_ms']['p99']:.3f} ms); "
             f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
             f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
             f"speedup (p50) {res['speedup_p50']:.1f}x"

@@ -50,6 +50,25 @@ def cmd_train(a):
     train(kind=a.kind, steps=a.steps, batch=a.batch, seed=a.seed, out=a.out, threads=a.threads)
 
 
+def cmd_ensemble(a):
+    import datetime
+
+    from .core.model import ensemble
+    from .core.model import load_model
+    from .core.model import save_model
+
+    if len(a.models) < 2:
+        raise ValueError('an ensemble needs two or more model files')
+    trained = {
+        'command': 'audio-pouring ensemble ' + ' '.join(Path(m).name for m in a.models),
+        'date': datetime.date.today().isoformat(),
+    }
+    model = ensemble([load_model(m) for m in a.models], trained)
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    save_model(model, a.out)
+    print(f'{a.out}: {len(model.members)} x {model.cfg.kind}')
+
+
 def cmd_evaluate(a):
     _threads(1)
     if a.bags:
@@ -171,6 +190,12 @@ def build_parser():
         '--pours', type=int, default=1, help='pour N times, to targets spread +-50 %% around'
     )
     d.set_defaults(func=cmd_demo)
+    n = sub.add_parser(
+        'ensemble', help='combine models trained from different seeds into one model file'
+    )
+    n.add_argument('models', nargs='+', help='model files of one config (.pt)')
+    n.add_argument('--out', required=True, help='where to save the ensemble (.pt)')
+    n.set_defaults(func=cmd_ensemble)
     r = sub.add_parser('report', help='plot a recorded pour, or tabulate many (--summary)')
     r.add_argument('bags', nargs='+', help='pour_recorder_node bags')
     r.add_argument('-o', '--output', help='PNG for one pour')

@@ -14,6 +14,7 @@ import numpy as np
 
 from .core.dsp import DspConfig
 from .core.model import load_model
+from .core.model import members_of
 from .core.model import StreamingModel
 from .core.physics import ResonanceTracker
 from .datacache import cached
@@ -165,6 +166,11 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
         )
     if 'lstm' in loaded:
         lstm = loaded['lstm']
+        nets = members_of(lstm)
+        if len(nets) > 1:  # what the ensemble adds over one of its members
+            result['lstm_member'], tables['lstm_member'] = evaluate_estimator(
+                lambda r: StreamingModel(nets[0], r), sets
+            )
         # the same model, not told the mouth radius
         result['lstm_no_radius'], tables['lstm_no_radius'] = evaluate_estimator(
             lambda _r: StreamingModel(lstm), sets
@@ -194,7 +200,9 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
 
 
 def format_table(result) -> str:
-    kinds = [k for k in ('fc', 'gru', 'lstm', 'lstm_no_radius', 'physics') if k in result]
+    kinds = [
+        k for k in ('fc', 'gru', 'lstm_member', 'lstm', 'lstm_no_radius', 'physics') if k in result
+    ]
     lines = [
         '| container | ' + ' | '.join(f'{k} MAE mm (<=2 mm)' for k in kinds) + ' |',
         '|---|' + '---|' * len(kinds),

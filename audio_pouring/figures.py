@@ -40,7 +40,10 @@ def markdown() -> str:
             'Containers and seeds never used in training (taller than 150 mm, mouths wider and '
             'narrower than trained), streamed from the start of each clip, scored from 0.5 s '
             'into the pour. Cells: MAE for H_a 10-150 mm (share within 2 mm), and MAE for '
-            '150-250 mm ("tall"). `lstm_no_radius`: the same model not told the mouth radius. '
+            '150-250 mm ("tall"). `lstm`: the shipped PouringNet, an ensemble of LSTMs '
+            '(models/MODEL_CARD.md); `lstm_member`: one of its members alone, the same '
+            "network as `gru` and `fc`'s single models. "
+            '`lstm_no_radius`: the ensemble not told the mouth radius. '
             '`physics`: the resonance tracker, given the radius.',
             '',
             format_table(acc).split('\n\n')[0],
@@ -85,13 +88,18 @@ def markdown() -> str:
             '',
             '| path | p50 | p99 |',
             '|---|---|---|',
-            f'| streaming: resample one 16 ms hop of 44.1 kHz + STFT frame + LSTM step | '
+            f'| streaming: resample one 16 ms hop of 44.1 kHz + STFT frame + '
+            f'{perf.get("members", 1)}-LSTM ensemble step (shipped) | '
             f'{_f(perf["per_hop_ms"]["p50"], ".3f")} ms | '
             f'{_f(perf["per_hop_ms"]["p99"], ".3f")} ms |',
+            '| the same with one LSTM | '
+            f'{_f(perf["per_hop_one_member_ms"]["p50"], ".3f")} ms | '
+            f'{_f(perf["per_hop_one_member_ms"]["p99"], ".3f")} ms |',
             "| the paper's loop: resample the last 4 s, STFT all, LSTM over 251 frames | "
             f'{_f(perf["paper_loop_ms"]["p50"])} ms | {_f(perf["paper_loop_ms"]["p99"])} ms |',
             '',
-            f'Speed-up (p50, same run): {_f(perf["speedup_p50"], ".1f")}x.',
+            "Speed-up (p50, same run) of the shipped streaming path over the paper's loop: "
+            f'{_f(perf["speedup_p50"], ".1f")}x.',
             '',
         ]
     cl = _load('closed_loop.json')

@@ -23,6 +23,7 @@ from .config_paths import default_containers_file
 from .core.containers import load_containers
 from .core.containers import unknown_container
 from .core.model import load_model
+from .core.model import members_of
 from .core.model import ModelConfig
 from .core.model import save_model
 from .pour_bags import load_pour
@@ -172,7 +173,9 @@ def finetune(
         if syn_sampler:
             parts.append(syn_sampler.batch(n_syn, BAG_WINDOW))
         x, ha, pour, radius = (torch.cat(t) for t in zip(*parts))
-        loss, _ = loss_fn(model, x, ha, pour, radius)
+        # an ensemble's members each learn on their own loss, as they were trained
+        nets = members_of(model)
+        loss = sum(loss_fn(net, x, ha, pour, radius)[0] for net in nets) / len(nets)
         opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(model.parameters(), 1.0)

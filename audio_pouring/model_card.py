@@ -36,22 +36,40 @@ def write_card(models_dir: Path, accuracy_json: Path = None) -> Path:
             continue
         cfg = load_model(path).cfg
         t = cfg.trained
+        members = t.get('members') or [t]  # an ensemble's, or the one model's
+        first = members[0]
+        if len(members) > 1:
+            reproduce = (
+                '`make train`: '
+                + ', '.join(f'`{m.get("command")}`' for m in members)
+                + f', then `{t.get("command")}`'
+            )
+            what = f'an ensemble of {len(members)} {cfg.kind} models (their mean)'
+        else:
+            reproduce = f'`{t.get("command")} --out models/{name}` (or `make train`)'
+            what = cfg.kind
+        minutes = ' + '.join(str(m.get('minutes')) for m in members)
         lines += [
             f'## {title}: `models/{name}`',
             '',
-            f'- reproduce: `{t.get("command")} --out models/{name}` (or `make train`), '
-            f'seeds {t.get("train_seeds")}, {t.get("train_clips")} simulated clips; '
-            f'{t.get("minutes")} min on this 2-core CPU',
-            f'- trained on {t.get("date")}; {cfg.kind}, hidden {cfg.hidden}, '
+            f'- reproduce: {reproduce}; seeds {first.get("train_seeds")}, '
+            f'{first.get("train_clips")} simulated clips; '
+            f'{minutes} min of training on this 2-core CPU',
+            f'- trained on {t.get("date")}; {what}, hidden {cfg.hidden}, '
             f'head {cfg.head_hidden}; '
             f'H_a span {cfg.span_mm} mm',
             f'- DSP: {cfg.dsp.sample_rate} Hz, n_fft {cfg.dsp.n_fft}, hop {cfg.dsp.hop}, '
             f'dB floor {cfg.dsp.db_floor}; per-bin normalisation stored in the file',
             f'- inputs: 257 dB bins + mouth radius (optional); outputs: H_a, P(pour audible) '
             f'(no reading below {cfg.presence_threshold})',
-            f'- validation (simulated, training distribution): MAE {t.get("val_mae_mm")} mm, '
-            f'{t.get("val_within_2mm")} within 2 mm, '
-            f'presence accuracy {t.get("val_presence_acc")}',
+            '- validation (simulated, training distribution'
+            + (', each member' if len(members) > 1 else '')
+            + '): MAE '
+            + ', '.join(str(m.get('val_mae_mm')) for m in members)
+            + ' mm; within 2 mm '
+            + ', '.join(str(m.get('val_within_2mm')) for m in members)
+            + '; presence accuracy '
+            + ', '.join(str(m.get('val_presence_acc')) for m in members),
         ]
         if kind in acc:
             a = acc[kind]

@@ -105,3 +105,25 @@ def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
     assert r['reading_fraction_outside_pour'] < 0.01
     assert r['reading_fraction_during_pour'] > 0.5
     assert r['trend_mm_per_s'] < -3.0 and r['start_mm'] - r['end_mm'] > 30.0
+
+
+def test_ensemble_combines_model_files_and_refuses_mismatched_ones(tiny_model, tmp_path, capsys):
+    from audio_pouring.core.model import load_model
+    from audio_pouring.core.model import ModelConfig
+    from audio_pouring.core.model import PouringEnsemble
+    from audio_pouring.core.model import PouringNet
+    from audio_pouring.core.model import save_model
+
+    out = tmp_path / 'ens.pt'
+    assert main(['ensemble', str(tiny_model), str(tiny_model), '--out', str(out)]) == 0
+    model = load_model(out)
+    assert isinstance(model, PouringEnsemble) and len(model.members) == 2
+    assert model.cfg.trained['command'] == 'audio-pouring ensemble tiny.pt tiny.pt'
+
+    small = tmp_path / 'small.pt'
+    save_model(PouringNet(ModelConfig(hidden=64, norm_mean=tuple([-60.0] * 257))).eval(), small)
+    capsys.readouterr()
+    assert main(['ensemble', str(tiny_model), str(small), '--out', str(tmp_path / 'x.pt')]) == 2
+    assert 'differ in' in capsys.readouterr().err and not (tmp_path / 'x.pt').exists()
+    assert main(['ensemble', str(tiny_model), '--out', str(tmp_path / 'x.pt')]) == 2
+    assert 'two or more' in capsys.readouterr().err

@@ -1,8 +1,10 @@
 from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.model import ensemble
 from audio_pouring.core.model import KINDS
 from audio_pouring.core.model import load_model
 from audio_pouring.core.model import ModelConfig
 from audio_pouring.core.model import ModelConfigError
+from audio_pouring.core.model import PouringEnsemble
 from audio_pouring.core.model import PouringNet
 from audio_pouring.core.model import save_model
 from audio_pouring.core.model import StreamingModel
@@ -11,8 +13,8 @@ import pytest
 import torch
 
 
-def _model(kind):
-    torch.manual_seed(0)
+def _model(kind, seed=0):
+    torch.manual_seed(seed)
     m = PouringNet(
         ModelConfig(kind=kind, norm_mean=tuple([-40.0] * 257), norm_std=tuple([20.0] * 257))
     )
@@ -23,10 +25,15 @@ def _model(kind):
     return m.eval()
 
 
+def _ensemble(kind, n=3):
+    return ensemble([_model(kind, seed) for seed in range(n)], {'command': 'test'})
+
+
 @pytest.mark.parametrize('radius', [None, 0.021])
+@pytest.mark.parametrize('members', [0, 3])
 @pytest.mark.parametrize('kind', KINDS)
-def test_streaming_step_equals_batch_forward(kind, radius):
-    m = _model(kind)
+def test_streaming_step_equals_batch_forward(kind, members, radius):
+    m = _ensemble(kind, members) if members else _model(kind)
     x = torch.randn(1, 120, 257) * 25 - 45
     with torch.no_grad():
         y = m(x, None if radius is None else torch.tensor([radius]))[0]
@@ -47,6 +54,33 @@ def test_save_load_round_trip(tmp_path):
     with torch.no_grad():
         torch.testing.assert_close(m(x), m2(x))
     assert m2.cfg == m.cfg
+
+
+def test_ensemble_is_the_mean_of_its_members_and_round_trips(tmp_path):
+    members = [_model('lstm', seed) for seed in range(3)]
+    x = torch.randn(2, 30, 257) * 25 - 45
+    with torch.no_grad():
+        ys = [m(x) for m in members]
+    e = ensemble(members, {'command': 'test'})
+    path = tmp_path / 'e.pt'
+    save_model(e, path)
+    e2 = load_model(path, DspConfig())
+    assert isinstance(e2, PouringEnsemble) and len(e2.members) == 3
+    assert e2.cfg == e.cfg and len(e2.cfg.trained['members']) == 3
+    with torch.no_grad():
+        y = e2(x)
+    mean_ha = torch.stack([m.to_mm(v) for m, v in zip(members, ys)]).mean(0)
+    torch.testing.assert_close(e2.to_mm(y), mean_ha)
+    presence = torch.stack([torch.sigmoid(v[..., 1]) for v in ys]).mean(0)
+    torch.testing.assert_close(torch.sigmoid(y[..., 1]), presence)
+    # a member alone differs from the mean: the test can tell them apart
+    assert not torch.allclose(e2.to_mm(y), members[0].to_mm(ys[0]))
+
+
+def test_ensemble_of_mismatched_configs_is_refused():
+    other = PouringNet(ModelConfig(hidden=64, norm_mean=tuple([-40.0] * 257)))
+    with pytest.raises(ModelConfigError, match=r"differ in \['hidden', 'norm_std'\]"):
+        ensemble([_model('lstm'), other])
 
 
 def test_model_for_another_dsp_is_refused(tmp_path):

@@ -20,12 +20,14 @@ The batch forward (torch) is for training and evaluation. `StreamingModel` is
 the per-hop path: one frame in, H_a out, state kept, in numpy with BatchNorm
 folded into the linear layers, because a single LSTM step is ~50 us of BLAS
 and torch's per-op dispatch would cost more than the maths. Tests hold the two
-equal.
+equal. `PouringEnsemble` averages several PouringNets trained from different
+seeds; the shipped PouringNet is one (models/MODEL_CARD.md).
 """
 
 from dataclasses import asdict
 from dataclasses import dataclass
 from dataclasses import field
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -143,18 +145,79 @@ def radius_features(cfg: ModelConfig, mouth_radius):
     return torch.stack([scaled, known.float()], dim=1)
 
 
-def save_model(model: PouringNet, path) -> None:
-    torch.save({'config': model.cfg.to_dict(), 'state_dict': model.state_dict()}, str(path))
+class PouringEnsemble(nn.Module):
+    """
+    PouringNets of one config trained from different seeds, read as their mean.
+
+    Each member's error is partly its own (where its training run happened to
+    land), so the mean of two or three is more accurate than any one of them:
+    on the held-out set two members cut the MAE from 1.04 to 0.86 mm. The output
+    is the mean H_a and the mean P(pour audible), as a logit, so an ensemble
+    drops in wherever a PouringNet goes.
+    """
+
+    def __init__(self, members):
+        super().__init__()
+        if not members:
+            raise ModelConfigError('an ensemble needs at least one member')
+        self.members = nn.ModuleList(members)
+        self.cfg = members[0].cfg
+
+    def forward(self, frames_db: torch.Tensor, mouth_radius=None) -> torch.Tensor:
+        ys = torch.stack([m(frames_db, mouth_radius) for m in self.members])
+        presence = torch.sigmoid(ys[..., 1]).mean(0)
+        return torch.stack([ys[..., 0].mean(0), torch.logit(presence, eps=1e-7)], dim=-1)
+
+    to_mm = PouringNet.to_mm
 
 
-def load_model(path, dsp: DspConfig = None) -> PouringNet:
-    """Load a model file; refuse one trained for a different DSP than `dsp`."""
+def members_of(model) -> list:
+    """Return the PouringNets in a model: itself, or an ensemble's members."""
+    return list(model.members) if isinstance(model, PouringEnsemble) else [model]
+
+
+def ensemble(models, trained: dict = None) -> PouringEnsemble:
+    """Combine models of one config (all but their provenance) into an ensemble."""
+    nets = [net for m in models for net in members_of(m)]
+    provenance = [
+        t
+        for m in models
+        for t in (m.cfg.trained['members'] if isinstance(m, PouringEnsemble) else [m.cfg.trained])
+    ]
+    first = {**nets[0].cfg.to_dict(), 'trained': {}}
+    for net in nets[1:]:
+        other = {**net.cfg.to_dict(), 'trained': {}}
+        diff = sorted(k for k in first if first[k] != other[k])
+        if diff:
+            raise ModelConfigError(
+                f'ensemble members must share their config; they differ in {diff}'
+            )
+    cfg = replace(nets[0].cfg, trained={**(trained or {}), 'members': provenance})
+    for net in nets:
+        net.cfg = cfg
+    return PouringEnsemble(nets).eval()
+
+
+def save_model(model, path) -> None:
+    blob = {'config': model.cfg.to_dict(), 'state_dict': model.state_dict()}
+    if isinstance(model, PouringEnsemble):
+        blob['members'] = len(model.members)
+    torch.save(blob, str(path))
+
+
+def load_model(path, dsp: DspConfig = None):
+    """
+    Load a model file (a PouringNet or a PouringEnsemble).
+
+    A model trained for a different DSP than `dsp` is refused.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f'model file not found: {path}')
     try:
         blob = torch.load(str(path), map_location='cpu', weights_only=True)
         cfg = ModelConfig.from_dict(blob['config'])
+        n_members = int(blob.get('members', 0))
     except ModelConfigError:
         raise
     except Exception as exc:  # a truncated file, a pickled module, a foreign format
@@ -164,7 +227,10 @@ def load_model(path, dsp: DspConfig = None) -> PouringNet:
             f'{path} was trained on spectrograms {cfg.dsp}, but the running DSP is {dsp}; '
             'retrain the model or configure the DSP to match'
         )
-    model = PouringNet(cfg)
+    if n_members:
+        model = PouringEnsemble([PouringNet(cfg) for _ in range(n_members)])
+    else:
+        model = PouringNet(cfg)
     model.load_state_dict(blob['state_dict'])
     model.eval()
     return model
@@ -182,10 +248,10 @@ def _fold_bn(linear: nn.Linear, bn: nn.BatchNorm1d):
 _sigmoid = expit  # overflow-free for large |x|
 
 
-class StreamingModel:
-    """One spectrogram frame in, (H_a mm, presence probability) out; state kept."""
+class _NetStream:
+    """One PouringNet's streaming step: (output unit 0, presence logit) per frame."""
 
-    def __init__(self, model: PouringNet, mouth_radius_m=None):
+    def __init__(self, model: PouringNet):
         cfg = self.cfg = model.cfg
         model = model.eval()
         self._mean = model.norm_mean.numpy().astype(np.float32)
@@ -207,13 +273,8 @@ class StreamingModel:
         self._w_fc, self._b_fc = _fold_bn(model.fc, model.bn)
         self._w_out = model.out.weight.detach().numpy().astype(np.float32)
         self._b_out = model.out.bias.detach().numpy().astype(np.float32)
-        self.set_mouth_radius(mouth_radius_m)
+        self.cond = radius_features(cfg, [float('nan')]).numpy()[0]  # set by StreamingModel
         self.reset()
-
-    def set_mouth_radius(self, mouth_radius_m=None) -> None:
-        """Set the target container's mouth radius (m), or None when unknown."""
-        r = float('nan') if mouth_radius_m is None else float(mouth_radius_m)
-        self._cond = radius_features(self.cfg, [r]).numpy()[0]
 
     def reset(self) -> None:
         n = self.cfg.hidden
@@ -225,7 +286,7 @@ class StreamingModel:
         n_bins = self.cfg.dsp.n_bins
         x = np.empty(n_bins + 2, np.float32)
         x[:n_bins] = (np.asarray(frame_db, np.float32) - self._mean) * self._inv_std
-        x[n_bins:] = self._cond
+        x[n_bins:] = self.cond
         n = self.cfg.hidden
         if self.cfg.kind == 'lstm':
             self._xh[:-n] = x
@@ -251,6 +312,41 @@ class StreamingModel:
         else:
             enc = np.maximum(self._w_enc @ x + self._b_enc, 0)
         hid = np.maximum(self._w_fc @ enc + self._b_fc, 0)
-        y = self._w_out @ hid + self._b_out
-        ha_mm = float(y[0] * self.cfg.ha_scale_mm + self.cfg.ha_offset_mm)
-        return ha_mm, float(_sigmoid(y[1]))
+        return self._w_out @ hid + self._b_out
+
+
+class StreamingModel:
+    """
+    One spectrogram frame in, (H_a mm, presence probability) out; state kept.
+
+    For an ensemble, each member steps on its own and the outputs are averaged
+    as PouringEnsemble.forward does (a batched matrix product over the stacked
+    members measured slower than the members one after another).
+    """
+
+    def __init__(self, model, mouth_radius_m=None):
+        self.cfg = model.cfg
+        self._nets = [_NetStream(net) for net in members_of(model)]
+        self.set_mouth_radius(mouth_radius_m)
+
+    @property
+    def n_members(self) -> int:
+        return len(self._nets)
+
+    def set_mouth_radius(self, mouth_radius_m=None) -> None:
+        """Set the target container's mouth radius (m), or None when unknown."""
+        r = float('nan') if mouth_radius_m is None else float(mouth_radius_m)
+        cond = radius_features(self.cfg, [r]).numpy()[0]
+        for net in self._nets:
+            net.cond = cond
+
+    def reset(self) -> None:
+        for net in self._nets:
+            net.reset()
+
+    def step(self, frame_db: np.ndarray):
+        frame_db = np.asarray(frame_db, np.float32)
+        ys = [net.step(frame_db) for net in self._nets]
+        y0 = sum(y[0] for y in ys) / len(ys)
+        presence = sum(_sigmoid(y[1]) for y in ys) / len(ys)
+        return float(y0 * self.cfg.ha_scale_mm + self.cfg.ha_offset_mm), float(presence)

@@ -64,7 +64,7 @@ class InferenceNode(Node):
         self.create_service(Trigger, 'reset', self.on_reset)
         Diagnostics(self, self.diagnostics)
         self.get_logger().info(
-            f'model {path} ({self.cfg.kind}, span {self.cfg.span_mm} mm), '
+            f'model {path} ({self.net.n_members} x {self.cfg.kind}, span {self.cfg.span_mm} mm), '
             f'container {self.p["container"] or "unknown"!r}'
         )
 
