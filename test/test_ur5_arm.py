@@ -23,10 +23,11 @@ import numpy as np
 import pytest
 
 START = PourConfig().start_pose
-# The bar is 3 mm (issue 4). Through this loop 6 of 6 pours of two runs of
-# this test landed within it; over 40-100 mm targets 10 of 14 did, worst -5.5 mm
-# at 60 mm, where PouringNet reads this glass 3-4 mm high before the stop
-# (bench/results/ur5_loop.json records that error per pour). This holds 8 mm.
+# The bar is 3 mm (issue 4). With the two-LSTM PouringNet, two runs of this
+# test landed 6 of 6 scored pours within it (worst -2.1 mm) and the bench 3 of
+# 4 (+3.2 mm at 80 mm; bench/results/ur5_loop.json). With one LSTM it was 10 of
+# 14, worst -5.5 mm, where PouringNet read this glass 3-4 mm high before the
+# stop. Timing on a loaded CI machine moves a pour by millimetres: this holds 8 mm.
 TOLERANCE_M = 0.008
 
 
