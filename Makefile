@@ -46,7 +46,8 @@ demo: setup
 
 # The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
 # PouringNet is an ensemble of LSTMs trained from seeds $(LSTM_SEEDS): their
-# mean is more accurate than any one (~23 min each on this 2-core machine).
+# mean is more accurate than either (23-45 min each on this 2-core machine,
+# as busy as it is: models/MODEL_CARD.md has each member's time).
 # AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min.
 # AudioFC is cheap (~5 min for 12000).
 TRAIN_STEPS ?= 12000

@@ -167,14 +167,13 @@ def finetune(
         kw = {} if cache_dir is None else {'cache_dir': cache_dir}
         syn_sampler = WindowSampler(cached('train', seeds, **kw), model.cfg.dsp, rng)
     model.train()
+    nets = members_of(model)  # an ensemble's members each learn on their own loss, as trained
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)
     for _ in tqdm(range(steps), desc='fine-tune', mininterval=2.0):
         parts = [bag_sampler.batch(batch - n_syn)]
         if syn_sampler:
             parts.append(syn_sampler.batch(n_syn, BAG_WINDOW))
         x, ha, pour, radius = (torch.cat(t) for t in zip(*parts))
-        # an ensemble's members each learn on their own loss, as they were trained
-        nets = members_of(model)
         loss = sum(loss_fn(net, x, ha, pour, radius)[0] for net in nets) / len(nets)
         opt.zero_grad()
         loss.backward()

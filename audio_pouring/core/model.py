@@ -150,8 +150,8 @@ class PouringEnsemble(nn.Module):
     PouringNets of one config trained from different seeds, read as their mean.
 
     Each member's error is partly its own (where its training run happened to
-    land), so the mean of two or three is more accurate than any one of them:
-    on the held-out set two members cut the MAE from 1.04 to 0.86 mm. The output
+    land), so their mean is more accurate than any one of them (the accuracy
+    bench's `lstm_member` against `lstm`). The output
     is the mean H_a and the mean P(pour audible), as a logit, so an ensemble
     drops in wherever a PouringNet goes.
     """
