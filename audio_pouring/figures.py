@@ -89,7 +89,7 @@ def markdown() -> str:
             '| path | p50 | p99 |',
             '|---|---|---|',
             f'| streaming: resample one 16 ms hop of 44.1 kHz + STFT frame + '
-            f'{perf.get("members", 1)}-LSTM ensemble step (shipped) | '
+            f'{perf["members"]}-LSTM ensemble step (shipped) | '
             f'{_f(perf["per_hop_ms"]["p50"], ".3f")} ms | '
             f'{_f(perf["per_hop_ms"]["p99"], ".3f")} ms |',
             '| the same with one LSTM | '

@@ -177,7 +177,7 @@ def members_of(model) -> list:
 
 
 def ensemble(models, trained: dict = None) -> PouringEnsemble:
-    """Combine models of one config (all but their provenance) into an ensemble."""
+    """Combine models of one config (all but their provenance); members take its config."""
     nets = [net for m in models for net in members_of(m)]
     provenance = [
         t
@@ -273,7 +273,7 @@ class _NetStream:
         self._w_fc, self._b_fc = _fold_bn(model.fc, model.bn)
         self._w_out = model.out.weight.detach().numpy().astype(np.float32)
         self._b_out = model.out.bias.detach().numpy().astype(np.float32)
-        self.cond = radius_features(cfg, [float('nan')]).numpy()[0]  # set by StreamingModel
+        self.cond = None  # the radius features; StreamingModel.set_mouth_radius sets them
         self.reset()
 
     def reset(self) -> None:
