@@ -29,7 +29,7 @@ def run_demo(
     """
     c = load_containers(default_containers_file())[container]
     targets = [target_m] if pours == 1 else list(np.linspace(0.5, 1.5, pours) * target_m)
-    with NodeProcesses() as procs:
+    with NodeProcesses(keep_logs=True) as procs:
         log(f'starting 5 nodes (logs in {procs.workdir}) ...')
         pour_graph(procs, container)
         if record:

@@ -13,6 +13,7 @@ import bisect
 from dataclasses import dataclass
 from dataclasses import field
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -55,9 +56,16 @@ def _die_with_parent():
 
 
 class NodeProcesses:
-    """Node processes of one isolated ROS graph; a context manager that kills them."""
+    """
+    Node processes of one isolated ROS graph; a context manager that kills them.
 
-    def __init__(self, domain_id=None, workdir=None):
+    Their logs go to workdir (a new temporary folder by default). A temporary
+    one is removed when the block ends cleanly and kept, with a note on
+    stderr, when it ends in an error, or always with keep_logs.
+    """
+
+    def __init__(self, domain_id=None, workdir=None, keep_logs=False):
+        self._remove_workdir = workdir is None and not keep_logs
         self.workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_graph_'))
         self.env = ros_env(domain_id, self.workdir)
         self.procs = {}
@@ -73,15 +81,15 @@ class NodeProcesses:
             args += ['-p', f'{k}:={ros_arg(v)}']
         for a, b in (remaps or {}).items():
             args += ['-r', f'{a}:={b}']
-        log = open(self.workdir / f'{name}.log', 'w')
-        self.procs[name] = subprocess.Popen(
-            args,
-            env={**self.env, **(env or {})},
-            cwd=SOURCE_ROOT,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            preexec_fn=_die_with_parent,
-        )
+        with open(self.workdir / f'{name}.log', 'w') as log:
+            self.procs[name] = subprocess.Popen(
+                args,
+                env={**self.env, **(env or {})},
+                cwd=SOURCE_ROOT,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent,
+            )
         return self.procs[name]
 
     def log(self, name) -> str:
@@ -122,8 +130,14 @@ class NodeProcesses:
         apply_to_this_process(self.env)  # the in-process monitor joins the same graph
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, *exc):
         self.stop_all()
+        if not self._remove_workdir:
+            return
+        if exc_type is None:
+            shutil.rmtree(self.workdir, ignore_errors=True)
+        else:
+            print(f'node logs kept in {self.workdir}', file=sys.stderr)
 
 
 def pour_graph(

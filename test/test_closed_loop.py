@@ -6,6 +6,7 @@ inference_node (the shipped model) + pour_controller_node, started by the
 orchestrator; an in-process monitor starts pours and watches the truth.
 """
 
+import shutil
 import signal
 import time
 
@@ -165,3 +166,18 @@ def test_a_target_volume_sets_the_air_column_target_through_the_container():
                 lambda: target() is not None and abs(target() - want) < 1e-5, 10.0, 'the target'
             )
             print(f'100 mL in the glass -> target H_a {want * 1e3:.1f} mm')
+
+
+def test_the_orchestrator_removes_its_logs_after_a_clean_run_and_keeps_them_after_an_error():
+    with NodeProcesses() as procs:
+        procs.start('fake_arm_node')
+    assert not procs.workdir.exists()
+    with pytest.raises(RuntimeError), NodeProcesses() as failed:
+        failed.start('fake_arm_node')
+        raise RuntimeError('a failing test')
+    assert (failed.workdir / 'fake_arm_node.log').is_file()
+    shutil.rmtree(failed.workdir)
+    with NodeProcesses(keep_logs=True) as kept:
+        pass
+    assert kept.workdir.is_dir()
+    shutil.rmtree(kept.workdir)

@@ -5,9 +5,13 @@ from audio_pouring.sim.acoustics import air_column_response
 from audio_pouring.sim.dataset import held_out_containers
 from audio_pouring.sim.dataset import make_example
 from audio_pouring.sim.pour import PourProfile
+from audio_pouring.sim.scene import PouringScene
 from audio_pouring.sim.synth import Acoustics
+from audio_pouring.sim.synth import BlockConvolver
 from audio_pouring.sim.synth import render_pour
 from audio_pouring.sim.synth import Room
+from audio_pouring.sim.world import LiquidWorld
+from audio_pouring.sim.world import SourceConfig
 import numpy as np
 import pytest
 
@@ -68,3 +72,59 @@ def test_no_pour_clips_are_labelled_silent():
 def test_a_given_container_is_always_poured_into():
     c = held_out_containers()[0]
     assert all(make_example(seed, container=c).pouring.any() for seed in range(12))
+
+
+def test_block_convolver_equals_one_long_convolution():
+    rng = np.random.default_rng(4)
+    ir, x = rng.standard_normal(3000), rng.standard_normal(706 * 12)
+    conv = BlockConvolver(ir, 706)  # 706 = 2 x 353: the 44.1 kHz block, not a fast FFT length
+    y = np.concatenate([conv.push(b) for b in x.reshape(12, 706)])
+    np.testing.assert_allclose(y, np.convolve(x, ir)[: len(x)], atol=1e-9)
+
+
+def test_the_source_starts_pouring_later_the_emptier_it_is():
+    def first_flow_tilt(volume):
+        world = LiquidWorld(SourceConfig(initial_volume=volume), cont.cylinder('t', 0.12, 0.03))
+        for tilt in np.arange(0.0, 1.5, 0.002):
+            if world.outflow(tilt) > 0:
+                return tilt
+        return None
+
+    assert first_flow_tilt(450e-6) < first_flow_tilt(250e-6) < first_flow_tilt(100e-6)
+
+
+def test_the_world_conserves_liquid_and_spills_only_when_full():
+    target = cont.cylinder('t', 0.05, 0.03)  # 141 mL: the source's 450 mL overflows it
+    world = LiquidWorld(SourceConfig(), target)
+    for _ in range(400):
+        world.advance(0.05, 1.3)
+    in_flight = sum(world._in_flight) * world.dt
+    total = world.source_volume + world.target_volume + world.spilled + in_flight
+    assert total == pytest.approx(SourceConfig().initial_volume, rel=1e-6)
+    assert world.target_volume == pytest.approx(target.capacity)
+    assert world.spilled > 0 and world.air_column == pytest.approx(0.0, abs=1e-4)
+
+
+def _scene():
+    return PouringScene(cont.cylinder('glass', 0.12, 0.03), sample_rate=16000, seed=1)
+
+
+def test_a_scene_on_time_renders_one_block_per_tick_despite_jitter():
+    scene, dt = _scene(), 0.016
+    jitter = np.random.default_rng(0).uniform(-0.3, 0.3, 200) * dt
+    counts = [len(scene.run_until(100.0 + k * dt + j, 0.9)) for k, j in enumerate(jitter)]
+    assert counts == [1] * 200
+    assert scene.late_blocks == 0 and scene.lost_s == 0.0
+
+
+def test_a_late_scene_catches_up_and_keeps_the_world_on_the_clock():
+    scene, dt = _scene(), 0.016
+    scene.run_until(0.0, 1.2)
+    blocks = scene.run_until(0.1, 1.2)  # woken 84 ms late: the 6 blocks due by then
+    assert len(blocks) == 6 and all(len(b) == 256 for b in blocks)
+    assert scene.late_blocks == 5
+    stalled = scene.run_until(1.1, 1.2)  # a 1 s stall: a quarter second of sound, then silence
+    assert len(stalled) == round(0.25 / dt)
+    assert scene.lost_s == pytest.approx(1.0 - 0.25, abs=dt)
+    assert scene.world.time == pytest.approx(1.1 + dt / 2, abs=2 * dt)
+    assert scene.run_until(1.1 + dt, 1.2) != []  # and then back on time, one block a tick

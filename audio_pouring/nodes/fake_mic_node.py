@@ -3,10 +3,15 @@ fake_mic_node: the liquid world and its sound.
 
 Follows the tilt joint in joint_states and steps a sim.scene.PouringScene (the
 liquid world: source flow, transport delay, level in the target; and its sound)
-one 16 ms block per timer tick, in real time on the node clock. Publishes `audio` like mic_node and
-the truth under sim/: air_column (Range, m), flow (m^3/s), volume (m^3),
-spilled (m^3); and, like a kitchen scale under the target, scale/weight
+in real time on the node clock, a timer tick per block. Publishes `audio` like
+mic_node and the truth under sim/: air_column (Range, m), flow (m^3/s), volume
+(m^3), spilled (m^3); and, like a kitchen scale under the target, scale/weight
 (grams, noisy, at scale_rate).
+
+The world keeps to the node clock when the process is starved (rcl skips
+missed timer periods, so one block per tick would slow the world down against
+the arm): a late tick renders every block it owes (PouringScene.run_until),
+and sound lost past a quarter second of backlog shows in /diagnostics.
 """
 
 import numpy as np
@@ -92,9 +97,14 @@ class FakeMicNode(Node):
         self.scale_pub.publish(Float32(data=float(grams + noise)))
 
     def on_timer(self):
-        audio = self.scene.step(self.tilt)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        blocks = self.scene.run_until(now, self.tilt)
+        if not blocks:
+            return
+        for audio in blocks:
+            self.audio_pub.publish(pack_audio(audio, self.rate))
+        self.blocks += len(blocks)
         world = self.scene.world
-        self.audio_pub.publish(pack_audio(audio, self.rate))
         stamp = self.get_clock().now().to_msg()
         self.truth_pub.publish(
             air_column_range(stamp, world.air_column, (0.0, self.container.height))
@@ -102,20 +112,26 @@ class FakeMicNode(Node):
         self.flow_pub.publish(Float64(data=world.flow_in))
         self.volume_pub.publish(Float64(data=world.target_volume))
         self.spill_pub.publish(Float64(data=world.spilled))
-        self.blocks += 1
 
     def diagnostics(self):
-        level = OK if self.joints_seen else WARN
         w = self.scene.world
+        if not self.joints_seen:
+            level, message = WARN, 'no joint_states yet'
+        elif self.scene.lost_s:
+            level, message = WARN, 'simulating; the process fell behind and audio was lost'
+        else:
+            level, message = OK, 'simulating'
         return (
             level,
-            'simulating' if self.joints_seen else 'no joint_states yet',
+            message,
             {
                 'air_column_m': w.air_column,
                 'flow_m3_s': w.flow_in,
                 'source_volume_m3': w.source_volume,
                 'spilled_m3': w.spilled,
                 'blocks': self.blocks,
+                'late_blocks': self.scene.late_blocks,
+                'lost_time_s': self.scene.lost_s,
             },
         )
 

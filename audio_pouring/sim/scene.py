@@ -5,6 +5,8 @@ What fake_mic_node publishes and what the lockstep closed loop hears: the
 tilt in, LiquidWorld advanced by one block, PourSynth's block out.
 """
 
+import math
+
 import numpy as np
 
 from .dataset import random_acoustics
@@ -41,6 +43,9 @@ class PouringScene:
         self.sample_rate = sample_rate
         self.synth = PourSynth(container, random_acoustics(rng), room, sample_rate, rng)
         self.block_s = self.synth.hop / sample_rate
+        self.next_block_t = None  # clock time the next block is due (run_until)
+        self.late_blocks = 0  # blocks rendered after their time, in a catch-up burst
+        self.lost_s = 0.0  # world time that passed without sound
         self.reset()
 
     def reset(self) -> None:
@@ -51,3 +56,27 @@ class PouringScene:
         """Advance one block at this tilt (rad from upright); its audio samples."""
         self.world.advance(self.block_s, tilt)
         return self.synth.block(self.world.relative_flow, self.world.level)
+
+    def run_until(self, now: float, tilt: float, max_burst_s: float = 0.25) -> list:
+        """
+        Keep the world on a clock: the audio blocks due by `now` (s), oldest first.
+
+        The first call sets the clock's origin, half a block back so that a
+        timer that fires a little early still gets its block. A caller woken
+        late gets every block it owes, so the world does not slow down against
+        an arm that moves on the wall clock. Beyond max_burst_s owed, the world
+        advances without sound (counted in lost_s), as a microphone that falls
+        behind loses buffers.
+        """
+        if self.next_block_t is None:
+            self.next_block_t = now - self.block_s / 2
+        owed = math.floor((now - self.next_block_t) / self.block_s) + 1
+        if owed <= 0:
+            return []
+        self.next_block_t += owed * self.block_s
+        silent = max(0, owed - max(1, round(max_burst_s / self.block_s)))
+        for _ in range(silent):
+            self.world.advance(self.block_s, tilt)
+        self.lost_s += silent * self.block_s
+        self.late_blocks += owed - silent - 1
+        return [self.step(tilt) for _ in range(owed - silent)]

@@ -95,23 +95,31 @@ def _colored_noise(n, exponent, rng, sr):
 
 
 class BlockConvolver:
-    """Uniformly partitioned FFT convolution: a long IR applied block by block."""
+    """
+    Uniformly partitioned FFT convolution: a long IR applied block by block.
+
+    The FFT is the next fast length >= 2 blocks, not 2 blocks: at 44.1 kHz a
+    16 ms block is 706 = 2 x 353 samples, and a prime factor that large made
+    each transform 8x slower.
+    """
 
     def __init__(self, ir: np.ndarray, block: int):
         self.block = block
+        self.n = n = fft.next_fast_len(2 * block, real=True)
         parts = -(-len(ir) // block)
         padded = np.zeros(parts * block)
         padded[: len(ir)] = ir
-        self._h = np.fft.rfft(padded.reshape(parts, block), 2 * block, axis=1)
-        self._x = np.zeros_like(self._h)  # spectra of the last `parts` input blocks
-        self._prev = np.zeros(block)
+        self._h = fft.rfft(padded.reshape(parts, block), n, axis=1)
+        self._x = np.zeros_like(self._h)  # spectra of the last `parts` input windows
+        self._buf = np.zeros(n)  # the last n input samples
 
     def push(self, x: np.ndarray) -> np.ndarray:
+        self._buf[: -self.block] = self._buf[self.block:]
+        self._buf[-self.block:] = x
         self._x = np.roll(self._x, 1, axis=0)
-        self._x[0] = np.fft.rfft(np.concatenate([self._prev, x]))
-        self._prev = x
-        y = np.fft.irfft(np.einsum('pf,pf->f', self._x, self._h), 2 * self.block)
-        return y[self.block:]
+        self._x[0] = fft.rfft(self._buf)
+        y = fft.irfft(np.einsum('pf,pf->f', self._x, self._h), self.n)
+        return y[-self.block:]
 
 
 def _reverb_ir(sr, rt60, rng):
@@ -321,11 +329,11 @@ class PourSynth:
         )
         self._exc[1, -hop:] = self._new_events(rel_flow)
         self._exc[2, -hop:] = rng.standard_normal(hop) * amp
-        spec = np.fft.rfft(self._exc * self._w, self.nfft, axis=1)
+        spec = fft.rfft(self._exc * self._w, self.nfft, axis=1)
         y = (spec[0] * self._turb_shape + spec[1]) * self._response(level) + 10 ** (
             ac.direct_db / 20
         ) * 0.3 * spec[2] * self._direct_shape
-        self._acc[: self.nfft] += np.fft.irfft(y, self.nfft)
+        self._acc[: self.nfft] += fft.irfft(y, self.nfft)
         out = self._acc[:hop].copy()
         self._acc = np.concatenate([self._acc[hop:], np.zeros(hop)])
         self._n += 1

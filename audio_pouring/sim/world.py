@@ -12,8 +12,7 @@ lands in the target a transport delay later (its fall time).
 
 from collections import deque
 from dataclasses import dataclass
-
-import numpy as np
+import math
 
 from .pour import ML
 from ..core.containers import Container
@@ -48,18 +47,21 @@ class LiquidWorld:
         self.flow_out = 0.0
         self.flow_in = 0.0
         self._in_flight = deque([0.0] * max(1, int(round(source.transport_delay / dt))))
+        self._capacity = target.capacity
         self.time = 0.0
 
+    # Scalar math, not numpy: fake_mic_node steps this 1000 times per simulated
+    # second, and numpy's per-call overhead made it half the cost of the sound.
     def outflow(self, tilt: float) -> float:
         s = self.source
-        theta = float(np.clip(tilt, 0.0, np.radians(85.0)))
-        area = np.pi * s.radius**2
-        hold = max(0.0, area * (s.height - s.radius * np.tan(theta)))
+        theta = min(max(float(tilt), 0.0), math.radians(85.0))
+        area = math.pi * s.radius**2
+        hold = max(0.0, area * (s.height - s.radius * math.tan(theta)))
         excess = self.source_volume - hold
         if excess <= 0:
             return 0.0
         head = excess / area
-        q = s.discharge * (2 / 3) * np.sqrt(2 * G) * s.lip_width * head**1.5
+        q = s.discharge * (2 / 3) * math.sqrt(2 * G) * s.lip_width * head**1.5
         return min(q, self.source_volume / self.dt)
 
     def advance(self, duration: float, tilt: float) -> None:
@@ -69,10 +71,9 @@ class LiquidWorld:
             self._in_flight.append(self.flow_out)
             self.flow_in = self._in_flight.popleft()
             self.target_volume += self.flow_in * self.dt
-            cap = self.target.capacity
-            if self.target_volume > cap:
-                self.spilled += self.target_volume - cap
-                self.target_volume = cap
+            if self.target_volume > self._capacity:
+                self.spilled += self.target_volume - self._capacity
+                self.target_volume = self._capacity
             self.time += self.dt
 
     @property
