@@ -62,6 +62,24 @@ def _per_hop_ms(model, audio, n_hops):
     return per_hop
 
 
+def _sim_block_ms(n_blocks=1500):
+    """Time fake_mic_node's work per block: the liquid world and its sound, 44.1 kHz."""
+    from .config_paths import default_containers_file
+    from .core.containers import load_containers
+    from .core.control import PourConfig
+    from .sim.scene import PouringScene
+
+    scene = PouringScene(load_containers(default_containers_file())['glass'], sample_rate=RATE)
+    cfg = PourConfig()
+    times = []
+    for k in range(n_blocks):  # a pour: the tilt rising at the controller's default speed
+        tilt = cfg.start_pose[cfg.tilt_joint] + cfg.tilt_speed * k * scene.block_s
+        t0 = time.perf_counter()
+        scene.step(tilt)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return times, scene.block_s
+
+
 def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
     """
     Time the streaming path against the paper's loop, in one run.
@@ -97,6 +115,8 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
         'threads': 1,
     }
     res['speedup_p50'] = res['paper_loop_ms']['p50'] / res['per_hop_ms']['p50']
+    sim, block_s = _sim_block_ms()
+    res['sim_block_ms'] = {**_pct(sim), 'block_ms': 1e3 * block_s}
     return res
 
 
@@ -127,6 +147,7 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     def summary(outs):
         e = np.array([abs(o.error_m) for o in outs]) * 1e3
         v = np.array([abs(o.error_m3) for o in outs]) * 1e6
+        flows = [1e6 * (o.flow_at_stop or 0.0) for o in outs]
         return {
             'n': len(outs),
             'mean_mm': float(e.mean()),
@@ -135,6 +156,10 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
             'max_ml': float(v.max()),
             'done': sum(o.state == 'DONE' for o in outs),
             'spilled': sum(o.spilled_m3 > 0 for o in outs),
+            'flow_at_stop_ml_s': {
+                'p50': float(np.median(flows)),
+                'max': float(np.max(flows)),
+            },
             'per_container_mean_mm': {
                 n: float(np.mean([abs(o.error_m) * 1e3 for o in outs if o.container == n]))
                 for n in CLOSED_LOOP_CONTAINERS
@@ -354,7 +379,9 @@ def main(argv=None):
             f"{res['per_hop_one_member_ms']['p99']:.3f} ms); "
             f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
             f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
-            f"speedup (p50) {res['speedup_p50']:.1f}x"
+            f"speedup (p50) {res['speedup_p50']:.1f}x; fake_mic simulator per "
+            f"{res['sim_block_ms']['block_ms']:.0f} ms block: "
+            f"p50 {res['sim_block_ms']['p50']:.2f} ms, p99 {res['sim_block_ms']['p99']:.2f} ms"
         )
     if 'real' in todo and REAL_RECORDING.is_file():
         real = real_recording(model_path)

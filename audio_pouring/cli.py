@@ -47,7 +47,17 @@ def cmd_train(a):
         return
     from .train import train
 
-    train(kind=a.kind, steps=a.steps, batch=a.batch, seed=a.seed, out=a.out, threads=a.threads)
+    train(
+        kind=a.kind,
+        steps=a.steps,
+        batch=a.batch,
+        seed=a.seed,
+        out=a.out,
+        threads=a.threads,
+        init=a.init,
+        tilting=a.tilting,
+        **({'lr': a.lr} if a.lr else {}),
+    )
 
 
 def cmd_ensemble(a):
@@ -146,7 +156,17 @@ def build_parser():
     t.add_argument('--threads', type=int, default=2)
     t.add_argument('--out', required=True, help='where to save the model (.pt)')
     t.add_argument('--bags', nargs='+', help='fine-tune on these recorded, scale-labelled pours')
-    t.add_argument('--init', help='the model to fine-tune (with --bags)')
+    t.add_argument(
+        '--init', help='the model to fine-tune on --bags, or without --bags to go on training'
+    )
+    t.add_argument(
+        '--tilting',
+        type=int,
+        default=0,
+        metavar='N',
+        help='add N tilting pours (flow rising to the stop, as a robot pours) to the clips',
+    )
+    t.add_argument('--lr', type=float, help='peak learning rate (default 2e-3)')
     t.add_argument(
         '--held-out', nargs='+', help='bags to score on (default: the last quarter of --bags)'
     )

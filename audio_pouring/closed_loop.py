@@ -38,6 +38,7 @@ class PourOutcome:
     error_m: float
     error_m3: float  # volume error (+: too much liquid)
     rate_at_stop: float  # m/s, the controller's H_a rate when it stopped
+    flow_at_stop: float  # m^3/s landing in the target when the controller stopped
     trace: dict  # time series for plots
 
 
@@ -69,7 +70,7 @@ def simulate_pour(
     ctl.start(t)
     est.reset()
     trace = {k: [] for k in ('t', 'true', 'pred', 'flow', 'tilt')}
-    done_at = None
+    done_at = flow_at_stop = None
     while t < max_s:
         # the arm, at its own rate, following the controller's latest command
         for _ in range(int(round(block_s / ARM_DT))):
@@ -85,6 +86,8 @@ def simulate_pour(
             if record:
                 trace['pred'].append((t, np.nan if ha is None else ha))
         _send(ctl.tick(t), arm, t)
+        if flow_at_stop is None and ctl.result.stop_time is not None:
+            flow_at_stop = world.flow_in
         if record:
             for k, v in (
                 ('t', t),
@@ -113,6 +116,7 @@ def simulate_pour(
         final - target_m,
         err_v,
         r.rate_at_stop,
+        flow_at_stop,
         trace,
     )
 

@@ -52,6 +52,18 @@ class FrameSet:
         )
 
 
+def concatenate(sets) -> FrameSet:
+    """Several FrameSets as one: examples in order, offsets shifted."""
+    starts = np.cumsum([0] + [len(fs.frames) for fs in sets[:-1]])
+    return FrameSet(
+        *(np.concatenate([getattr(fs, k) for fs in sets]) for k in FIELDS[:3]),
+        np.concatenate(
+            [[0]] + [fs.offsets[1:] + start for fs, start in zip(sets, starts)]
+        ).astype(np.int64),
+        *(np.concatenate([getattr(fs, k) for fs in sets]) for k in FIELDS[4:]),
+    )
+
+
 def cached(name, seeds, cache_dir=DEFAULT_CACHE, workers=2, dsp=DspConfig(), **kwargs) -> FrameSet:
     seeds = list(seeds)
     key = json.dumps(

@@ -8,6 +8,8 @@ README between its FIGURES markers. A test holds the README equal to this.
 import json
 from pathlib import Path
 
+from .sim.dataset import RANGES
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / 'bench' / 'results'
 START, END = '<!-- FIGURES START -->', '<!-- FIGURES END -->'
@@ -102,6 +104,14 @@ def markdown() -> str:
             f'{_f(perf["speedup_p50"], ".1f")}x.',
             '',
         ]
+        sim = perf.get('sim_block_ms')
+        if sim:
+            out += [
+                f"fake_mic_node's simulator, one {_f(sim['block_ms'], '.0f')} ms block of a "
+                f'pour at 44.1 kHz (the liquid world and its sound): p50 {_f(sim["p50"], ".2f")} '
+                f'ms, p99 {_f(sim["p99"], ".2f")} ms.',
+                '',
+            ]
     cl = _load('closed_loop.json')
     if cl:
         out += [
@@ -128,6 +138,16 @@ def markdown() -> str:
             '6-14 mL.',
             '',
         ]
+        flow = cl['compensated'].get('flow_at_stop_ml_s')
+        if flow:
+            steady, tilting = RANGES['rate_ml_s'], RANGES['tilting_peak_ml_s']
+            out += [
+                f'Flow landing in the target at the stop (compensated): median '
+                f'{_f(flow["p50"], ".0f")} mL/s, max {_f(flow["max"], ".0f")} mL/s; the '
+                f'training pours flow a steady {steady[0]:.0f}-{steady[1]:.0f} mL/s, the '
+                f'tilting pours rise to {tilting[0]:.0f}-{tilting[1]:.0f} mL/s.',
+                '',
+            ]
     lat = _load('latency.json')
     if lat:
         e2e = lat.get('e2e_ms') or {}

@@ -19,6 +19,15 @@ MODELS = (
 )
 
 
+def _stages(trained: dict) -> list:
+    """List a model's training records, first to last (one trained on from another has `init`)."""
+    return (_stages(trained['init']) if trained.get('init') else []) + [trained]
+
+
+def _commands(trained: dict) -> str:
+    return ' then '.join(f'`{s.get("command")}`' for s in _stages(trained))
+
+
 def write_card(models_dir: Path, accuracy_json: Path = None) -> Path:
     acc = (
         json.loads(accuracy_json.read_text()) if accuracy_json and accuracy_json.is_file() else {}
@@ -37,18 +46,18 @@ def write_card(models_dir: Path, accuracy_json: Path = None) -> Path:
         cfg = load_model(path).cfg
         t = cfg.trained
         members = t.get('members') or [t]  # an ensemble's, or the one model's
-        first = members[0]
+        first = _stages(members[0])[0]
         if len(members) > 1:
             reproduce = (
                 '`make train`: '
-                + ', '.join(f'`{m.get("command")}`' for m in members)
-                + f', then `{t.get("command")}`'
+                + '; '.join(_commands(m) for m in members)
+                + f'; then `{t.get("command")}`'
             )
             what = f'an ensemble of {len(members)} {cfg.kind} models (their mean)'
         else:
-            reproduce = f'`{t.get("command")} --out models/{name}` (or `make train`)'
+            reproduce = f'{_commands(t)} (`--out models/{name}`; or `make train`)'
             what = cfg.kind
-        minutes = ' + '.join(str(m.get('minutes')) for m in members)
+        minutes = ' + '.join(str(s.get('minutes')) for m in members for s in _stages(m))
         lines += [
             f'## {title}: `models/{name}`',
             '',

@@ -20,10 +20,12 @@ from torch import nn
 from tqdm import tqdm
 
 from .core.dsp import DspConfig
+from .core.model import load_model
 from .core.model import ModelConfig
 from .core.model import PouringNet
 from .core.model import save_model
 from .datacache import cached
+from .datacache import concatenate
 from .datacache import FrameSet
 
 WINDOW = 251
@@ -32,6 +34,8 @@ GAIN_AUG_DB = (-24.0, 10.0)
 RADIUS_KNOWN = 0.75  # fraction of windows that are told the mouth radius
 TRAIN_SEEDS = range(0, 3000)
 VAL_SEEDS = range(500000, 500200)
+DEFAULT_LR = 2e-3
+TILTING_SEED0 = 700000  # tilting pours (sim.dataset.tilting_profile) draw seeds from here
 
 
 def norm_stats(fs: FrameSet, dsp: DspConfig = DspConfig()):
@@ -113,15 +117,23 @@ def train(
     kind='lstm',
     steps=5000,
     batch=32,
-    lr=2e-3,
+    lr=DEFAULT_LR,
     seed=0,
     out=None,
     threads=2,
     cache_dir=None,
     train_seeds=TRAIN_SEEDS,
     val_seeds=VAL_SEEDS,
+    init=None,
+    tilting=0,
     log=print,
 ):
+    """
+    Train a model, or with `init` go on training that model file's network.
+
+    tilting: this many tilting pours (sim.dataset.tilting_profile) join the
+    training clips.
+    """
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
     # Denormal floats (Adam's tiny second moments, decaying LSTM state) made
@@ -131,20 +143,36 @@ def train(
     kw = {} if cache_dir is None else {'cache_dir': cache_dir}
     fs = cached('train', train_seeds, **kw)
     val = cached('val', val_seeds, **kw)
-    mean, std = norm_stats(fs)
-    air = fs.air_mm[fs.pouring]
-    cfg = ModelConfig(
-        kind=kind,
-        dsp=dsp,
-        norm_mean=tuple(map(float, mean)),
-        norm_std=tuple(map(float, std)),
-        span_mm=(float(np.floor(air.min())), float(np.ceil(air.max()))),
+    if init:
+        model = load_model(init, dsp)
+        if not isinstance(model, PouringNet):
+            raise ValueError(f'{init} is an ensemble: go on training each member on its own')
+        kind, cfg, init_trained = model.cfg.kind, model.cfg, model.cfg.trained
+    else:
+        mean, std = norm_stats(fs)
+        air = fs.air_mm[fs.pouring]
+        cfg = ModelConfig(
+            kind=kind,
+            dsp=dsp,
+            norm_mean=tuple(map(float, mean)),
+            norm_std=tuple(map(float, std)),
+            span_mm=(float(np.floor(air.min())), float(np.ceil(air.max()))),
+        )
+        model, init_trained = PouringNet(cfg), None
+    if tilting:
+        tilt = range(TILTING_SEED0, TILTING_SEED0 + tilting)
+        fs = concatenate([fs, cached('train_tilting', tilt, tilting=True, **kw)])
+    command = (
+        f'audio-pouring train --kind {kind} --steps {steps} --batch {batch} --seed {seed}'
+        + (f' --lr {lr:g}' if lr != DEFAULT_LR else '')
+        + (f' --tilting {tilting}' if tilting else '')
+        + (f' --init {Path(init).name}' if init else '')
     )
-    model = PouringNet(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps)
     )
+    model.train()
     sampler = WindowSampler(fs, dsp, np.random.default_rng(seed))
     t0 = time.time()
     bar = tqdm(range(steps), desc=f'train {kind}', mininterval=2.0)
@@ -164,32 +192,18 @@ def train(
                 f'presence acc {acc:.4f}'
             )
             if out:  # a checkpoint: a long run can be used (and judged) before it ends
-                _save(
-                    model,
-                    out,
-                    kind,
-                    steps,
-                    batch,
-                    seed,
-                    fs,
-                    train_seeds,
-                    t0,
-                    val,
-                    at_step=step + 1,
-                )
-    return _save(
-        model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=log, at_step=steps
-    )
+                _save(model, out, command, fs, train_seeds, t0, val, init_trained, step + 1)
+    return _save(model, out, command, fs, train_seeds, t0, val, init_trained, steps, log)
 
 
-def _save(model, out, kind, steps, batch, seed, fs, train_seeds, t0, val, log=None, at_step=None):
+def _save(model, out, command, fs, train_seeds, t0, val, init_trained, at_step, log=None):
     mae, w2, acc = validate(model, val)
     model.cfg = ModelConfig(
         **{
             **model.cfg.__dict__,
             'trained': {
-                'command': f'audio-pouring train --kind {kind} --steps {steps} '
-                f'--batch {batch} --seed {seed}',
+                'command': command,
+                **({'init': init_trained} if init_trained else {}),
                 'at_step': at_step,
                 'date': datetime.date.today().isoformat(),
                 'train_clips': len(fs),

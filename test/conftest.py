@@ -5,6 +5,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('OMP_NUM_THREADS', '1')
 
 from pathlib import Path  # noqa: E402
+import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
 from audio_pouring.rosenv import apply_to_this_process  # noqa: E402
@@ -13,7 +14,14 @@ import pytest  # noqa: E402
 
 # One isolated ROS graph for this test run (a distinct domain per run, loopback
 # discovery, logs in a temp folder); closed-loop tests make their own.
-apply_to_this_process(ros_env(workdir=Path(tempfile.mkdtemp(prefix='audio_pouring_test_'))))
+WORKDIR = Path(tempfile.mkdtemp(prefix='audio_pouring_test_'))
+apply_to_this_process(ros_env(workdir=WORKDIR))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Remove this run's ROS logs when every test passed; keep them to read when not."""
+    if exitstatus == 0:
+        shutil.rmtree(WORKDIR, ignore_errors=True)
 
 
 @pytest.fixture

@@ -3,6 +3,7 @@ from pathlib import Path
 
 from audio_pouring.cli import main
 from audio_pouring.core.containers import cylinder
+from audio_pouring.core.model import load_model
 from audio_pouring.sim.pour import PourProfile
 from audio_pouring.sim.synth import Acoustics
 from audio_pouring.sim.synth import render_pour
@@ -10,6 +11,7 @@ from audio_pouring.sim.synth import Room
 import numpy as np
 import pytest
 import soundfile as sf
+import torch
 
 
 @pytest.fixture(scope='module')
@@ -108,7 +110,6 @@ def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
 
 
 def test_ensemble_combines_model_files_and_refuses_mismatched_ones(tiny_model, tmp_path, capsys):
-    from audio_pouring.core.model import load_model
     from audio_pouring.core.model import ModelConfig
     from audio_pouring.core.model import PouringEnsemble
     from audio_pouring.core.model import PouringNet
@@ -127,3 +128,30 @@ def test_ensemble_combines_model_files_and_refuses_mismatched_ones(tiny_model, t
     assert 'differ in' in capsys.readouterr().err and not (tmp_path / 'x.pt').exists()
     assert main(['ensemble', str(tiny_model), '--out', str(tmp_path / 'x.pt')]) == 2
     assert 'two or more' in capsys.readouterr().err
+
+
+def test_train_goes_on_from_a_model_with_tilting_pours_and_keeps_its_config(tmp_path, tiny_model):
+    from audio_pouring.core.model import ensemble
+    from audio_pouring.core.model import save_model
+    from audio_pouring.train import train
+
+    init = load_model(tiny_model)
+    kw = {
+        'steps': 4,
+        'batch': 2,
+        'train_seeds': range(0, 3),
+        'val_seeds': range(500000, 500002),
+        'cache_dir': tmp_path,
+        'tilting': 2,
+    }
+    out = tmp_path / 'next.pt'
+    train(init=tiny_model, out=out, **kw)
+    model = load_model(out)
+    assert model.cfg.norm_mean == init.cfg.norm_mean and model.cfg.span_mm == init.cfg.span_mm
+    assert not torch.equal(model.encoder.weight_hh_l0, init.encoder.weight_hh_l0)
+    command = model.cfg.trained['command']
+    assert '--tilting 2' in command and command.endswith('--init tiny.pt')
+    both = tmp_path / 'both.pt'
+    save_model(ensemble([init, init], {}), both)
+    with pytest.raises(ValueError, match='ensemble'):
+        train(init=both, **kw)

@@ -128,3 +128,14 @@ def test_a_late_scene_catches_up_and_keeps_the_world_on_the_clock():
     assert scene.lost_s == pytest.approx(1.0 - 0.25, abs=dt)
     assert scene.world.time == pytest.approx(1.1 + dt / 2, abs=2 * dt)
     assert scene.run_until(1.1 + dt, 1.2) != []  # and then back on time, one block a tick
+
+
+def test_a_tilting_pour_fills_faster_and_faster_until_it_is_stopped():
+    c = cont.cylinder('glass', 0.14, 0.03)
+    for seed in range(3):
+        ex = make_example(seed, container=c, tilting=True)
+        ha = ex.air_mm[ex.pouring]
+        drop = -np.diff(ha)
+        assert np.all(drop >= -1e-3)  # it only fills
+        quarter = len(drop) // 4
+        assert drop[-quarter:].mean() > 3 * drop[:quarter].mean()

@@ -13,7 +13,10 @@ Ranges (the model card repeats them; `RANGES` is the one source):
   pour level -55..-10 dBFS, 16-bit quantisation half the time, digital
   silence before the pour a fifth of the time;
 - sample rates 16, 44.1 and 48 kHz, streamed through core.dsp.Resampler;
-- one clip in five is a no-pour clip (silence, room noise, speech, hum).
+- one clip in five is a no-pour clip (silence, room noise, speech, hum);
+- tilting pours (`tilting=True`, a set of their own): the flow rises all the
+  way to the stop, as a source tilted at a steady speed pours (t^1.5, as a
+  weir), to 40-200 mL/s, over 1.5-8 s.
 The held-out test set (`held_out_containers`) uses containers that are not drawn
 from these ranges: taller (to 250 mm) and wider or narrower mouths.
 """
@@ -44,6 +47,8 @@ RANGES = {
     'rt60_s': (0.1, 0.8),
     'sample_rates': (16000, 44100, 48000),
     'no_pour_fraction': 0.2,
+    'tilting_peak_ml_s': (40.0, 200.0),
+    'tilting_ramp_s': (1.5, 8.0),
 }
 
 
@@ -140,6 +145,24 @@ def random_profile(container, rng, max_len_s=11.0) -> tuple:
     return profile, length
 
 
+def tilting_profile(container, rng, max_len_s=11.0) -> tuple:
+    """Draw a pour whose flow keeps rising until it is stopped short of the brim."""
+    cap = container.capacity
+    v0 = cap * rng.uniform(0.0, 0.25) ** 1.5
+    v_end = min(cap * rng.uniform(0.4, 0.97), container.volume_for_air_column(0.004))
+    start = rng.uniform(0.2, 1.5)
+    down = rng.uniform(0.1, 0.4)
+    lo, hi = RANGES['tilting_ramp_s']
+    ramp_max = min(hi, max_len_s - start - down - 0.3)
+    # The envelope (t / ramp)^1.5 pours peak * ramp / 2.5 by the stop.
+    peak = rng.uniform(*RANGES['tilting_peak_ml_s']) * ML
+    ramp = float(np.clip(2.5 * (v_end - v0) / peak, lo, ramp_max))
+    peak = max(2.5 * (v_end - v0) / ramp, 1.0 * ML)
+    profile = PourProfile(start, 0.0, peak, ramp, down, rng.uniform(0.0, 0.15), v0)
+    length = min(max_len_s + 1.5, start + ramp + down + rng.uniform(0.3, 1.5))
+    return profile, length
+
+
 @dataclass
 class Example:
     frames_db: np.ndarray  # (T, 257) float32
@@ -161,13 +184,14 @@ def to_frames(clip, dsp: DspConfig = DspConfig()) -> Example:
 
 
 def make_example(
-    seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None
+    seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None, tilting=False
 ) -> Example:
     rng = np.random.default_rng(seed)
     sr = sr or int(rng.choice(RANGES['sample_rates'], p=[0.8, 0.15, 0.05]))
     drawn_no_pour = rng.random() < RANGES['no_pour_fraction']  # drawn always: same stream
     if no_pour is None:
-        no_pour = drawn_no_pour and container is None  # a given container means a pour
+        # a given container, or a tilting pour, means a pour
+        no_pour = drawn_no_pour and container is None and not tilting
     if no_pour:
         kind = rng.choice(['silence', 'room', 'speech', 'hum'])
         if kind == 'silence':
@@ -183,7 +207,7 @@ def make_example(
         ex.container = f'no_pour_{kind}'
         return ex
     container = container or random_container(rng)
-    profile, length = random_profile(container, rng)
+    profile, length = (tilting_profile if tilting else random_profile)(container, rng)
     room = random_room(rng, noise, gain_db)
     clip = render_pour(container, profile, random_acoustics(rng), room, length, sr, rng)
     if rng.random() < 0.2:  # a recorder that starts in digital silence
