@@ -144,8 +144,9 @@ def markdown() -> str:
             out += [
                 f'Flow landing in the target at the stop (compensated): median '
                 f'{_f(flow["p50"], ".0f")} mL/s, max {_f(flow["max"], ".0f")} mL/s; the '
-                f'training pours flow a steady {steady[0]:.0f}-{steady[1]:.0f} mL/s, the '
-                f'tilting pours rise to {tilting[0]:.0f}-{tilting[1]:.0f} mL/s.',
+                f'training pours flow a steady {steady[0]:.0f}-{steady[1]:.0f} mL/s '
+                f'(`train --tilting` adds pours that rise to {tilting[0]:.0f}-{tilting[1]:.0f} '
+                'mL/s).',
                 '',
             ]
     lat = _load('latency.json')
