@@ -5,6 +5,7 @@ from audio_pouring.sim.acoustics import air_column_response
 from audio_pouring.sim.dataset import held_out_containers
 from audio_pouring.sim.dataset import make_example
 from audio_pouring.sim.pour import PourProfile
+from audio_pouring.sim.scene import MAX_BURST_S
 from audio_pouring.sim.scene import PouringScene
 from audio_pouring.sim.synth import Acoustics
 from audio_pouring.sim.synth import BlockConvolver
@@ -120,12 +121,12 @@ def test_a_scene_on_time_renders_one_block_per_tick_despite_jitter():
 def test_a_late_scene_catches_up_and_keeps_the_world_on_the_clock():
     scene, dt = _scene(), 0.016
     scene.run_until(0.0, 1.2)
-    blocks = scene.run_until(0.1, 1.2)  # woken 84 ms late: the 6 blocks due by then
-    assert len(blocks) == 6 and all(len(b) == 256 for b in blocks)
-    assert scene.late_blocks == 5
-    stalled = scene.run_until(1.1, 1.2)  # a 1 s stall: a quarter second of sound, then silence
-    assert len(stalled) == round(0.25 / dt)
-    assert scene.lost_s == pytest.approx(1.0 - 0.25, abs=dt)
+    blocks = scene.run_until(0.045, 1.2)  # woken 29 ms late: the 3 blocks due by then
+    assert len(blocks) == 3 and all(len(b) == 256 for b in blocks)
+    assert scene.late_blocks == 2 and scene.lost_s == 0.0
+    stalled = scene.run_until(1.1, 1.2)  # a 1 s stall: the newest blocks' sound, the rest lost
+    assert len(stalled) == round(MAX_BURST_S / dt)
+    assert scene.lost_s == pytest.approx(1.1 - 0.045 - MAX_BURST_S, abs=dt)
     assert scene.world.time == pytest.approx(1.1 + dt / 2, abs=2 * dt)
     assert scene.run_until(1.1 + dt, 1.2) != []  # and then back on time, one block a tick
 

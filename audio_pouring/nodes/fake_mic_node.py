@@ -10,8 +10,9 @@ mic_node and the truth under sim/: air_column (Range, m), flow (m^3/s), volume
 
 The world keeps to the node clock when the process is starved (rcl skips
 missed timer periods, so one block per tick would slow the world down against
-the arm): a late tick renders every block it owes (PouringScene.run_until),
-and sound lost past a quarter second of backlog shows in /diagnostics.
+the arm): a late tick renders the blocks it owes (PouringScene.run_until),
+up to 64 ms of them; the world runs on past that, and the sound it lost shows
+in /diagnostics.
 """
 
 import numpy as np

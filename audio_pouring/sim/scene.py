@@ -17,6 +17,11 @@ from .world import LiquidWorld
 from .world import SourceConfig
 from ..core.containers import Container
 
+# The most sound one late call renders: 4 blocks. It bounds what a starved
+# process spends on catching up (rendering is ~10x the cost of the world
+# alone), so the sim does not take the CPU that the arm's process needs.
+MAX_BURST_S = 0.064
+
 
 class PouringScene:
     def __init__(
@@ -57,7 +62,7 @@ class PouringScene:
         self.world.advance(self.block_s, tilt)
         return self.synth.block(self.world.relative_flow, self.world.level)
 
-    def run_until(self, now: float, tilt: float, max_burst_s: float = 0.25) -> list:
+    def run_until(self, now: float, tilt: float, max_burst_s: float = MAX_BURST_S) -> list:
         """
         Keep the world on a clock: the audio blocks due by `now` (s), oldest first.
 
