@@ -80,6 +80,30 @@ def test_killing_the_mic_aborts_within_perception_timeout():
             assert took <= timeout + 0.05
 
 
+def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_meanwhile():
+    # Two CI runs aborted healthy pours on 'no joint_states for more than 0.2 s'
+    # on a slow host: after a stall of its own the controller judged the arm
+    # from a queue it had not read yet.
+    stall_s = 0.5
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass')
+        with Session(procs) as s:
+            s.wait_connected()
+            s.pour_until_heard(0.5)
+            n = s.node
+            controller = procs.procs['pour_controller_node']
+            controller.send_signal(signal.SIGSTOP)
+            stopped = n.t()
+            s.spin_for(stall_s)  # the fault injected: the controller process is frozen
+            controller.send_signal(signal.SIGCONT)
+            resumed = n.t()
+            s.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), 60.0, 'the pour to end')
+            assert n.state == 'DONE', n.state
+            during = [speed for t, speed, _, _ in n.joint_log if stopped + 0.4 < t < resumed]
+            print(f'arm speed late in the stall: max {max(during):.4f} rad/s')
+            assert during and max(during) < 1e-4  # the deadman stopped it
+
+
 def test_killing_the_controller_lets_the_deadman_stop_the_arm():
     deadman, decel = 0.2, 4.0
     with NodeProcesses() as procs:

@@ -106,15 +106,25 @@ def test_aborts(situation, reason):
 def test_a_controller_that_was_itself_asleep_reads_its_queue_before_judging():
     c = started()
     _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
-    # the process was descheduled for 0.3 s: the first callback after it is a tick,
-    # while the joint_states and readings of those 0.3 s wait in the queue
-    c.tick(t + 0.3)
+    # The process was descheduled for 0.3 s. rclpy runs the timer first, then one
+    # message per subscription per cycle, air_column's before joint_states': so
+    # ticks come from the timer and from the queued readings while the queued
+    # joint_states of those 0.3 s are still unread.
+    t += 0.3
+    c.tick(t)
+    for k in range(3):
+        c.on_air_column(t + 0.001 * k, 0.09)
+        c.tick(t + 0.001 * k)
     assert c.state == PourState.POURING
-    _, t = feed(c, t + 0.3, t + 0.5, lambda t: 0.09)
+    _, t = feed(c, t + 0.003, t + 0.5, lambda t: 0.09)
     assert c.state == PourState.POURING
-    # data that is really missing is still caught on the next tick after waking
-    c.tick(t + 0.3)
-    c.tick(t + 0.31)
+    # Data that is really missing is caught one timeout after waking up.
+    t += 0.3
+    c.tick(t)
+    feed(c, t, t + CFG.joint_state_timeout - 0.02, lambda t: 0.09, joints=False)
+    assert c.state == PourState.POURING
+    feed(c, t + CFG.joint_state_timeout - 0.02, t + CFG.joint_state_timeout + 0.02,
+         lambda t: 0.09, joints=False)
     assert c.state == PourState.ABORTED and 'arm fault' in c.result.reason
 
 

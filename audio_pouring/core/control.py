@@ -27,6 +27,7 @@ network is still locking on, and a swing there would read as a huge rate.
 from collections import deque
 from dataclasses import dataclass
 import enum
+import math
 from typing import Optional
 
 import numpy as np
@@ -120,6 +121,7 @@ class PourController:
         self._last_reading_at = None
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
+        self._awake_since = None  # the first tick after the controller's own last stall
         self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
         self.stop_lead_time = cfg.stop_lead_time  # learned across pours
 
@@ -212,7 +214,7 @@ class PourController:
                 return True
         return False
 
-    def _fault(self, now, was_asleep: bool) -> Optional[str]:
+    def _fault(self, now) -> Optional[str]:
         cfg = self.cfg
         if self._arm_fault:
             return f'arm fault: {self._arm_fault}'
@@ -221,30 +223,35 @@ class PourController:
             and now - self.result.start_time > cfg.max_pour_duration
         ):
             return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
-        if was_asleep:
-            # The controller itself did not run for a while: the messages that arrived
-            # meanwhile wait unread in its queue, so their ages say nothing yet.
-            return None
-        if self._joints is None or now - self._joints[0] > cfg.joint_state_timeout:
+
+        def silent_for(last):
+            # Ages count from when this controller woke up at the latest: after a stall
+            # of its own, the messages of the stall wait unread in its queue, and the
+            # executor drains them over several callbacks (each of which ticks).
+            return now - max(self._awake_since, -math.inf if last is None else last)
+
+        if self._joints is None or silent_for(self._joints[0]) > cfg.joint_state_timeout:
             return f'arm fault: no joint_states for more than {cfg.joint_state_timeout:.3f} s'
         if self.state != PourState.POURING:
             return None
-        if self._last_message is None or now - self._last_message > cfg.perception_timeout:
+        if silent_for(self._last_message) > cfg.perception_timeout:
             return f'stale perception: no air_column for more than {cfg.perception_timeout:.3f} s'
         if self._heard_at is None and now - self.result.start_time > cfg.hear_timeout:
             return f'no pour heard within hear_timeout {cfg.hear_timeout:.1f} s'
-        if self._heard_at is not None and now - self._last_reading_at > cfg.no_reading_timeout:
+        heard = self._heard_at is not None
+        if heard and silent_for(self._last_reading_at) > cfg.no_reading_timeout:
             return f'no reading for more than {cfg.no_reading_timeout:.2f} s during the pour'
         return None
 
     def tick(self, now) -> Optional[Command]:
         """Advance the state machine; the command to send now (None: nothing)."""
         cfg = self.cfg
-        was_asleep = self._last_tick is None or now - self._last_tick > 0.5 * min(
+        if self._last_tick is None or now - self._last_tick > 0.5 * min(
             cfg.joint_state_timeout, cfg.perception_timeout
-        )
+        ):
+            self._awake_since = now
         self._last_tick = now
-        fault = self._fault(now, was_asleep) if self._phase != 'rest' else None
+        fault = self._fault(now) if self._phase != 'rest' else None
         if fault:
             self.abort(now, fault)
         if self._arm_fault and self._phase != 'rest':
