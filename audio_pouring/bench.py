@@ -383,7 +383,10 @@ def main(argv=None):
             f"{res['sim_block_ms']['block_ms']:.0f} ms block: "
             f"p50 {res['sim_block_ms']['p50']:.2f} ms, p99 {res['sim_block_ms']['p99']:.2f} ms"
         )
-    if 'real' in todo and REAL_RECORDING.is_file():
+    if 'real' in todo and not REAL_RECORDING.is_file():
+        # (it lives in ../shared beside a source checkout, not in the package)
+        print(f'real recording: {REAL_RECORDING} not found; real_audio.json left as it was')
+    elif 'real' in todo:
         real = real_recording(model_path)
         write('real_audio', real)
         print('real recording:', json.dumps(real))
