@@ -100,8 +100,9 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             s.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), 60.0, 'the pour to end')
             assert n.state == 'DONE', n.state
             during = [speed for t, speed, _, _ in n.joint_log if stopped + 0.4 < t < resumed]
+            assert during, 'no joint_states heard during the stall'
             print(f'arm speed late in the stall: max {max(during):.4f} rad/s')
-            assert during and max(during) < 1e-4  # the deadman stopped it
+            assert max(during) < 1e-4  # the deadman stopped it
 
 
 def test_killing_the_controller_lets_the_deadman_stop_the_arm():
