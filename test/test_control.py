@@ -187,9 +187,29 @@ def test_the_lock_on_swing_neither_stops_nor_fakes_a_rate():
     # that must not read as a fill rate that stops the pour at once.
     c = started()
     swing = lambda t: 0.2 - 0.25 * t if t < 0.45 else 0.09 - 0.001 * t  # noqa: E731
-    feed(c, 0.0, 1.5, swing)
+    feed(c, 0.0, 2.1, swing)
     assert c.state == PourState.POURING
     assert c.rate() == pytest.approx(-0.001, abs=0.0005)
+
+
+def test_no_rate_stops_a_pour_before_its_readings_span_the_rate_window():
+    # A CI pour to 100 mm in a 120 mm glass stopped with 1 mm poured: just past
+    # the lock-on the readings dipped at -21 mm/s while the level fell at 2 mm/s,
+    # and times a learned lead of 0.97 s that projected past the target.
+    cfg = PourConfig(**{**CFG.__dict__, 'target_air_column': 0.1, 'stop_lead_time': 1.0})
+    c = started(cfg)
+    level = lambda t: 0.119 - 0.002 * t  # noqa: E731
+
+    def reading(t):  # heard at 0, counted from 0.5 s: a 7.5 mm dip there and back
+        dip = 0.025 * (t - 0.5) if t < 0.8 else max(0.0075 - 0.025 * (t - 0.8), 0.0)
+        return level(t) - (dip if t >= 0.5 else 0.0)
+
+    feed(c, 0.0, 3.0, reading)
+    assert c.state == PourState.POURING
+    feed(c, 3.0, 12.0, reading)
+    assert c.state == PourState.STOPPING
+    # and once the window is full the compensation works: H_a + rate * 1 s = target
+    assert c.result.air_column_at_stop == pytest.approx(0.102, abs=0.0003)
 
 
 def test_an_arm_fault_aborts_halts_and_returns_only_once_the_arm_is_ready():

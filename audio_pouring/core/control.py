@@ -21,7 +21,11 @@ how long the container really kept filling, on this robot with this
 perception latency; an exponential average of that replaces the configured
 value (`adapt_stop_lead`). Readings from
 the first `lock_on_time` after the pour is heard are not used for either: the
-network is still locking on, and a swing there would read as a huge rate.
+network is still locking on, and a swing there would read as a huge rate. Nor
+is a rate used before the readings span a whole `rate_window`: a slope over the
+first few tenths of a second of a pour swung between -12 and +5 mm/s while the
+level fell at 1-2 mm/s, and times a learned lead near 1 s that stopped a CI pour
+to 100 mm in a 120 mm glass with 1 mm poured. Until then only H_a <= target stops.
 """
 
 from collections import deque
@@ -118,6 +122,7 @@ class PourController:
         self._joints = None  # (time, positions, velocities)
         self._last_message = None
         self._heard_at = None
+        self._counted_since = None  # the first reading of this pour past its lock-on
         self._last_reading_at = None
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
@@ -156,6 +161,8 @@ class PourController:
             self.result.last_reading_after_stop = air_column
         if now - self._heard_at < self.cfg.lock_on_time:
             return  # the network is still locking on: its first readings swing widely
+        if self._counted_since is None:
+            self._counted_since = now
         self._readings.append((now, air_column))
         while self._readings and self._readings[0][0] < now - self.cfg.rate_window:
             self._readings.popleft()
@@ -172,7 +179,7 @@ class PourController:
         if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
             raise PourError('no fresh air_column: is inference_node running and connected?')
         self._readings.clear()
-        self._heard_at = self._last_reading_at = None
+        self._heard_at = self._last_reading_at = self._counted_since = None
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = 'tilt'
@@ -193,8 +200,10 @@ class PourController:
 
     # --- the loop ---------------------------------------------------------
     def rate(self) -> Optional[float]:
-        """dH_a/dt (m/s) over the rate window, or None with too few readings."""
-        if len(self._readings) < 5:
+        """dH_a/dt (m/s) over the rate window, or None before the readings span it."""
+        if len(self._readings) < 5 or self._readings[-1][0] - self._counted_since < (
+            self.cfg.rate_window
+        ):
             return None
         t, h = np.array(self._readings).T
         t = t - t.mean()
