@@ -217,9 +217,12 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
             default_model_path(), [bags[0]], tmp_path / out, held_out=[bags[0]], batch=4, **kw
         )
 
-    # fine-tuning learns from it: the error falls
+    # fine-tuning learns the pour it is trained on: within 1 mm of the scale (~0.35 mm
+    # noise). Four recorded pours x three seeds: 0.47-0.70 mm from 1.28-6.00 mm; with
+    # BatchNorm's statistics taken from the bag's tiny batches, 1.0-3.5 mm, worse than
+    # before on a pour already read at 1.28 mm.
     res = tune('ft.pt', steps=60)
-    assert res['after']['vs_scale_mm'] < res['before']['vs_scale_mm']
+    assert res['after']['vs_scale_mm'] < min(1.0, res['before']['vs_scale_mm'])
     assert load_model(tmp_path / 'ft.pt').cfg.trained['fine_tuned']['bags'] == 1
     # and with simulated clips mixed into every batch (two, built into a private cache)
     tune('ft_syn.pt', steps=20, synthetic=0.5, synthetic_clips=2, cache_dir=tmp_path / 'cache')
