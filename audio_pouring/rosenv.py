@@ -5,6 +5,12 @@ Loopback-only discovery, a private domain and log folder per run, and a
 Fast DDS profile that announces a new participant 20 times in its first
 2 s, so two fresh processes find each other in < 1 s instead of ~2.5 s a third
 of the time (ros2-wheels-facts.md).
+
+Transports cannot be set here: under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+rmw_fastrtps replaces the participant's transports with shared memory + UDPv4
+whatever the XML says (rmw_fastrtps_shared_cpp participant.cpp), so a
+SIGKILLed node leaves its segments in /dev/shm (`fastdds shm clean` removes
+them) and the SIGKILL hazards of eProsima/Fast-DDS#5469 apply.
 """
 
 import itertools
