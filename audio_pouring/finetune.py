@@ -171,8 +171,8 @@ def finetune(
         if isinstance(m, nn.BatchNorm1d):
             # Keep the running statistics of the synthetic training set: batches of a few
             # windows of one user's bags (silence and padding included) replace them
-            # within tens of steps, and 60 steps on one bag then scored 1.7-3.5 mm on
-            # that very bag where frozen statistics give 0.5 mm.
+            # within tens of steps, and 60 steps on one bag then scored 1.0-3.5 mm on
+            # that very bag where frozen statistics give 0.5-0.7 mm.
             m.eval()
     nets = members_of(model)  # an ensemble's members each learn on their own loss, as trained
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)

@@ -194,7 +194,7 @@ def test_the_lock_on_swing_neither_stops_nor_fakes_a_rate():
 
 def test_no_rate_stops_a_pour_before_its_readings_span_the_rate_window():
     # A CI pour to 100 mm in a 120 mm glass stopped with 1 mm poured: just past
-    # the lock-on the readings dipped at -21 mm/s while the level fell at 2 mm/s,
+    # the lock-on the readings fell at -21 mm/s, several times the level's real rate,
     # and times a learned lead of 0.97 s that projected past the target.
     cfg = PourConfig(**{**CFG.__dict__, 'target_air_column': 0.1, 'stop_lead_time': 1.0})
     c = started(cfg)

@@ -24,7 +24,7 @@ the first `lock_on_time` after the pour is heard are not used for either: the
 network is still locking on, and a swing there would read as a huge rate. Nor
 is a rate used before the readings span a whole `rate_window`: a slope over the
 first few tenths of a second of a pour swung between -12 and +5 mm/s while the
-level fell at 1-2 mm/s, and times a learned lead near 1 s that stopped a CI pour
+level fell at 1-2.5 mm/s, and times a learned lead near 1 s that stopped a CI pour
 to 100 mm in a 120 mm glass with 1 mm poured. Until then only H_a <= target stops.
 """
 
