@@ -32,9 +32,9 @@ from .core.dsp import DspConfig
 from .core.dsp import Resampler
 from .core.dsp import spectrogram_db
 from .core.dsp import StftFramer
+from .core.estimator import ModelReadout
 from .core.model import load_model
 from .core.model import members_of
-from .core.model import StreamingModel
 
 RESULTS = Path(__file__).resolve().parent.parent / 'bench' / 'results'
 RATE = 44100
@@ -45,8 +45,8 @@ def _pct(ms):
 
 
 def _per_hop_ms(model, audio, n_hops):
-    """Time resample one hop + STFT frame + model step, per hop, on one thread."""
-    resampler, framer, net = Resampler(RATE), StftFramer(model.cfg.dsp), StreamingModel(model)
+    """Time resample one hop + STFT frame + model step and readout, per hop, on one thread."""
+    resampler, framer, net = Resampler(RATE), StftFramer(model.cfg.dsp), ModelReadout(model)
     hop_in = model.cfg.dsp.hop * RATE / model.cfg.dsp.sample_rate  # 705.6 samples
     per_hop, pos = [], 0
     for k in range(n_hops + 50):

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from .core.dsp import DspConfig
+from .core.estimator import ModelReadout
 from .core.model import load_model
 from .core.model import members_of
-from .core.model import StreamingModel
 from .core.physics import ResonanceTracker
 from .datacache import cached
 from .sim.dataset import held_out_containers
@@ -127,7 +127,7 @@ def evaluate_estimator(make, sets):
 
 def robustness(model, sets):
     def make(r):
-        return StreamingModel(model, r)
+        return ModelReadout(model, r)
 
     base = streamed(make, sets['gain/0'])
     shifts = np.concatenate(
@@ -162,25 +162,25 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
     for kind, path in models.items():
         model = loaded[kind] = load_model(path, DspConfig())
         result[kind], tables[kind] = evaluate_estimator(
-            lambda r, m=model: StreamingModel(m, r), sets
+            lambda r, m=model: ModelReadout(m, r), sets
         )
     if 'lstm' in loaded:
         lstm = loaded['lstm']
         nets = members_of(lstm)
         if len(nets) > 1:  # what the ensemble adds over one of its members
             result['lstm_member'], tables['lstm_member'] = evaluate_estimator(
-                lambda r: StreamingModel(nets[0], r), sets
+                lambda r: ModelReadout(nets[0], r), sets
             )
         # the same model, not told the mouth radius
         result['lstm_no_radius'], tables['lstm_no_radius'] = evaluate_estimator(
-            lambda _r: StreamingModel(lstm), sets
+            lambda _r: ModelReadout(lstm), sets
         )
 
         class GatedPhysics:
             """The tracker, reporting only where the network hears a pour."""
 
             def __init__(self, r):
-                self.net, self.tracker = StreamingModel(lstm, r), ResonanceTracker(r)
+                self.net, self.tracker = ModelReadout(lstm, r), ResonanceTracker(r)
 
             def reset(self):
                 self.net.reset()

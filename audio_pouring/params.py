@@ -12,6 +12,7 @@ from typing import Any, Optional
 from .arm.sim_arm import ArmLimits
 from .core.control import PourConfig
 from .core.control import UR5_JOINTS
+from .core.spikes import SPIKE_THRESHOLD_MM
 
 _POUR = PourConfig()
 _ARM = ArmLimits()
@@ -58,6 +59,14 @@ INFERENCE = (
         'containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True
     ),
     Param('frame_id', 'container_mouth', 'frame_id of the air_column Range'),
+    Param(
+        'spike_threshold',
+        SPIKE_THRESHOLD_MM / 1000.0,
+        'a reading further than this (m) from the median of it and the two before it '
+        'is published as that median (the level cannot move that far in a frame); '
+        '0 publishes every reading as the network gives it',
+        (0.0, 0.05),
+    ),
 )
 
 CONTROLLER = (

@@ -107,6 +107,7 @@ def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
     assert r['reading_fraction_outside_pour'] < 0.01
     assert r['reading_fraction_during_pour'] > 0.5
     assert r['trend_mm_per_s'] < -3.0 and r['start_mm'] - r['end_mm'] > 30.0
+    assert r['max_jump_mm'] <= 10.0  # between consecutive frames once locked on
 
 
 def test_ensemble_combines_model_files_and_refuses_mismatched_ones(tiny_model, tmp_path, capsys):

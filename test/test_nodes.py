@@ -147,4 +147,8 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     fut = cli.call_async(Trigger.Request())
     spin_until(ex, fut.done)
     assert fut.result().success and node.counts['resets'] == 1
+    assert not node.set_parameters([Parameter('spike_threshold', value=-0.001)])[0].successful
+    assert node.readout.spikes.threshold_mm == pytest.approx(3.0)
+    assert node.set_parameters([Parameter('spike_threshold', value=0.0)])[0].successful
+    assert node.readout.spikes.threshold_mm == 0.0
     node.destroy_node()

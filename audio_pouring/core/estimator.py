@@ -1,7 +1,7 @@
 """
 The streaming perception path in one object: audio chunks in, readings out.
 
-Resampler -> StftFramer -> StreamingModel (+ optional ResonanceTracker). The
+Resampler -> StftFramer -> ModelReadout (+ optional ResonanceTracker). The
 ROS graph splits the same objects across spectrogram_node and inference_node;
 the CLI, the evaluation and the benchmark use this one.
 """
@@ -16,6 +16,33 @@ from .dsp import StftFramer
 from .model import PouringNet
 from .model import StreamingModel
 from .physics import ResonanceTracker
+from .spikes import SPIKE_THRESHOLD_MM
+from .spikes import SpikeFilter
+
+
+class ModelReadout:
+    """
+    StreamingModel, read out as inference_node publishes it.
+
+    Per frame: H_a in mm, or None for "no reading" (the presence threshold),
+    with spikes filtered; and P(pour audible).
+    """
+
+    def __init__(self, model: PouringNet, mouth_radius_m=None, spike_mm=SPIKE_THRESHOLD_MM):
+        self.cfg = model.cfg
+        self.net = StreamingModel(model, mouth_radius_m)
+        self.spikes = SpikeFilter(spike_mm)
+
+    def set_mouth_radius(self, mouth_radius_m=None) -> None:
+        self.net.set_mouth_radius(mouth_radius_m)
+
+    def reset(self) -> None:
+        self.net.reset()
+        self.spikes.reset()
+
+    def step(self, frame_db: np.ndarray):
+        ha, presence = self.net.step(frame_db)
+        return self.spikes(ha if presence >= self.cfg.presence_threshold else None), presence
 
 
 @dataclass(frozen=True)
@@ -32,13 +59,13 @@ class StreamingEstimator:
         dsp = self.cfg.dsp
         self.resampler = Resampler(sample_rate, dsp.sample_rate)
         self.framer = StftFramer(dsp)
-        self.net = StreamingModel(model, mouth_radius_m)
+        self.readout = ModelReadout(model, mouth_radius_m)
         self.physics = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
         self._frames_out = 0
 
     def reset(self) -> None:
         """Forget the state (a new pour); the audio clock keeps running."""
-        self.net.reset()
+        self.readout.reset()
         if self.physics:
             self.physics.reset()
 
@@ -47,12 +74,11 @@ class StreamingEstimator:
         return (k * dsp.hop + dsp.n_fft) / dsp.sample_rate + self.resampler.delay_s
 
     def step_frame(self, frame_db: np.ndarray) -> Reading:
-        ha, presence = self.net.step(frame_db)
+        ha, presence = self.readout.step(frame_db)
         phys = self.physics.step(frame_db) if self.physics else None
         t = self.frame_time(self._frames_out)
         self._frames_out += 1
-        present = presence >= self.cfg.presence_threshold
-        return Reading(t, ha if present else None, presence, phys if present else None)
+        return Reading(t, ha, presence, phys if ha is not None else None)
 
     def push(self, samples: np.ndarray) -> list:
         frames = self.framer.push(self.resampler.push(samples))

@@ -2,7 +2,8 @@
 inference_node: one PouringNet step per spectrogram frame -> air_column.
 
 The LSTM state is kept between frames and cleared by the `reset` service
-(the controller calls it at each pour start). A frame where the model hears
+(the controller calls it at each pour start). Spikes are filtered out
+(core.estimator.SpikeFilter, `spike_threshold`). A frame where the model hears
 no pour is published as REP 117 "no detection" (+inf); a malformed image as
 "invalid" (nan), so a subscriber always sees that the node is alive.
 """
@@ -29,8 +30,8 @@ from ..config_paths import default_model_path
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.dsp import DspConfig
+from ..core.estimator import ModelReadout
 from ..core.model import load_model
-from ..core.model import StreamingModel
 from ..messages import air_column_range
 from ..messages import INVALID
 from ..messages import NO_READING
@@ -49,7 +50,9 @@ class InferenceNode(Node):
         reason = self.validate(self.p)
         if reason:
             raise ValueError(reason)
-        self.net = StreamingModel(model, self.mouth_radius(self.p['container']))
+        self.readout = ModelReadout(
+            model, self.mouth_radius(self.p['container']), 1e3 * self.p['spike_threshold']
+        )
         on_set(self, self.validate, self.apply)
         self.span_m = tuple(v / 1000.0 for v in self.cfg.span_mm)
         self.counts = {'frames': 0, 'readings': 0, 'no_reading': 0, 'invalid': 0, 'resets': 0}
@@ -64,7 +67,8 @@ class InferenceNode(Node):
         self.create_service(Trigger, 'reset', self.on_reset)
         Diagnostics(self, self.diagnostics)
         self.get_logger().info(
-            f'model {path} ({self.net.n_members} x {self.cfg.kind}, span {self.cfg.span_mm} mm), '
+            f'model {path} ({self.readout.net.n_members} x {self.cfg.kind}, '
+            f'span {self.cfg.span_mm} mm), '
             f'container {self.p["container"] or "unknown"!r}'
         )
 
@@ -78,8 +82,10 @@ class InferenceNode(Node):
     def apply(self, changes):
         self.p.update(changes)
         if 'container' in changes:
-            self.net.set_mouth_radius(self.mouth_radius(self.p['container']))
+            self.readout.set_mouth_radius(self.mouth_radius(self.p['container']))
             self.get_logger().info(f'container {self.p["container"]!r}')
+        if 'spike_threshold' in changes:
+            self.readout.spikes.threshold_mm = 1e3 * self.p['spike_threshold']
 
     def on_spectrogram(self, msg):
         try:
@@ -93,11 +99,11 @@ class InferenceNode(Node):
             return
         for frame in frames:
             t0 = time.perf_counter()
-            ha_mm, presence = self.net.step(frame)
+            ha_mm, presence = self.readout.step(frame)
             self.step_ms = 1e3 * (time.perf_counter() - t0)
             self.last_presence = presence
             self.counts['frames'] += 1
-            if presence >= self.cfg.presence_threshold:
+            if ha_mm is not None:
                 self.counts['readings'] += 1
                 value = ha_mm / 1000.0
             else:
@@ -108,7 +114,7 @@ class InferenceNode(Node):
             )
 
     def on_reset(self, request, response):
-        self.net.reset()
+        self.readout.reset()
         self.counts['resets'] += 1
         response.success, response.message = True, 'PouringNet state cleared'
         return response
