@@ -11,7 +11,9 @@
   the training geometry, with and without stop compensation, same seeds; and
   the stop lead time that the uncompensated pours measure.
 - bench/results/latency.json: the node graph as separate processes over DDS:
-  audio chunk published -> air_column published -> stop command published.
+  audio chunk published -> air_column published -> stop command published, by
+  the DDS publication times, while pouring (audio_pouring/latency.py names the
+  chunk that completed each frame).
 - bench/results/mic_latency.json: mic_node on a PulseAudio virtual source:
   capture (ADC time of a block's last sample) -> the block published.
 - bench/results/ur5_loop.json: pours through ur5_arm_node, the real ur_rtde
@@ -178,7 +180,10 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     return res
 
 
-def latency(log=print, pours=2):
+LATENCY_TARGETS = (0.05, 0.06, 0.07, 0.08, 0.09, 0.10)  # m: one stop command each
+
+
+def latency(log=print, targets=LATENCY_TARGETS):
     from .orchestrate import NodeProcesses
     from .orchestrate import pour_graph
     from .orchestrate import Session
@@ -187,10 +192,14 @@ def latency(log=print, pours=2):
         pour_graph(procs, 'glass')
         with Session(procs) as s:
             s.wait_connected()
-            for target in (0.06, 0.08)[:pours]:
+            recs = []
+            for target in targets:
                 s.reset_world()
-                s.pour(target)
-            frame = s.node.frame_latencies() * 1e3
+                recs.append(s.pour(target))
+            # while pouring: not the burst that this monitor's joining the graph sets off
+            frame = 1e3 * np.concatenate(
+                [s.node.frame_latencies(r.start_t, r.states[-1][0]) for r in recs]
+            )
             stop = np.array(s.node.stop_latency) * 1e3
     res = {
         'e2e_ms': _pct(stop) if len(stop) else None,
@@ -200,7 +209,8 @@ def latency(log=print, pours=2):
         'hop_ms': 16.0,
     }
     log(
-        f"audio -> air_column: p50 {res['audio_to_air_column_ms']['p50']:.2f} ms, "
+        'audio published -> air_column published: p50 '
+        f"{res['audio_to_air_column_ms']['p50']:.2f} ms, "
         f"p99 {res['audio_to_air_column_ms']['p99']:.2f} ms over {len(frame)} frames; "
         f"audio -> stop command: {', '.join(f'{x:.2f}' for x in stop)} ms"
     )

@@ -155,12 +155,15 @@ def markdown() -> str:
         out += [
             '### Latency across processes (DDS on loopback)',
             '',
-            "- audio chunk received -> its frame's air_column received: p50 "
+            'Publication to publication (DDS source times), while pouring, from the '
+            'audio chunk that completed a frame (so on top of the '
+            f'{_f(lat["hop_ms"], ".0f")} ms hop that fills it):',
+            '',
+            "- audio chunk -> its frame's air_column: p50 "
             f'{_f(lat["audio_to_air_column_ms"]["p50"])} ms, p99 '
             f'{_f(lat["audio_to_air_column_ms"]["p99"])} ms over {lat["frames"]} frames',
             f'- audio chunk -> stop command: p50 {_f(e2e.get("p50"))} ms, p99 '
-            f'{_f(e2e.get("p99"))} ms over {lat["stop_events"]} stops; on top of the '
-            f'{_f(lat["hop_ms"], ".0f")} ms hop',
+            f'{_f(e2e.get("p99"))} ms over {lat["stop_events"]} stops',
             '',
         ]
     mic, ur5 = _load('mic_latency.json'), _load('ur5_loop.json')

@@ -9,7 +9,6 @@ happens, and stop everything it started, also on errors. `make demo`, the
 closed-loop tests and the latency benchmark use it.
 """
 
-import bisect
 from dataclasses import dataclass
 from dataclasses import field
 from pathlib import Path
@@ -22,6 +21,7 @@ import time
 
 import numpy as np
 
+from .latency import chunk_publication
 from .messages import ARM_READY
 from .params import NODES
 from .rosenv import apply_to_this_process
@@ -174,7 +174,8 @@ class Record:
     truth: list = field(default_factory=list)  # (t, H_a m)
     readings: list = field(default_factory=list)  # (t, H_a m or nan)
     stop_commands: list = field(default_factory=list)  # t
-    stop_latency: float = None  # s, audio chunk -> first stop command
+    stop_latency: float = None  # s, audio chunk published -> first stop command published
+    stop_src: float = None  # when the first stop command was published
     flow: list = field(default_factory=list)
     spilled_m3: float = 0.0
     start_t: float = 0.0
@@ -206,6 +207,10 @@ class Record:
         return float(np.nanmean(h - np.interp(t, tt, th)))
 
 
+def stamp_s(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
 def make_monitor():
     """Define the monitor: an rclpy node in this process that watches the graph."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -214,6 +219,7 @@ def make_monitor():
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
     from rclpy.qos import ReliabilityPolicy
+    from sensor_msgs.msg import Image
     from sensor_msgs.msg import JointState
     from sensor_msgs.msg import Range
     from std_msgs.msg import Float32MultiArray
@@ -222,6 +228,7 @@ def make_monitor():
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
+    from .messages import AudioMessageError
     from .messages import reading_of
     from .messages import unpack_audio
     from .nodes.common import LATCHED_QOS
@@ -238,11 +245,15 @@ def make_monitor():
             self.flow = 0.0
             self.spilled = 0.0
             self.counts = {'audio': 0, 'air_column': 0, 'truth': 0}
-            # Latency. A Range's stamp is the time of its frame's last sample,
-            # which lies within the audio chunk that completed the frame: the
-            # first chunk received at or after the stamp. All times wall clock.
+            # Latency, from publication to publication (DDS source timestamps, the
+            # same wall clock in every process): the audio chunk that completed a
+            # frame (latency.chunk_publication) -> the frame's air_column -> a stop.
             self.chunk_t = []  # receipt time of each audio chunk
+            self.chunk_seq, self.chunk_src = [], []  # its publication: number, time
+            self.chunk_shape = set()  # (samples, rate) of the chunks
+            self.frame_no = {}  # spectrogram stamp -> its publication number
             self.reading_t = []  # per air_column message: receipt time
+            self.reading_src = []  # per air_column message: publication time
             self.reading_stamp = []  # per air_column message: header stamp
             self.reading_values = []  # per air_column message: H_a m or None
             self.stop_latency = []  # audio chunk -> stop command (s), pours that ended DONE
@@ -260,6 +271,7 @@ def make_monitor():
                 QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE),
             )
             self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
+            self.create_subscription(Image, 'spectrogram', self.on_spectrogram, STREAM_QOS)
             self.create_subscription(
                 JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS
             )
@@ -300,37 +312,42 @@ def make_monitor():
         def on_spilled(self, msg):
             self.spilled = msg.data
 
-        def on_audio(self, msg):
+        def on_audio(self, msg, info):
             self.counts['audio'] += 1
             self.chunk_t.append(self.t())
+            try:
+                samples, rate = unpack_audio(msg)
+            except AudioMessageError:
+                return  # a test's malformed chunk: spectrogram_node frames nothing of it
+            # (one audio publisher: sequence numbers are per publisher)
+            self.chunk_seq.append(info['publication_sequence_number'])
+            self.chunk_src.append(1e-9 * info['source_timestamp'])
+            self.chunk_shape.add((len(samples), rate))
             if self.record is not None:
-                self.record.audio.append((self.chunk_t[-1], *unpack_audio(msg)))
+                self.record.audio.append((self.chunk_t[-1], samples, rate))
 
-        def on_reading(self, msg):
+        def on_spectrogram(self, msg, info):
+            self.frame_no[stamp_s(msg.header.stamp)] = info['publication_sequence_number']
+
+        def on_reading(self, msg, info):
             self.counts['air_column'] += 1
             self.reading_t.append(self.t())
-            self.reading_stamp.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+            self.reading_src.append(1e-9 * info['source_timestamp'])
+            self.reading_stamp.append(stamp_s(msg.header.stamp))
             self.reading_values.append(reading_of(msg))
             if self.record is not None:
                 v = reading_of(msg)
                 self.record.readings.append((self.t(), np.nan if v is None else v))
 
-        def on_traj(self, msg):
+        def on_traj(self, msg, info):
             if not msg.points and self.record is not None:
-                now = self.t()
-                if not self.record.stop_commands and self.reading_t:
-                    # the reading that made the controller stop is the last one
-                    chunk = self.chunk_for(self.reading_stamp[-1])
-                    self.record.stop_latency = None if chunk is None else now - chunk
-                self.record.stop_commands.append(now)
-
-        def chunk_for(self, stamp):
-            i = bisect.bisect_left(self.chunk_t, stamp)
-            return self.chunk_t[i] if i < len(self.chunk_t) else None
+                if not self.record.stop_commands:
+                    self.record.stop_src = 1e-9 * info['source_timestamp']
+                self.record.stop_commands.append(self.t())
 
         def on_joints(self, msg):
             speed = max(map(abs, msg.velocity), default=0.0)
-            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            stamp = stamp_s(msg.header.stamp)
             self.joint_log.append((self.t(), speed, tuple(msg.position), stamp))
             if len(self.joint_log) > 20000:
                 del self.joint_log[:10000]
@@ -348,14 +365,41 @@ def make_monitor():
                 )
                 self.diagnostics_count[name] = self.diagnostics_count.get(name, 0) + 1
 
-        def frame_latencies(self):
-            """Return, per frame, audio chunk received -> its air_column received (s)."""
-            out = [
-                t - c
-                for t, st in zip(self.reading_t, self.reading_stamp)
-                if (c := self.chunk_for(st)) is not None
-            ]
-            return np.array(out)
+        def completing_chunks(self):
+            """Per reading: when the audio chunk that completed its frame was published."""
+            if len(self.chunk_shape) != 1:
+                raise RuntimeError(
+                    f'latency needs audio chunks of one size and rate, got {self.chunk_shape}'
+                )
+            (samples, rate), = self.chunk_shape
+            out = np.full(len(self.reading_stamp), np.nan)
+            known = [j for j, st in enumerate(self.reading_stamp) if st in self.frame_no]
+            if known:  # (a spectrogram frame lost on its way here leaves its reading out)
+                stamps = [self.reading_stamp[j] for j in known]
+                out[known] = chunk_publication(
+                    [self.frame_no[st] for st in stamps],
+                    stamps,
+                    self.chunk_seq,
+                    self.chunk_src,
+                    samples,
+                    rate,
+                )
+            return out
+
+        def frame_latencies(self, since=-np.inf, until=np.inf):
+            """Per frame received in [since, until]: chunk -> air_column, as published (s)."""
+            lat = np.array(self.reading_src) - self.completing_chunks()
+            t = np.array(self.reading_t)
+            return lat[np.isfinite(lat) & (t >= since) & (t <= until)]
+
+        def stop_latency_of(self, rec):
+            """Audio chunk published -> rec's first stop command published (s), or None."""
+            if rec.stop_src is None or len(self.chunk_shape) != 1:
+                return None  # (mic_node's blocks vary in size: no framing arithmetic)
+            # the reading that made the controller stop: the last one published before it
+            j = int(np.searchsorted(self.reading_src, rec.stop_src, side='right')) - 1
+            chunk = self.completing_chunks()[j] if j >= 0 else np.nan
+            return None if not np.isfinite(chunk) else rec.stop_src - chunk
 
     return rclpy, Monitor
 
@@ -541,6 +585,7 @@ class Session:
         self.spin_until(settled, 30.0, 'the stream to stop')
         rec.spilled_m3 = n.spilled
         n.record = None
+        rec.stop_latency = n.stop_latency_of(rec)
         if rec.final_state == 'DONE' and rec.stop_latency is not None:
             n.stop_latency.append(rec.stop_latency)
         return rec

@@ -1,0 +1,61 @@
+"""The latency bench's bookkeeping: which audio chunk completed each spectrogram frame."""
+
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.dsp import Resampler
+from audio_pouring.core.dsp import StftFramer
+from audio_pouring.latency import chunk_publication
+from audio_pouring.latency import completing_chunk
+import numpy as np
+import pytest
+
+DSP = DspConfig()
+
+
+def framed(n_chunks, chunk, rate):
+    """Per frame, as spectrogram_node sees it: (chunk number, samples after the frame)."""
+    res, framer = Resampler(rate), StftFramer(DSP)
+    out = []
+    for i in range(1, n_chunks + 1):
+        frames = framer.push(res.push(np.zeros(chunk)))
+        pending = framer.samples_since_last_frame
+        out += [(i, pending + (len(frames) - 1 - j) * DSP.hop) for j in range(len(frames))]
+    return np.array(out)
+
+
+@pytest.mark.parametrize('chunk, rate', [(706, 44100), (768, 48000), (256, 16000), (100, 44100)])
+def test_the_framing_arithmetic_names_the_chunk_that_completes_each_frame(chunk, rate):
+    want = framed(3000 if chunk > 200 else 8000, chunk, rate)
+    k, behind = completing_chunk(np.arange(1, len(want) + 1), chunk, rate)
+    assert np.array_equal(k, want[:, 0]) and np.array_equal(behind, want[:, 1])
+
+
+def simulated_graph(n_chunks=4000, seed=0):
+    """fake_mic -> spectrogram_node: publication times, frames' numbers and stamps, truth."""
+    rng = np.random.default_rng(seed)
+    res = Resampler(44100)
+    published = np.cumsum(rng.uniform(0.0155, 0.0165, n_chunks))
+    burst = rng.random(n_chunks) < 0.02  # a late timer tick publishes two blocks at once
+    published[1:][burst[1:]] = published[:-1][burst[1:]] + 4e-4
+    published = np.maximum.accumulate(published)
+    lag = rng.uniform(2e-4, 3e-3, n_chunks)  # publication -> spectrogram_node's callback
+    lag[rng.random(n_chunks) < 0.01] = 0.025  # now and then it falls a chunk behind
+    handled = np.maximum.accumulate(published + lag)
+    frames = framed(n_chunks, 706, 44100)
+    chunk_no, behind = frames[:, 0], frames[:, 1]
+    stamps = handled[chunk_no - 1] - behind / DSP.sample_rate - res.delay_s
+    return published, np.arange(1, len(frames) + 1), stamps, chunk_no
+
+
+def test_each_frame_is_paired_with_its_chunk_where_the_stamp_alone_is_not_enough():
+    published, frame_no, stamps, chunk_no = simulated_graph()
+    # fake_mic had published 40 chunks when spectrogram_node subscribed (its chunk 1 is
+    # fake_mic's 41), and the monitor came later still: it got fake_mic's 101 onwards
+    seq = np.arange(41, 41 + len(published))
+    got = seq >= 101
+    pub = chunk_publication(frame_no, stamps, seq[got], published[got], 706, 44100)
+    seen = seq[chunk_no - 1] >= 101
+    assert np.array_equal(pub[seen], published[chunk_no - 1][seen])
+    assert np.all(np.isnan(pub[~seen]))
+    # the first chunk published at or after the stamp: wrong by a whole chunk, often
+    alone = np.searchsorted(published, stamps)
+    assert np.mean(alone != chunk_no - 1) > 0.02
