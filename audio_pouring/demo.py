@@ -62,7 +62,7 @@ def run_demo(
     if rec.stop_latency is not None:
         log(
             f'stop command {stop_t:.2f} s after start, {rec.stop_latency * 1e3:.1f} ms after the '
-            'audio chunk that completed the deciding frame arrived'
+            'audio chunk that completed the deciding frame was published'
         )
     if png:
         plot_record(rec, c, png)
