@@ -2,13 +2,16 @@
 Which audio chunk completed each spectrogram frame: the latency benchmark's bookkeeping.
 
 spectrogram_node frames its audio stream from the first chunk it gets, so its
-n-th frame (sequence number n of its publisher) was completed by a chunk that the
-framing arithmetic names exactly, counted from that first chunk. Which of
-fake_mic's chunks (its publisher's sequence numbers) that first one was is the
-one fitted here. A frame's stamp alone cannot name its chunk: it is the frame's
-last sample as timed from spectrogram_node's callback, so a frame that ends within
-a millisecond or two of a chunk boundary points at the chunk beside its own, 16 ms
-off (1 frame in 12 of a bench run, which made the p99 of the latency 20-23 ms).
+n-th frame (sequence number n of its publisher) was completed by a chunk that
+the framing arithmetic names exactly, counted from that first chunk. What is
+fitted here is which of fake_mic's chunks (numbered by its publisher) was that
+first one. A chunk that spectrogram_node lost would shift the frames after it
+by a chunk (16 ms); the monitor, a subscriber like it, lost none in the runs
+measured. A frame's stamp alone cannot name its chunk: it is the frame's last
+sample as timed from spectrogram_node's callback, so a frame that ends within
+a millisecond or two of a chunk boundary points at the chunk beside its own,
+16 ms off (1 frame in 12 of a bench run, which made the p99 of the latency
+20-23 ms).
 """
 
 import numpy as np
