@@ -43,7 +43,8 @@ def chunk_publication(
 
     frame_no, stamps: the frames' publication sequence numbers and header stamps (s);
     chunk_seq, chunk_src: the audio chunks' publication sequence numbers and times (s),
-    for the chunks received, in order. Assumes spectrogram_node lost no chunk.
+    for the chunks received, in order. Also returns the share of the frames that voted
+    for the first chunk fitted: near 1 unless spectrogram_node lost a chunk.
     """
     k, behind = completing_chunk(frame_no, chunk_samples, rate_in, dsp)
     # when spectrogram_node handled the completing chunk (its stamps count back from it)
@@ -58,8 +59,9 @@ def chunk_publication(
     last = np.searchsorted(src, handled, side='right') - 1
     votes = seq[last[last >= 0]] - k[last >= 0] + 1
     if not len(votes):
-        return np.full(len(k), np.nan)
+        return np.full(len(k), np.nan), 0.0
     values, counts = np.unique(votes, return_counts=True)
     first = values[np.argmax(counts)]
     published = dict(zip(seq.tolist(), src.tolist()))
-    return np.array([published.get(int(s), np.nan) for s in first + k - 1])
+    times = np.array([published.get(int(s), np.nan) for s in first + k - 1])
+    return times, float(counts.max() / len(votes))

@@ -252,6 +252,7 @@ def make_monitor():
             self.chunk_seq, self.chunk_src = [], []  # its publication: number, time
             self.chunk_shape = set()  # (samples, rate) of the chunks
             self.frame_no = {}  # spectrogram stamp -> its publication number
+            self.pairing_agreement = None  # latency.chunk_publication's vote share
             self.reading_t = []  # per air_column message: receipt time
             self.reading_src = []  # per air_column message: publication time
             self.reading_stamp = []  # per air_column message: header stamp
@@ -376,7 +377,7 @@ def make_monitor():
             known = [j for j, st in enumerate(self.reading_stamp) if st in self.frame_no]
             if known:  # (a spectrogram frame lost on its way here leaves its reading out)
                 stamps = [self.reading_stamp[j] for j in known]
-                out[known] = chunk_publication(
+                out[known], self.pairing_agreement = chunk_publication(
                     [self.frame_no[st] for st in stamps],
                     stamps,
                     self.chunk_seq,

@@ -52,7 +52,8 @@ def test_each_frame_is_paired_with_its_chunk_where_the_stamp_alone_is_not_enough
     # fake_mic's 41), and the monitor came later still: it got fake_mic's 101 onwards
     seq = np.arange(41, 41 + len(published))
     got = seq >= 101
-    pub = chunk_publication(frame_no, stamps, seq[got], published[got], 706, 44100)
+    pub, agreement = chunk_publication(frame_no, stamps, seq[got], published[got], 706, 44100)
+    assert 0.5 < agreement < 1.0  # most stamps vote right, not all
     seen = seq[chunk_no - 1] >= 101
     assert np.array_equal(pub[seen], published[chunk_no - 1][seen])
     assert np.all(np.isnan(pub[~seen]))
