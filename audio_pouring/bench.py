@@ -197,18 +197,16 @@ def latency(log=print, targets=LATENCY_TARGETS):
                 s.reset_world()
                 recs.append(s.pour(target))
             # while pouring: not the burst that this monitor's joining the graph sets off
-            frame = 1e3 * np.concatenate(
-                [s.node.frame_latencies(r.start_t, r.states[-1][0]) for r in recs]
-            )
+            frame, agreement = s.node.frame_latencies([(r.start_t, r.states[-1][0]) for r in recs])
+            frame = frame * 1e3
             stop = np.array(s.node.stop_latency) * 1e3
-            # the share of the frames whose stamps named the chunk that the pairing fitted
-            agreement = s.node.pairing_agreement
     res = {
         'e2e_ms': _pct(stop) if len(stop) else None,
         'stop_events': len(stop),
         'audio_to_air_column_ms': _pct(frame),
         'frames': int(len(frame)),
         'hop_ms': 16.0,
+        # the share of the frames whose stamps named the chunk that the pairing fitted
         'pairing_agreement': agreement,
     }
     log(

@@ -70,13 +70,16 @@ def scored_mask(pouring: np.ndarray, dsp: DspConfig = DspConfig()) -> np.ndarray
 
 
 def run_stream(estimator, frames):
-    """(H_a mm or nan for no reading) per frame, from a fresh state."""
+    """
+    (H_a mm or nan for no reading) per frame, from a fresh state.
+
+    estimator.step(frame) -> (H_a mm or None, P(pour audible)), as ModelReadout's.
+    """
     estimator.reset()
     out = np.full(len(frames), np.nan)
     for i, f in enumerate(frames):
-        r = estimator.step(f)
-        ha, presence = r if isinstance(r, tuple) else (r, 1.0)
-        if ha is not None and presence >= 0.5:
+        ha, _ = estimator.step(f)
+        if ha is not None:
             out[i] = ha
     return out
 
@@ -187,7 +190,9 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
                 self.tracker.reset()
 
             def step(self, f):
-                return self.tracker.step(f), self.net.step(f)[1]
+                phys = self.tracker.step(f)
+                ha, presence = self.net.step(f)
+                return (phys if ha is not None else None), presence
 
         result['physics'], tables['physics'] = evaluate_estimator(GatedPhysics, sets)
         result['robustness'] = robustness(lstm, sets)

@@ -252,7 +252,6 @@ def make_monitor():
             self.chunk_seq, self.chunk_src = [], []  # its publication: number, time
             self.chunk_shape = set()  # (samples, rate) of the chunks
             self.frame_no = {}  # spectrogram stamp -> its publication number
-            self.pairing_agreement = None  # latency.chunk_publication's vote share
             self.reading_t = []  # per air_column message: receipt time
             self.reading_src = []  # per air_column message: publication time
             self.reading_stamp = []  # per air_column message: header stamp
@@ -367,17 +366,22 @@ def make_monitor():
                 self.diagnostics_count[name] = self.diagnostics_count.get(name, 0) + 1
 
         def completing_chunks(self):
-            """Per reading: when the audio chunk that completed its frame was published."""
+            """
+            Pair each reading with the publication of the chunk that completed its frame.
+
+            Returns those times (nan: not known) and the share of the frames that voted
+            for the pairing (latency.chunk_publication); None where the chunks differ in
+            size or rate (mic_node's blocks): the framing arithmetic needs one of each.
+            """
             if len(self.chunk_shape) != 1:
-                raise RuntimeError(
-                    f'latency needs audio chunks of one size and rate, got {self.chunk_shape}'
-                )
+                return None
             (samples, rate), = self.chunk_shape
-            out = np.full(len(self.reading_stamp), np.nan)
+            # (a spectrogram frame lost on its way here leaves its reading out)
             known = [j for j, st in enumerate(self.reading_stamp) if st in self.frame_no]
-            if known:  # (a spectrogram frame lost on its way here leaves its reading out)
+            out, agreement = np.full(len(self.reading_stamp), np.nan), 0.0
+            if known:
                 stamps = [self.reading_stamp[j] for j in known]
-                out[known], self.pairing_agreement = chunk_publication(
+                out[known], agreement = chunk_publication(
                     [self.frame_no[st] for st in stamps],
                     stamps,
                     self.chunk_seq,
@@ -385,21 +389,35 @@ def make_monitor():
                     samples,
                     rate,
                 )
-            return out
+            return out, agreement
 
-        def frame_latencies(self, since=-np.inf, until=np.inf):
-            """Per frame received in [since, until]: chunk -> air_column, as published (s)."""
-            lat = np.array(self.reading_src) - self.completing_chunks()
+        def frame_latencies(self, windows):
+            """
+            Return chunk -> air_column, as published (s), and the pairing's vote share.
+
+            For the frames received in one of the (since, until) windows.
+            """
+            paired = self.completing_chunks()
+            if paired is None:
+                raise RuntimeError(
+                    f'latency needs audio chunks of one size and rate, got {self.chunk_shape}'
+                )
+            chunks, agreement = paired
+            lat = np.array(self.reading_src) - chunks
             t = np.array(self.reading_t)
-            return lat[np.isfinite(lat) & (t >= since) & (t <= until)]
+            inside = np.zeros(len(t), bool)
+            for since, until in windows:
+                inside |= (t >= since) & (t <= until)
+            return lat[np.isfinite(lat) & inside], agreement
 
         def stop_latency_of(self, rec):
             """Audio chunk published -> rec's first stop command published (s), or None."""
-            if rec.stop_src is None or len(self.chunk_shape) != 1:
-                return None  # (mic_node's blocks vary in size: no framing arithmetic)
+            paired = self.completing_chunks() if rec.stop_src is not None else None
+            if paired is None:
+                return None
             # the reading that made the controller stop: the last one published before it
             j = int(np.searchsorted(self.reading_src, rec.stop_src, side='right')) - 1
-            chunk = self.completing_chunks()[j] if j >= 0 else np.nan
+            chunk = paired[0][j] if j >= 0 else np.nan
             return None if not np.isfinite(chunk) else rec.stop_src - chunk
 
     return rclpy, Monitor
