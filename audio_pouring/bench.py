@@ -37,6 +37,7 @@ from .core.dsp import StftFramer
 from .core.estimator import ModelReadout
 from .core.model import load_model
 from .core.model import members_of
+from .core.spikes import SPIKE_THRESHOLD_MM
 
 RESULTS = Path(__file__).resolve().parent.parent / 'bench' / 'results'
 RATE = 44100
@@ -327,20 +328,30 @@ LOCK_S = 0.5  # judged from this long after the first reading
 
 
 def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
-    """Score the one real pour: a steady fall during it, no reading outside it."""
+    """
+    Score the one real pour: a steady fall during it, no reading outside it.
+
+    The jumps are counted as published (spikes filtered) and as the network gives them.
+    """
     from .estimate import estimate
 
-    readings, _, _ = estimate(path, model_path, mouth_radius_m)
-    t = np.array([r.time_s for r in readings])
-    ha = np.array([np.nan if r.air_column_mm is None else r.air_column_mm for r in readings])
+    def air_column(spike_mm):
+        readings, _, _ = estimate(path, model_path, mouth_radius_m, spike_mm)
+        ha = [np.nan if r.air_column_mm is None else r.air_column_mm for r in readings]
+        return np.array([r.time_s for r in readings]), np.array(ha)
+
+    t, ha = air_column(SPIKE_THRESHOLD_MM)
     inside = (t >= REAL_POUR_S[0]) & (t <= REAL_POUR_S[1])
     read = np.isfinite(ha)
     first = t[inside & read].min() if (inside & read).any() else np.inf
     locked = inside & (t >= first + LOCK_S)
     seq = ha[locked]
-    # jumps between consecutive 16 ms frames that both have a reading
-    jumps = np.abs(np.diff(seq))
-    jumps = jumps[np.isfinite(jumps)]
+
+    def frame_jumps(seq):  # between consecutive 16 ms frames that both have a reading
+        j = np.abs(np.diff(seq))
+        return j[np.isfinite(j)]
+
+    jumps, raw = frame_jumps(seq), frame_jumps(air_column(0.0)[1][locked])
     slope = (
         np.polyfit(t[locked & read], ha[locked & read], 1)[0]
         if (locked & read).sum() > 2
@@ -354,6 +365,9 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
         'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
         'max_jump_mm': float(jumps.max()) if len(jumps) else None,
         'jumps_over_10mm': int((jumps > 10).sum()),
+        'jumps_over_5mm': int((jumps > 5).sum()),
+        'raw_max_jump_mm': float(raw.max()) if len(raw) else None,
+        'raw_jumps_over_5mm': int((raw > 5).sum()),
         'trend_mm_per_s': float(slope),
         'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
         'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,

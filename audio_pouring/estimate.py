@@ -16,6 +16,7 @@ import soundfile as sf
 from .core.dsp import DspConfig
 from .core.estimator import StreamingEstimator
 from .core.model import load_model
+from .core.spikes import SPIKE_THRESHOLD_MM
 
 CHUNK_S = 0.02  # fed in chunks like a microphone would deliver them
 
@@ -34,10 +35,10 @@ def read_mono(path):
     return x.mean(axis=1), int(rate)
 
 
-def estimate(recording, model_path, mouth_radius_m=None):
+def estimate(recording, model_path, mouth_radius_m=None, spike_mm=SPIKE_THRESHOLD_MM):
     x, rate = read_mono(recording)
     model = load_model(model_path, DspConfig())
-    est = StreamingEstimator(model, rate, mouth_radius_m)
+    est = StreamingEstimator(model, rate, mouth_radius_m, spike_mm)
     chunk = max(1, int(CHUNK_S * rate))
     readings, frames = [], []
     for i in range(0, len(x), chunk):

@@ -77,7 +77,10 @@ def markdown() -> str:
             f'{100 * real["reading_fraction_during_pour"]:.1f} % of the frames,',
             f'- H_a from {_f(real["start_mm"], ".0f")} mm to {_f(real["end_mm"], ".0f")} mm, '
             f'trend {_f(real["trend_mm_per_s"])} mm/s; largest jump between consecutive '
-            f'readings {_f(real["max_jump_mm"])} mm ({real["jumps_over_10mm"]} over 10 mm)',
+            f'readings {_f(real["max_jump_mm"])} mm ({real["jumps_over_10mm"]} over 10 mm, '
+            f'{real["jumps_over_5mm"]} over 5 mm); the network\'s own readings, before the '
+            f'spike filter: {_f(real["raw_max_jump_mm"])} mm, {real["raw_jumps_over_5mm"]} '
+            'over 5 mm',
             '- outside the pour: a reading on '
             f'{100 * real["reading_fraction_outside_pour"]:.2f} % '
             'of frames',

@@ -54,12 +54,18 @@ class Reading:
 
 
 class StreamingEstimator:
-    def __init__(self, model: PouringNet, sample_rate: int, mouth_radius_m: float = None):
+    def __init__(
+        self,
+        model: PouringNet,
+        sample_rate: int,
+        mouth_radius_m: float = None,
+        spike_mm: float = SPIKE_THRESHOLD_MM,
+    ):
         self.cfg = model.cfg
         dsp = self.cfg.dsp
         self.resampler = Resampler(sample_rate, dsp.sample_rate)
         self.framer = StftFramer(dsp)
-        self.readout = ModelReadout(model, mouth_radius_m)
+        self.readout = ModelReadout(model, mouth_radius_m, spike_mm)
         self.physics = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
         self._frames_out = 0
 
