@@ -45,19 +45,29 @@ demo: setup
 	$(PY) -m audio_pouring.cli demo
 
 # The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
-# PouringNet is an ensemble of LSTMs trained from seeds $(LSTM_SEEDS): their
-# mean is more accurate than either (23-45 min each on this 2-core machine,
-# as busy as it is: models/MODEL_CARD.md has each member's time).
+# PouringNet is an ensemble of LSTMs, one per LSTM_MEMBERS entry "seed:tilting":
+# their mean is more accurate than either. Each member trains from its seed
+# (23-45 min on this 2-core machine, as busy as it is: models/MODEL_CARD.md has
+# each run's time), then goes on for a second, gentler cycle (a quarter of the
+# peak learning rate, sampler seed 10 + seed, ~15 min) with that many tilting
+# pours among its clips. The second cycle was run with 0 and with 600 tilting
+# pours for each seed, and the variant with the lower validation MAE kept
+# (seed 0: 1.32 against 1.35 mm without them; seed 1: 1.40 against 1.42 with).
 # AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min.
 # AudioFC is cheap (~5 min for 12000).
 TRAIN_STEPS ?= 12000
+CYCLE2_STEPS ?= 4000
+CYCLE2_LR ?= 5e-4
 BASELINE_STEPS ?= 4000
-LSTM_SEEDS ?= 0 1
-MEMBERS := $(foreach s,$(LSTM_SEEDS),build/members/pouringnet_lstm_seed$(s).pt)
+LSTM_MEMBERS ?= 0:0 1:600
+MEMBERS := $(foreach m,$(LSTM_MEMBERS),build/members/pouringnet_lstm_seed$(firstword $(subst :, ,$(m)))_cycle2.pt)
 train: setup
-	for s in $(LSTM_SEEDS); do \
+	for m in $(LSTM_MEMBERS); do s=$${m%%:*}; \
 	  $(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --seed $$s \
 	    --out build/members/pouringnet_lstm_seed$$s.pt || exit 1; \
+	  $(PY) -m audio_pouring.cli train --init build/members/pouringnet_lstm_seed$$s.pt \
+	    --steps $(CYCLE2_STEPS) --lr $(CYCLE2_LR) --seed 1$$s --tilting $${m##*:} \
+	    --out build/members/pouringnet_lstm_seed$${s}_cycle2.pt || exit 1; \
 	done
 	$(PY) -m audio_pouring.cli ensemble $(MEMBERS) --out models/pouringnet_lstm.pt
 	$(PY) -m audio_pouring.cli train --kind gru --steps $(BASELINE_STEPS) --out models/audio_gru.pt
