@@ -334,10 +334,10 @@ def make_monitor():
             self.reading_t.append(self.t())
             self.reading_src.append(1e-9 * info['source_timestamp'])
             self.reading_stamp.append(stamp_s(msg.header.stamp))
-            self.reading_values.append(reading_of(msg))
+            v = reading_of(msg)
+            self.reading_values.append(v)
             if self.record is not None:
-                v = reading_of(msg)
-                self.record.readings.append((self.t(), np.nan if v is None else v))
+                self.record.readings.append((self.reading_t[-1], np.nan if v is None else v))
 
         def on_traj(self, msg, info):
             if not msg.points and self.record is not None:
