@@ -278,7 +278,9 @@ def make_monitor():
             self.create_subscription(JointState, 'joint_states', self.on_joints, SENSOR_QOS)
             # (t, max |joint velocity|, joint positions, the arm's stamp)
             self.joint_log = []
-            self.arm_states = []  # (t, text)
+            # (t, text); t: the arm node's DDS publication time, so a busy test
+            # process's own delay in receiving it does not count
+            self.arm_states = []
             self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
             self.diagnostics = {}  # node name -> (level, message, {key: value})
             self.diagnostics_count = {}
@@ -352,8 +354,8 @@ def make_monitor():
             if len(self.joint_log) > 20000:
                 del self.joint_log[:10000]
 
-        def on_arm_state(self, msg):
-            self.arm_states.append((self.t(), msg.data))
+        def on_arm_state(self, msg, info):
+            self.arm_states.append((1e-9 * info['source_timestamp'], msg.data))
 
         def on_diagnostics(self, msg):
             for st in msg.status:
