@@ -185,27 +185,36 @@ LATENCY_TARGETS = (0.05, 0.06, 0.07, 0.08, 0.09, 0.10)  # m: one stop command ea
 
 
 def latency(log=print, targets=LATENCY_TARGETS):
+    from .dds_floor import HOPS
     from .orchestrate import NodeProcesses
     from .orchestrate import pour_graph
     from .orchestrate import Session
 
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass')
+        for hop in HOPS:
+            procs.start('dds_floor', {'hop': hop}, name=f'dds_floor_{hop}')
         with Session(procs) as s:
             s.wait_connected()
+            s.spin_until(lambda: s.node.floor, 30.0, 'the dds_floor relays')
             recs = []
             for target in targets:
                 s.reset_world()
                 recs.append(s.pour(target))
             # while pouring: not the burst that this monitor's joining the graph sets off
-            frame, agreement = s.node.frame_latencies([(r.start_t, r.states[-1][0]) for r in recs])
+            windows = [(r.start_t, r.states[-1][0]) for r in recs]
+            frame, agreement = s.node.frame_latencies(windows)
             frame = frame * 1e3
+            floor = s.node.floor_latencies(windows) * 1e3
             stop = np.array(s.node.stop_latency) * 1e3
     res = {
         'e2e_ms': _pct(stop) if len(stop) else None,
         'stop_events': len(stop),
         'audio_to_air_column_ms': _pct(frame),
         'frames': int(len(frame)),
+        # the same two hops with no work in them, in the same run (dds_floor.py)
+        'dds_floor_ms': _pct(floor),
+        'dds_floor_messages': int(len(floor)),
         'hop_ms': 16.0,
         # the share of the frames whose stamps named the chunk that the pairing fitted
         'pairing_agreement': agreement,
@@ -214,6 +223,8 @@ def latency(log=print, targets=LATENCY_TARGETS):
         'audio published -> air_column published: p50 '
         f"{res['audio_to_air_column_ms']['p50']:.2f} ms, "
         f"p99 {res['audio_to_air_column_ms']['p99']:.2f} ms over {len(frame)} frames; "
+        f"the bare two hops: p50 {res['dds_floor_ms']['p50']:.2f} ms, "
+        f"p99 {res['dds_floor_ms']['p99']:.2f} ms; "
         f"audio -> stop command: {', '.join(f'{x:.2f}' for x in stop)} ms"
     )
     return res

@@ -167,8 +167,16 @@ def markdown() -> str:
             f'{_f(lat["audio_to_air_column_ms"]["p99"])} ms over {lat["frames"]} frames',
             f'- audio chunk -> stop command: p50 {_f(e2e.get("p50"))} ms, p99 '
             f'{_f(e2e.get("p99"))} ms over {lat["stop_events"]} stops',
-            '',
         ]
+        floor = lat.get('dds_floor_ms')
+        if floor:
+            out.append(
+                '- the same two hops with no work in them (`dds_floor.py`: relays that '
+                'unpack and publish the same messages), in the same run: p50 '
+                f'{_f(floor["p50"])} ms, p99 {_f(floor["p99"])} ms over '
+                f'{lat["dds_floor_messages"]} chunks'
+            )
+        out.append('')
     mic, ur5 = _load('mic_latency.json'), _load('ur5_loop.json')
     if mic or ur5:
         out += ['### Hardware adapters (no hardware: a virtual source, a UR stand-in)', '']

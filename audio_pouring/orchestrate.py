@@ -28,6 +28,7 @@ from .rosenv import apply_to_this_process
 from .rosenv import ros_env
 
 NODE_MODULES = {node: f'audio_pouring.nodes.{node}' for node in NODES}
+BENCH_NODE_MODULES = {'dds_floor': 'audio_pouring.dds_floor'}  # not installed executables
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -76,7 +77,8 @@ class NodeProcesses:
         name = name or exe
         if one_shot:
             self.one_shot.add(name)
-        args = [sys.executable, '-m', NODE_MODULES[exe], '--ros-args', '-r', f'__node:={name}']
+        module = NODE_MODULES.get(exe) or BENCH_NODE_MODULES[exe]
+        args = [sys.executable, '-m', module, '--ros-args', '-r', f'__node:={name}']
         for k, v in (params or {}).items():
             args += ['-p', f'{k}:={ros_arg(v)}']
         for a, b in (remaps or {}).items():
@@ -257,6 +259,8 @@ def make_monitor():
             self.reading_stamp = []  # per air_column message: header stamp
             self.reading_values = []  # per air_column message: H_a m or None
             self.stop_latency = []  # audio chunk -> stop command (s), pours that ended DONE
+            self.floor = []  # (receipt time, audio chunk -> dds_floor's last hop, s)
+            self.create_subscription(Range, 'dds_floor/air_column', self.on_floor, STREAM_QOS)
             self.create_subscription(String, 'pour_state', self.on_state, LATCHED_QOS)
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
@@ -341,6 +345,10 @@ def make_monitor():
             if self.record is not None:
                 self.record.readings.append((self.reading_t[-1], np.nan if v is None else v))
 
+        def on_floor(self, msg, info):
+            took = 1e-9 * info['source_timestamp'] - stamp_s(msg.header.stamp)
+            self.floor.append((self.t(), took))
+
         def on_traj(self, msg, info):
             if not msg.points and self.record is not None:
                 if not self.record.stop_commands:
@@ -406,11 +414,13 @@ def make_monitor():
                 )
             chunks, agreement = paired
             lat = np.array(self.reading_src) - chunks
-            t = np.array(self.reading_t)
-            inside = np.zeros(len(t), bool)
-            for since, until in windows:
-                inside |= (t >= since) & (t <= until)
+            inside = _within(self.reading_t, windows)
             return lat[np.isfinite(lat) & inside], agreement
+
+        def floor_latencies(self, windows):
+            """Audio chunk -> dds_floor's air_column, as published (s), in the windows."""
+            t, lat = np.array(self.floor).reshape(-1, 2).T
+            return lat[_within(t, windows)]
 
         def stop_latency_of(self, rec):
             """Audio chunk published -> rec's first stop command published (s), or None."""
@@ -423,6 +433,15 @@ def make_monitor():
             return None if not np.isfinite(chunk) else rec.stop_src - chunk
 
     return rclpy, Monitor
+
+
+def _within(t, windows) -> np.ndarray:
+    """Which of the times t fall in one of the (since, until) windows."""
+    t = np.asarray(t, float)
+    inside = np.zeros(len(t), bool)
+    for since, until in windows:
+        inside |= (t >= since) & (t <= until)
+    return inside
 
 
 class Session:

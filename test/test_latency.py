@@ -60,3 +60,35 @@ def test_each_frame_is_paired_with_its_chunk_where_the_stamp_alone_is_not_enough
     # the first chunk published at or after the stamp: wrong by a whole chunk, often
     alone = np.searchsorted(published, stamps)
     assert np.mean(alone != chunk_no - 1) > 0.02
+
+
+def test_the_dds_floor_relays_time_each_audio_chunk_through_two_hops():
+    from audio_pouring.dds_floor import HOPS
+    from audio_pouring.orchestrate import NodeProcesses
+    from audio_pouring.orchestrate import Session
+
+    with NodeProcesses() as procs:
+        procs.start('fake_mic_node', {'container': 'glass'})
+        for hop in HOPS:
+            procs.start('dds_floor', {'hop': hop}, name=f'dds_floor_{hop}')
+        with Session(procs) as s:
+            n = s.node
+            s.spin_until(lambda: len(n.floor) >= 100, 60.0, '100 relayed chunks')
+            first_audio, first_floor = n.counts['audio'], len(n.floor)
+            s.spin_for(1.0)
+            lat = np.array([x for _, x in n.floor])
+            print(f'bare two hops: p50 {np.median(lat) * 1e3:.2f} ms over {len(lat)} chunks')
+            assert np.all((lat > 0.0) & (lat < 0.5))
+            # one relayed message per audio chunk
+            relayed, heard = len(n.floor) - first_floor, n.counts['audio'] - first_audio
+            assert abs(relayed - heard) <= 3, (relayed, heard)
+            procs.check_alive()
+
+
+def test_a_dds_floor_relay_refuses_an_unknown_hop():
+    from audio_pouring.orchestrate import NodeProcesses
+
+    with NodeProcesses() as procs:
+        p = procs.start('dds_floor', {'hop': 'elsewhere'}, one_shot=True)
+        assert p.wait(timeout=60) == 1
+        assert 'hop must be one of' in procs.log('dds_floor')
