@@ -56,6 +56,7 @@ def cmd_train(a):
         threads=a.threads,
         init=a.init,
         tilting=a.tilting,
+        dribble=a.dribble,
         **({'lr': a.lr} if a.lr else {}),
     )
 
@@ -165,6 +166,13 @@ def build_parser():
         default=0,
         metavar='N',
         help='add N tilting pours (flow rising to the stop, as a robot pours) to the clips',
+    )
+    t.add_argument(
+        '--dribble',
+        type=int,
+        default=0,
+        metavar='N',
+        help='add N pours whose end breaks into drops (labelled "no reading") to the clips',
     )
     t.add_argument('--lr', type=float, help='peak learning rate (default 2e-3)')
     t.add_argument(

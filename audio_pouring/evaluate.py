@@ -23,6 +23,8 @@ from .sim.dataset import held_out_containers
 TEST_SEED = 1_000_000
 POURS_PER_CONTAINER = 8
 SCORE_AFTER_S = 0.5
+DRIP_GRACE_FRAMES = 2  # frames whose 32 ms window still holds the stream's last sound
+WRONG_MM = 10.0  # a reading on a drip this far off the level is a wrong one
 PAPER_RANGE_MM = (10.0, 150.0)
 TALL_RANGE_MM = (150.0, 250.0)
 GAIN_SHIFTS_DB = (-20.0, -10.0, 6.0)
@@ -56,7 +58,20 @@ def test_sets(cache_dir=None):
             f'test-snr10-{c.name}', _seeds(30 + j, 3), container=c, noise=noise, **kw
         )
     sets['nopour'] = cached('test-nopour', _seeds(40, 60), no_pour=True, **kw)
+    for j, c in enumerate(held_out_containers()):
+        sets[f'dribble/{c.name}'] = cached(
+            f'test-dribble-{c.name}', _seeds(50 + j, 6), container=c, dribble=True, **kw
+        )
     return sets
+
+
+def drip_mask(pouring: np.ndarray) -> np.ndarray:
+    """Mark the frames of a dribbling end: after the stream's last frame and its STFT window."""
+    mask = np.zeros_like(pouring)
+    idx = np.flatnonzero(pouring)
+    if len(idx):
+        mask[idx[-1] + DRIP_GRACE_FRAMES + 1:] = True
+    return mask
 
 
 def scored_mask(pouring: np.ndarray, dsp: DspConfig = DspConfig()) -> np.ndarray:
@@ -150,11 +165,23 @@ def robustness(model, sets):
     during = np.concatenate(
         [p for k in sets if k.startswith('acc/') for p, _ in streamed(make, sets[k])]
     )
+    drips = []  # (reading, truth) on the frames of dribbling ends
+    for k in (k for k in sets if k.startswith('dribble/')):
+        fs = sets[k]
+        for i in range(len(fs)):
+            frames, air, pouring = fs.example(i)
+            m = drip_mask(pouring)
+            drips.append((run_stream(make(float(fs.radii[i])), frames)[m], air[m]))
+    on_drips = np.concatenate([p for p, _ in drips])
+    off = np.abs(np.concatenate([p - a for p, a in drips]))
     return {
         'gain_shift_mm': float(np.nanmedian(shifts)),
         'snr10_mae_mm': float(np.nanmean(snr)),
         'no_reading_on_non_pour': float(np.isnan(silent).mean()),
         'no_reading_during_pour': float(np.isnan(during).mean()),
+        'no_reading_on_dribble': float(np.isnan(on_drips).mean()),
+        'wrong_on_dribble': float(np.mean(off > WRONG_MM)),  # nan (no reading) is not wrong
+        'wrong_mm': WRONG_MM,
     }
 
 

@@ -65,8 +65,15 @@ def markdown() -> str:
                 f'{100 * r["no_reading_on_non_pour"]:.2f} % of frames |',
                 f'| "no reading" during pours (from 0.5 s in) | '
                 f'{100 * r["no_reading_during_pour"]:.2f} % of frames |',
-                '',
             ]
+            if 'no_reading_on_dribble' in r:
+                out += [
+                    '| "no reading" on the drops of dribbling pour ends (after the stream) | '
+                    f'{100 * r["no_reading_on_dribble"]:.2f} % of frames |',
+                    f'| readings more than {r["wrong_mm"]:.0f} mm off on those drops | '
+                    f'{100 * r["wrong_on_dribble"]:.2f} % of frames |',
+                ]
+            out.append('')
     real = _load('real_audio.json')
     if real:
         out += [

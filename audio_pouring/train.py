@@ -36,6 +36,7 @@ TRAIN_SEEDS = range(0, 3000)
 VAL_SEEDS = range(500000, 500200)
 DEFAULT_LR = 2e-3
 TILTING_SEED0 = 700000  # tilting pours (sim.dataset.tilting_profile) draw seeds from here
+DRIBBLE_SEED0 = 800000  # pours with a dribbling end draw seeds from here
 
 
 def norm_stats(fs: FrameSet, dsp: DspConfig = DspConfig()):
@@ -126,13 +127,14 @@ def train(
     val_seeds=VAL_SEEDS,
     init=None,
     tilting=0,
+    dribble=0,
     log=print,
 ):
     """
     Train a model, or with `init` go on training that model file's network.
 
     tilting: this many tilting pours (sim.dataset.tilting_profile) join the
-    training clips.
+    training clips; dribble: this many pours with a dribbling end.
     """
     torch.manual_seed(seed)
     torch.set_num_threads(threads)
@@ -162,10 +164,14 @@ def train(
     if tilting:
         tilt = range(TILTING_SEED0, TILTING_SEED0 + tilting)
         fs = concatenate([fs, cached('train_tilting', tilt, tilting=True, **kw)])
+    if dribble:
+        drip = range(DRIBBLE_SEED0, DRIBBLE_SEED0 + dribble)
+        fs = concatenate([fs, cached('train_dribble', drip, dribble=True, **kw)])
     command = (
         f'audio-pouring train --kind {kind} --steps {steps} --batch {batch} --seed {seed}'
         + (f' --lr {lr:g}' if lr != DEFAULT_LR else '')
         + (f' --tilting {tilting}' if tilting else '')
+        + (f' --dribble {dribble}' if dribble else '')
         + (f' --init {Path(init).name}' if init else '')
     )
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-5)

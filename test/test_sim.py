@@ -1,9 +1,12 @@
+from dataclasses import replace
+
 from audio_pouring.core import containers as cont
 from audio_pouring.core import physics
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.sim.acoustics import air_column_response
 from audio_pouring.sim.dataset import held_out_containers
 from audio_pouring.sim.dataset import make_example
+from audio_pouring.sim.pour import drip_series
 from audio_pouring.sim.pour import PourProfile
 from audio_pouring.sim.scene import MAX_BURST_S
 from audio_pouring.sim.scene import PouringScene
@@ -140,3 +143,45 @@ def test_a_tilting_pour_fills_faster_and_faster_until_it_is_stopped():
         assert np.all(drop >= -1e-3)  # it only fills
         quarter = len(drop) // 4
         assert drop[-quarter:].mean() > 3 * drop[:quarter].mean()
+
+
+def test_a_dribbling_end_rings_the_air_column_after_the_pour_and_is_no_pour():
+    c = cont.cylinder('glass', 0.14, 0.03)
+    room = Room(noise={'broadband': -40.0})
+    clean = PourProfile(0.5, 2.0, 40e-6, 0.3, 0.2, 0.0)
+    dribbling = replace(clean, drip_rate_hz=20.0, drip_decay_s=1.0)
+    a, b = (
+        render_pour(c, p, Acoustics(drip_db=5.0), room, 5.0, 16000, np.random.default_rng(0))
+        for p in (clean, dribbling)
+    )
+    # the same pour up to its end: the drops draw nothing from the generator before
+    end = np.nonzero(a.pouring)[0][-1]
+    np.testing.assert_array_equal(a.audio[:end - 2000], b.audio[:end - 2000])
+    np.testing.assert_array_equal(a.pouring, b.pouring)
+    np.testing.assert_array_equal(a.air_column, b.air_column)
+    tail = slice(end + 1600, end + 16000)  # 0.1-1 s after the stream's end
+    assert np.sqrt(np.mean(b.audio[tail] ** 2)) > 3 * np.sqrt(np.mean(a.audio[tail] ** 2))
+    # the drops ring the air column: the tail's spectrum peaks at the pour's end's
+    spec_end = spectrogram_db(a.audio)[(end - 3200) // 256]
+    spec_tail = spectrogram_db(b.audio)[(end + 3200) // 256]
+    band = slice(10, 120)
+    assert abs(int(np.argmax(spec_tail[band])) - int(np.argmax(spec_end[band]))) <= 2
+
+
+def test_drops_fall_from_the_last_audible_flow_on_and_thin_out():
+    t = np.arange(0, 5, 0.01)
+    profile = PourProfile(0.5, 2.0, 40e-6, 0.3, 0.2, 0.0, drip_rate_hz=20.0, drip_decay_s=0.5)
+    rel_flow = np.where(t < 3.0, 1.0, 0.0)
+    rate = drip_series(profile, t, rel_flow)
+    assert np.all(rate[t < 3.0] == 0.0)
+    assert rate[np.searchsorted(t, 3.0 + 1e-9)] == pytest.approx(20.0, rel=0.05)
+    assert rate[np.searchsorted(t, 3.5 - 1e-9)] == pytest.approx(20.0 / np.e, rel=0.05)
+    assert not drip_series(replace(profile, drip_rate_hz=0.0), t, rel_flow).any()
+
+
+def test_dribbling_clips_are_pours_labelled_no_pour_after_their_end():
+    for seed in range(3):
+        ex = make_example(seed, dribble=True)
+        assert ex.pouring.any()
+        end = np.nonzero(ex.pouring)[0][-1]
+        assert len(ex.pouring) - end > 0.5 / 0.016  # the tail of drops

@@ -16,12 +16,18 @@ Ranges (the model card repeats them; `RANGES` is the one source):
 - one clip in five is a no-pour clip (silence, room noise, speech, hum);
 - tilting pours (`tilting=True`, a set of their own): the flow rises all the
   way to the stop, as a source tilted at a steady speed pours (t^1.5, as a
-  weir), to 40-200 mL/s, over 1.5-8 s.
+  weir), to 40-200 mL/s, over 1.5-8 s;
+- dribbling ends (`dribble=True`, a set of their own): the pour's end breaks
+  into drops, 4-30 /s at first, decaying over 0.15-1.2 s, each an impact
+  -15..+10 dB re a splash click and, half the time, an entrained bubble of
+  1-3 mm; 0.5-2 s more clip after the pour. The drops ring the air column at
+  the true level but are no pour: their frames are labelled "no reading".
 The held-out test set (`held_out_containers`) uses containers that are not drawn
 from these ranges: taller (to 250 mm) and wider or narrower mouths.
 """
 
 from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 
@@ -49,7 +55,12 @@ RANGES = {
     'no_pour_fraction': 0.2,
     'tilting_peak_ml_s': (40.0, 200.0),
     'tilting_ramp_s': (1.5, 8.0),
+    'drip_rate_hz': (4.0, 30.0),
+    'drip_decay_s': (0.15, 1.2),
+    'drip_db': (-15.0, 10.0),
+    'dribble_tail_s': (0.5, 2.0),
 }
+DRIBBLE_STREAM = 7  # a dribble's draws come from their own generator: [seed, this]
 
 
 def random_container(rng) -> cont.Container:
@@ -184,14 +195,21 @@ def to_frames(clip, dsp: DspConfig = DspConfig()) -> Example:
 
 
 def make_example(
-    seed: int, container=None, noise=None, gain_db=None, no_pour=None, sr=None, tilting=False
+    seed: int,
+    container=None,
+    noise=None,
+    gain_db=None,
+    no_pour=None,
+    sr=None,
+    tilting=False,
+    dribble=False,
 ) -> Example:
     rng = np.random.default_rng(seed)
     sr = sr or int(rng.choice(RANGES['sample_rates'], p=[0.8, 0.15, 0.05]))
     drawn_no_pour = rng.random() < RANGES['no_pour_fraction']  # drawn always: same stream
     if no_pour is None:
-        # a given container, or a tilting pour, means a pour
-        no_pour = drawn_no_pour and container is None and not tilting
+        # a given container, a tilting pour or a dribbling end means a pour
+        no_pour = drawn_no_pour and container is None and not (tilting or dribble)
     if no_pour:
         kind = rng.choice(['silence', 'room', 'speech', 'hum'])
         if kind == 'silence':
@@ -209,7 +227,17 @@ def make_example(
     container = container or random_container(rng)
     profile, length = (tilting_profile if tilting else random_profile)(container, rng)
     room = random_room(rng, noise, gain_db)
-    clip = render_pour(container, profile, random_acoustics(rng), room, length, sr, rng)
+    acoustics = random_acoustics(rng)
+    if dribble:
+        drng = np.random.default_rng([seed, DRIBBLE_STREAM])
+        profile = replace(
+            profile,
+            drip_rate_hz=drng.uniform(*RANGES['drip_rate_hz']),
+            drip_decay_s=drng.uniform(*RANGES['drip_decay_s']),
+        )
+        acoustics = replace(acoustics, drip_db=drng.uniform(*RANGES['drip_db']))
+        length += drng.uniform(*RANGES['dribble_tail_s'])
+    clip = render_pour(container, profile, acoustics, room, length, sr, rng)
     if rng.random() < 0.2:  # a recorder that starts in digital silence
         clip.audio[: int(rng.uniform(0, profile.start_s) * sr)] = 0.0
     ex = to_frames(clip)

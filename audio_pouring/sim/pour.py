@@ -5,7 +5,8 @@ The stream leaves the source at Q_out(t); it lands in the target a transport
 delay later (the fall time), so the level, and the sound, follow Q_in(t).
 Flow rises while the tilt passes the spill angle, wavers (glugging, a hand or
 an arm that is not perfectly steady) and falls when the pour is stopped; the
-level never passes the brim.
+level never passes the brim. Where a profile says so, the stream's end breaks
+into drops that fall at a decaying rate (a dribbling end: the lip drains).
 """
 
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ import numpy as np
 from ..core.containers import Container
 
 ML = 1e-6  # m^3
+AUDIBLE_FLOW = 0.05  # of full flow: below it the stream is no pour to read
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,8 @@ class PourProfile:
     ramp_down_s: float
     waver: float  # relative std of slow flow fluctuations
     initial_volume_m3: float = 0.0
+    drip_rate_hz: float = 0.0  # drops per second as the stream breaks up (0: a clean end)
+    drip_decay_s: float = 0.5  # e-folding time of that rate
 
 
 def flow_series(profile: PourProfile, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -51,3 +55,13 @@ def level_series(container: Container, profile: PourProfile, flow: np.ndarray, d
     volume = profile.initial_volume_m3 + np.cumsum(flow) * dt
     volume = np.minimum(volume, container.capacity)
     return volume, container.air_column_for_volume(volume)
+
+
+def drip_series(profile: PourProfile, t: np.ndarray, rel_flow: np.ndarray) -> np.ndarray:
+    """Return drops per second on the grid t: from the last audible flow on, decaying."""
+    flowing = np.nonzero(rel_flow > AUDIBLE_FLOW)[0]
+    if profile.drip_rate_hz <= 0 or not len(flowing):
+        return np.zeros(len(t))
+    after = t - t[flowing[-1]]
+    rate = profile.drip_rate_hz * np.exp(-np.maximum(after, 0.0) / profile.drip_decay_s)
+    return np.where(after > 0, rate, 0.0)

@@ -4,7 +4,8 @@ Pouring-sound synthesis realistic enough to train on.
 The sound of a pour, as heard by a microphone, is built from:
 - excitation at the liquid surface: stream turbulence (shaped noise, modulated
   by the flow and by splashing) and bubble events (Minnaert: f = 3.26 kHz mm / r,
-  damped, with the slight upward chirp of a rising bubble);
+  damped, with the slight upward chirp of a rising bubble); at a dribbling end,
+  single drops: an impact and, half the time, the bubble it entrains;
 - the air column's response (sim.acoustics: odd harmonics, damping, the mouth's
   end correction, tapers and necks) plus the container's wall mode, which falls
   as the container fills, applied block by block as the level changes;
@@ -23,6 +24,8 @@ from scipy import signal
 
 from .acoustics import air_column_response
 from .acoustics import wall_mode_response
+from .pour import AUDIBLE_FLOW
+from .pour import drip_series
 from .pour import flow_series
 from .pour import level_series
 from .pour import PourProfile
@@ -50,6 +53,7 @@ class Acoustics:
     splash_rate_hz: float = 8.0
     splash_depth: float = 0.5
     click_db: float = 0.0  # impulsive splashes (the vertical streaks of a real pour)
+    drip_db: float = 0.0  # a drop's impact at a dribbling end, re a splash click
     direct_tilt: float = -1.0
 
 
@@ -198,7 +202,7 @@ class Clip:
     sample_rate: int
     air_column: np.ndarray  # m, per sample (nan where there is no container)
     flow: np.ndarray  # m^3/s into the target, per sample
-    pouring: np.ndarray  # bool per sample: liquid is landing, the pour is audible
+    pouring: np.ndarray  # bool per sample: the stream is landing (a dribble's drops are not)
 
 
 class PourSynth:
@@ -286,8 +290,22 @@ class PourSynth:
             self._responses[key] = r
         return r
 
-    def _new_events(self, rel_flow):
-        """Bubbles and splash clicks that start in the next hop."""
+    def _bubbles(self, starts, radii, amps):
+        """Add ringing bubbles (Minnaert) that start at the given samples of the next hop."""
+        out, sr, rng = self._events, self.sr, self.rng
+        tt = np.arange(len(out) - self.hop) / sr
+        for t0, r, a in zip(starts, radii, amps):
+            f0 = 3260.0 / r  # Minnaert
+            if f0 > 0.45 * sr:
+                continue
+            damping = 0.043 * f0 + 0.0014 * f0**1.5
+            chirp = 1 + 0.1 * damping * tt * rng.uniform(0, 1)  # a rising bubble sharpens
+            out[t0:t0 + len(tt)] += (
+                a * np.sin(2 * np.pi * f0 * np.cumsum(chirp) / sr) * np.exp(-damping * tt)
+            )
+
+    def _new_events(self, rel_flow, drops=0.0):
+        """Bubbles, splash clicks and drops (`drops` expected) that start in the next hop."""
         ac, sr, hop, rng = self.ac, self.sr, self.hop, self.rng
         out = self._events
         count = rng.poisson(ac.bubble_rate * rel_flow * hop / sr) if rel_flow > 0 else 0
@@ -296,26 +314,31 @@ class PourSynth:
             lo, hi = np.log(ac.bubble_radius_mm[0]), np.log(ac.bubble_radius_mm[1])
             radii = np.exp(rng.uniform(lo, hi, count))
             amps = radii**1.5 * rng.lognormal(0, 0.5, count)  # bigger bubbles are louder
-            tt = np.arange(len(out) - hop) / sr
-            for t0, r, a in zip(starts, radii, amps):
-                f0 = 3260.0 / r  # Minnaert
-                if f0 > 0.45 * sr:
-                    continue
-                damping = 0.043 * f0 + 0.0014 * f0**1.5
-                chirp = 1 + 0.1 * damping * tt * rng.uniform(0, 1)  # a rising bubble sharpens
-                out[t0:t0 + len(tt)] += (
-                    a * np.sin(2 * np.pi * f0 * np.cumsum(chirp) / sr) * np.exp(-damping * tt)
-                )
+            self._bubbles(starts, radii, amps)
         clicks = np.zeros(hop)
         hits = rng.random(hop) < ac.splash_rate_hz * 4 * rel_flow / sr
         clicks[hits] = rng.standard_normal(int(hits.sum())) * 30 * 10 ** (ac.click_db / 20)
+        # (drawn only when drops are due, so a clean pour's clip is what it always was)
+        n_drops = rng.poisson(drops) if drops > 0 else 0
+        if n_drops:
+            level = 30 * 10 ** ((ac.click_db + ac.drip_db) / 20)
+            at = rng.integers(0, hop, n_drops)
+            sign = rng.choice([-1.0, 1.0], n_drops)
+            np.add.at(clicks, at, sign * level * rng.lognormal(0, 0.5, n_drops))
+            entrained = rng.random(n_drops) < 0.5
+            radii = rng.uniform(1.0, 3.0, int(entrained.sum()))
+            self._bubbles(at[entrained], radii, 3 * radii**1.5 * 10 ** (ac.drip_db / 20))
         clicks, self._click_zi = signal.lfilter([1.0], [1.0, -0.7], clicks, zi=self._click_zi)
         head = out[:hop] * 10 ** (ac.bubble_db / 20) * 0.05 + clicks * 0.02
         self._events = np.concatenate([out[hop:], np.zeros(hop)])
         return head
 
-    def block(self, rel_flow: float, level: float, raw: bool = False) -> np.ndarray:
-        """One block: flow relative to full (0..~2) and liquid level (m) -> hop samples."""
+    def block(self, rel_flow: float, level: float, raw: bool = False, drops=0.0) -> np.ndarray:
+        """
+        One block: flow relative to full (0..~2) and liquid level (m) -> hop samples.
+
+        drops: how many drops are expected to land in this block (a dribbling end).
+        """
         ac, hop, rng = self.ac, self.hop, self.rng
         rel_flow = max(0.0, float(rel_flow))
         t = self._n * hop / self.sr
@@ -327,7 +350,7 @@ class PourSynth:
         self._exc[0, -hop:] = (
             rng.standard_normal(hop) * amp * splash * 10 ** (ac.turbulence_db / 20)
         )
-        self._exc[1, -hop:] = self._new_events(rel_flow)
+        self._exc[1, -hop:] = self._new_events(rel_flow, drops)
         self._exc[2, -hop:] = rng.standard_normal(hop) * amp
         spec = fft.rfft(self._exc * self._w, self.nfft, axis=1)
         y = (spec[0] * self._turb_shape + spec[1]) * self._response(level) + 10 ** (
@@ -370,7 +393,10 @@ def render_pour(
     rel_flow = flow / max(profile.rate_m3s, 1e-12)
     centre = np.minimum(np.arange(n_blocks) * hop, len(t) - 1)
     levels = container.height - air[centre]
-    audio = np.concatenate([synth.block(rel_flow[c], lv) for c, lv in zip(centre, levels)])
+    drops = drip_series(profile, t[centre], rel_flow[centre]) * hop / sr
+    audio = np.concatenate(
+        [synth.block(rel_flow[c], lv, drops=d) for c, lv, d in zip(centre, levels, drops)]
+    )
     # Block b is centred on sample b * hop but comes out LATENCY_BLOCKS later.
     audio = audio[synth.LATENCY_BLOCKS * hop:][:n]
     audio = np.pad(audio, (0, n - len(audio)))
@@ -379,7 +405,7 @@ def render_pour(
         sr,
         air[:n].astype(np.float32),
         flow[:n].astype(np.float32),
-        rel_flow[:n] > 0.05,
+        rel_flow[:n] > AUDIBLE_FLOW,
     )
 
 
