@@ -53,14 +53,20 @@ demo: setup
 # pours among its clips. The second cycle was run with 0 and with 600 tilting
 # pours for each seed, and the variant with the lower validation MAE kept
 # (seed 0: 1.32 against 1.35 mm without them; seed 1: 1.40 against 1.42 with).
+# A third cycle (half that learning rate again, sampler seed 20 + seed, ~8 min)
+# adds DRIBBLE pours whose end breaks into drops (labelled "no reading"); it
+# took the validation MAE to 1.28 and 1.35 mm.
 # AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min.
 # AudioFC is cheap (~5 min for 12000).
 TRAIN_STEPS ?= 12000
 CYCLE2_STEPS ?= 4000
 CYCLE2_LR ?= 5e-4
+CYCLE3_STEPS ?= 2000
+CYCLE3_LR ?= 2.5e-4
+DRIBBLE ?= 600
 BASELINE_STEPS ?= 4000
 LSTM_MEMBERS ?= 0:0 1:600
-MEMBERS := $(foreach m,$(LSTM_MEMBERS),build/members/pouringnet_lstm_seed$(firstword $(subst :, ,$(m)))_cycle2.pt)
+MEMBERS := $(foreach m,$(LSTM_MEMBERS),build/members/pouringnet_lstm_seed$(firstword $(subst :, ,$(m)))_cycle3.pt)
 train: setup
 	for m in $(LSTM_MEMBERS); do s=$${m%%:*}; \
 	  $(PY) -m audio_pouring.cli train --kind lstm --steps $(TRAIN_STEPS) --seed $$s \
@@ -68,6 +74,9 @@ train: setup
 	  $(PY) -m audio_pouring.cli train --init build/members/pouringnet_lstm_seed$$s.pt \
 	    --steps $(CYCLE2_STEPS) --lr $(CYCLE2_LR) --seed 1$$s --tilting $${m##*:} \
 	    --out build/members/pouringnet_lstm_seed$${s}_cycle2.pt || exit 1; \
+	  $(PY) -m audio_pouring.cli train --init build/members/pouringnet_lstm_seed$${s}_cycle2.pt \
+	    --steps $(CYCLE3_STEPS) --lr $(CYCLE3_LR) --seed 2$$s --tilting $${m##*:} \
+	    --dribble $(DRIBBLE) --out build/members/pouringnet_lstm_seed$${s}_cycle3.pt || exit 1; \
 	done
 	$(PY) -m audio_pouring.cli ensemble $(MEMBERS) --out models/pouringnet_lstm.pt
 	$(PY) -m audio_pouring.cli train --kind gru --steps $(BASELINE_STEPS) --out models/audio_gru.pt
