@@ -22,6 +22,7 @@ from std_msgs.msg import Float32MultiArray
 from .core.dsp import DspConfig
 from .messages import air_column_range
 from .messages import AudioMessageError
+from .messages import NO_READING
 from .messages import pack_spectrogram
 from .messages import unpack_audio
 from .messages import unpack_spectrogram
@@ -30,6 +31,7 @@ from .nodes.common import STREAM_QOS
 
 TOPIC = 'dds_floor/{}'
 HOPS = ('spectrogram', 'air_column')
+OUT_TOPIC = TOPIC.format(HOPS[-1])  # what the bench's monitor times
 
 
 class Relay(Node):
@@ -56,7 +58,7 @@ class Relay(Node):
 
     def on_frame(self, msg):
         unpack_spectrogram(msg, self.n_bins)
-        self.pub.publish(air_column_range(msg.header.stamp, float('inf'), (0.0, 0.25)))
+        self.pub.publish(air_column_range(msg.header.stamp, NO_READING, (0.0, 0.25)))
 
 
 def main(args=None):

@@ -111,16 +111,16 @@ def _stats(err, truth):
     }
 
 
-def streamed(make, fs):
+def streamed(make, fs, mask=scored_mask):
     """
-    Stream every example of fs: [(prediction, truth)] on its scored frames.
+    Stream every example of fs: [(prediction, truth)] on the frames mask(pouring) picks.
 
     make(mouth_radius_m) builds a fresh streaming estimator for one clip.
     """
     out = []
     for i in range(len(fs)):
         frames, air, pouring = fs.example(i)
-        m = scored_mask(pouring)
+        m = mask(pouring)
         out.append((run_stream(make(float(fs.radii[i])), frames)[m], air[m]))
     return out
 
@@ -165,13 +165,9 @@ def robustness(model, sets):
     during = np.concatenate(
         [p for k in sets if k.startswith('acc/') for p, _ in streamed(make, sets[k])]
     )
-    drips = []  # (reading, truth) on the frames of dribbling ends
-    for k in (k for k in sets if k.startswith('dribble/')):
-        fs = sets[k]
-        for i in range(len(fs)):
-            frames, air, pouring = fs.example(i)
-            m = drip_mask(pouring)
-            drips.append((run_stream(make(float(fs.radii[i])), frames)[m], air[m]))
+    drips = [  # (reading, truth) on the frames of dribbling ends
+        pa for k in sets if k.startswith('dribble/') for pa in streamed(make, sets[k], drip_mask)
+    ]
     on_drips = np.concatenate([p for p, _ in drips])
     off = np.abs(np.concatenate([p - a for p, a in drips]))
     return {

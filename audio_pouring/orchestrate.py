@@ -230,6 +230,7 @@ def make_monitor():
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
+    from .dds_floor import OUT_TOPIC as FLOOR_TOPIC
     from .messages import AudioMessageError
     from .messages import reading_of
     from .messages import unpack_audio
@@ -260,7 +261,7 @@ def make_monitor():
             self.reading_values = []  # per air_column message: H_a m or None
             self.stop_latency = []  # audio chunk -> stop command (s), pours that ended DONE
             self.floor = []  # (receipt time, audio chunk -> dds_floor's last hop, s)
-            self.create_subscription(Range, 'dds_floor/air_column', self.on_floor, STREAM_QOS)
+            self.create_subscription(Range, FLOOR_TOPIC, self.on_floor, STREAM_QOS)
             self.create_subscription(String, 'pour_state', self.on_state, LATCHED_QOS)
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
             self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
