@@ -88,7 +88,7 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
     # Two CI runs aborted healthy pours on 'no joint_states for more than 0.2 s'
     # on a slow host: after a stall of its own the controller judged the arm
     # from a queue it had not read yet.
-    stall_s = 0.5
+    stall_s = 0.8
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass')
         with Session(procs) as s:
@@ -103,7 +103,9 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             resumed = n.t()
             s.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), 60.0, 'the pour to end')
             assert n.state == 'DONE', n.state
-            during = [speed for t, speed, _, _ in n.joint_log if stopped + 0.4 < t < resumed]
+            # on the arm's own stamps (same clock): a CI run's busy test process heard
+            # nothing within the stall's last 0.1 s by its own receipt times
+            during = [v for _, v, _, stamp in n.joint_log if stopped + 0.4 < stamp < resumed]
             assert during, 'no joint_states heard during the stall'
             print(f'arm speed late in the stall: max {max(during):.4f} rad/s')
             assert max(during) < 1e-4  # the deadman stopped it
