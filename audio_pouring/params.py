@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 from .arm.sim_arm import ArmLimits
+from .core.control import HEARD_GAP_S
 from .core.control import PourConfig
 from .core.control import UR5_JOINTS
 from .core.spikes import SPIKE_THRESHOLD_MM
@@ -170,7 +171,8 @@ CONTROLLER = (
     Param(
         'lock_on_time',
         _POUR.lock_on_time,
-        'readings this soon after the pour is first heard are not used to stop (s)',
+        'the pour counts as heard once readings have come this long without a break of '
+        f'{HEARD_GAP_S:g} s; these first readings are not used to stop (s)',
         (0.0, 5.0),
     ),
     Param('control_rate', 100.0, 'command/heartbeat rate (Hz)', (10.0, 500.0), read_only=True),

@@ -192,6 +192,21 @@ def test_the_lock_on_swing_neither_stops_nor_fakes_a_rate():
     assert c.rate() == pytest.approx(-0.001, abs=0.0005)
 
 
+def test_a_lone_reading_before_the_stream_is_not_the_pour_heard():
+    # A reading of the last pour's drops, in flight at the start, once counted as
+    # the pour heard: 1.1 s later a CI pour was aborted for "no reading". Nor may
+    # such a reading, below the target, stop the pour.
+    c = started()
+    stream = lambda t: 0.09 - 0.01 * (t - 1.5)  # noqa: E731
+    _, t = feed(c, 0.0, 1.5, lambda t: 0.03 if t < 0.01 else None)
+    assert c.state == PourState.POURING
+    _, t = feed(c, t, 2.5, stream)
+    assert c.state == PourState.POURING and c.rate() is None  # locking on, then counting
+    feed(c, t, 8.0, stream)
+    assert c.state == PourState.STOPPING
+    assert c.result.air_column_at_stop == pytest.approx(0.05 + 0.01 * CFG.stop_lead_time, abs=3e-4)
+
+
 def test_no_rate_stops_a_pour_before_its_readings_span_the_rate_window():
     # A CI pour to 100 mm in a 120 mm glass stopped with 1 mm poured: just past
     # the lock-on the readings fell at -21 mm/s, several times the level's real rate,
@@ -261,6 +276,21 @@ def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
     fixed = PourController(PourConfig(**{**cfg.__dict__, 'adapt_stop_lead': False}))
     _pour_with_overshoot(fixed, 0.0, lead_true)
     assert fixed.stop_lead_time == 0.1
+
+
+def test_the_settled_level_is_the_end_of_the_pours_own_readings():
+    # DDS pours that ended in drops heard "settling" 5-9 mm off the truth: their last
+    # reading was a drop's, or one misread frame at the stream's end.
+    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    level = lambda t: max(0.08 - 0.01 * t, 0.048)  # noqa: E731 (settles at 48 mm)
+    _, t = feed(c, 0.0, 3.3, level)
+    assert c.state == PourState.STOPPING
+    _, t = feed(c, t, t + 0.4, level)
+    _, t = feed(c, t, t + 0.01, lambda t: 0.040)  # the stream's last frame, misread 8 mm off
+    _, t = feed(c, t, t + 0.2, lambda t: None)  # the stream has fallen silent
+    _, t = feed(c, t, t + 0.045, lambda t: 0.030)  # a drop rings, read 18 mm off
+    feed(c, t, t + 0.3, lambda t: None)
+    assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
 
 
 def test_a_target_volume_becomes_an_air_column_through_the_container():

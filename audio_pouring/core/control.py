@@ -15,13 +15,20 @@ after the stop command, and perception lags the sound. The controller measures
 the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
 when H_a + rate * stop_lead_time reaches the target, so that the final H_a
 lands on it; the paper just stops at the target and overshoots. The lead time
-learns from each finished pour: the last reading after the stop (taken
-before the pour falls silent) against the reading and rate at the stop says
+learns from each finished pour: the level heard settling after the stop (the
+median of the last readings of the pour's own run, before it falls silent;
+drops that ring on after it are not the level) against the reading and rate
+at the stop says
 how long the container really kept filling, on this robot with this
 perception latency; an exponential average of that replaces the configured
-value (`adapt_stop_lead`). Readings from
-the first `lock_on_time` after the pour is heard are not used for either: the
-network is still locking on, and a swing there would read as a huge rate. Nor
+value (`adapt_stop_lead`).
+
+The pour counts as heard once readings have come without a break for
+`lock_on_time`: a lone reading (a drop still falling from the last pour, a
+clatter) neither starts the `no_reading_timeout` clock nor stops the pour.
+Readings from that first `lock_on_time` are not used for the stop or the
+rate either: the network is still locking on, and a swing there would read as
+a huge rate. Nor
 is a rate used before the readings span a whole `rate_window`: a slope over the
 first few tenths of a second of a pour swung between -12 and +5 mm/s while the
 level fell at 1-2.5 mm/s, and times a learned lead near 1 s that stopped a CI pour
@@ -47,6 +54,14 @@ UR5_JOINTS = (
 
 
 LEAD_GAIN = 0.5  # weight of the newest pour in the learned stop lead time
+# s between readings that breaks a run of them before the pour is heard: 6 frames.
+# A CI pour was aborted for "no reading" 1.1 s after its start: a reading of the
+# last pour's drops, in flight at the start, had counted as the pour heard.
+HEARD_GAP_S = 0.1
+# The level heard settling after the stop: the median of the last this many readings
+# of the pour's own run. Its single last reading was 5-9 mm off in DDS runs whose
+# pours ended in drops, and taught a stop lead 0.15 s too long.
+SETTLE_READINGS = 5
 MAX_STOP_LEAD_S = 2.0  # an observation beyond this is a misreading, not a lead
 
 
@@ -121,9 +136,12 @@ class PourController:
         self._readings = deque()
         self._joints = None  # (time, positions, velocities)
         self._last_message = None
-        self._heard_at = None
+        self._heard_at = None  # when the run of readings that made the pour heard began
+        self._run_since = None  # the first reading of the current run, before it is heard
         self._counted_since = None  # the first reading of this pour past its lock-on
         self._last_reading_at = None
+        self._settling = deque(maxlen=SETTLE_READINGS)  # the last readings after the stop
+        self._run_over = False  # the pour's run of readings has ended since the stop
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
         self._awake_since = None  # the first tick after the controller's own last stall
@@ -153,14 +171,21 @@ class PourController:
         self._last_message = now
         if air_column is None:
             return
+        broken = self._last_reading_at is None or now - self._last_reading_at > HEARD_GAP_S
         self._last_reading_at = now
-        if self._heard_at is None:
-            self._heard_at = now
         self.result.last_reading = air_column
         if self.result.stop_time is not None and self.state != PourState.ABORTED:
-            self.result.last_reading_after_stop = air_column
-        if now - self._heard_at < self.cfg.lock_on_time:
-            return  # the network is still locking on: its first readings swing widely
+            # a reading after a break is a drop or a clatter, not the settling level
+            self._run_over = self._run_over or (broken and bool(self._settling))
+            if not self._run_over:
+                self._settling.append(air_column)
+                self.result.last_reading_after_stop = float(np.median(self._settling))
+        if self._heard_at is None:
+            if broken:
+                self._run_since = now
+            if now - self._run_since < self.cfg.lock_on_time:
+                return  # not heard yet, or the network is still locking on
+            self._heard_at = self._run_since
         if self._counted_since is None:
             self._counted_since = now
         self._readings.append((now, air_column))
@@ -179,7 +204,9 @@ class PourController:
         if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
             raise PourError('no fresh air_column: is inference_node running and connected?')
         self._readings.clear()
-        self._heard_at = self._last_reading_at = self._counted_since = None
+        self._settling.clear()
+        self._run_over = False
+        self._heard_at = self._run_since = self._last_reading_at = self._counted_since = None
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = 'tilt'
