@@ -13,4 +13,6 @@ fake_mic_node:
     gain_db: -30.0
     scale_rate: 1.0
     scale_noise_g: 1.0
+    drip_rate: 0.0
+    drip_decay: 0.5
     seed: 0

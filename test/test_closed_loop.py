@@ -37,13 +37,19 @@ TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
 # is 3 mm: a clean-clone CI run gave -6.6 mm on its 40 mm pour (-9 to -16 mm
 # with the 0.5 s window).
 TOLERANCE_M = {'glass': 0.008, 'tall_vase': 0.015}
+# Each pour's stream ends in drops, as a real pour's does (the lip drains): they
+# ring the air column while the arm returns, and must read as no pour, neither
+# as liquid nor into the stop lead the controller learns. In lockstep (glass,
+# tall_vase and wide_jar, 30 drops/s decaying over 1.2 s) the pours ended
+# exactly as with a clean end.
+DRIPS = {'drip_rate': 20.0, 'drip_decay': 0.8}
 
 
 @pytest.mark.parametrize('container', sorted(TARGETS))
 def test_pours_stop_on_target(container):
     containers = load_containers(default_containers_file())
     with NodeProcesses() as procs:
-        pour_graph(procs, container)
+        pour_graph(procs, container, mic=DRIPS)
         with Session(procs) as s:
             s.wait_connected()
             # a first pour, not scored: the controller learns its stop lead time

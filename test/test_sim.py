@@ -6,6 +6,7 @@ from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.sim.acoustics import air_column_response
 from audio_pouring.sim.dataset import held_out_containers
 from audio_pouring.sim.dataset import make_example
+from audio_pouring.sim.pour import AUDIBLE_FLOW
 from audio_pouring.sim.pour import drip_series
 from audio_pouring.sim.pour import PourProfile
 from audio_pouring.sim.scene import MAX_BURST_S
@@ -177,6 +178,30 @@ def test_drops_fall_from_the_last_audible_flow_on_and_thin_out():
     assert rate[np.searchsorted(t, 3.0 + 1e-9)] == pytest.approx(20.0, rel=0.05)
     assert rate[np.searchsorted(t, 3.5 - 1e-9)] == pytest.approx(20.0 / np.e, rel=0.05)
     assert not drip_series(replace(profile, drip_rate_hz=0.0), t, rel_flow).any()
+
+
+def test_a_live_scene_ends_its_pour_in_drops_when_asked():
+    def pour(**drips):  # tilted 3 s, then upright: fake_mic_node's world, block by block
+        scene = PouringScene(
+            cont.cylinder('glass', 0.12, 0.03),
+            noise=('broadband',),
+            snr_db=50.0,
+            sample_rate=16000,
+            seed=1,
+            **drips,
+        )
+        blocks, flows = [], []
+        for k in range(int(5.0 / scene.block_s)):
+            blocks.append(scene.step(1.2 if k * scene.block_s < 3.0 else 0.0))
+            flows.append(scene.world.relative_flow)
+        return np.array(blocks), np.array(flows), scene.block_s
+
+    (a, fa, dt), (b, fb, _) = pour(), pour(drip_rate_hz=20.0, drip_decay_s=1.0)
+    np.testing.assert_array_equal(fa, fb)  # drops carry no liquid to speak of
+    end = np.nonzero(fa > AUDIBLE_FLOW)[0][-1]
+    np.testing.assert_array_equal(a[:end + 1], b[:end + 1])  # nothing before the end
+    tail = slice(end + int(0.1 / dt), end + int(1.0 / dt))
+    assert np.sqrt(np.mean(b[tail] ** 2)) > 2 * np.sqrt(np.mean(a[tail] ** 2))
 
 
 def test_dribbling_clips_are_pours_labelled_no_pour_after_their_end():

@@ -6,7 +6,8 @@ liquid world: source flow, transport delay, level in the target; and its sound)
 in real time on the node clock, a timer tick per block. Publishes `audio` like
 mic_node and the truth under sim/: air_column (Range, m), flow (m^3/s), volume
 (m^3), spilled (m^3); and, like a kitchen scale under the target, scale/weight
-(grams, noisy, at scale_rate).
+(grams, noisy, at scale_rate). With drip_rate set, each pour's stream ends in
+drops, as the training clips' dribbling ends do.
 
 The world keeps to the node clock when the process is starved (rcl skips
 missed timer periods, so one block per tick would slow the world down against
@@ -61,6 +62,8 @@ class FakeMicNode(Node):
             gain_db=p['gain_db'],
             sample_rate=self.rate,
             seed=p['seed'],
+            drip_rate_hz=p['drip_rate'],
+            drip_decay_s=p['drip_decay'],
         )
         self.tilt = 0.0
         self.joints_seen = False

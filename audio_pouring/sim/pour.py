@@ -57,11 +57,15 @@ def level_series(container: Container, profile: PourProfile, flow: np.ndarray, d
     return volume, container.air_column_for_volume(volume)
 
 
+def drip_rate(rate_hz, decay_s, after_s):
+    """Return drops per second `after_s` past the last audible flow (none before it)."""
+    after = np.asarray(after_s, dtype=float)
+    return np.where(after > 0, rate_hz * np.exp(-np.maximum(after, 0.0) / decay_s), 0.0)
+
+
 def drip_series(profile: PourProfile, t: np.ndarray, rel_flow: np.ndarray) -> np.ndarray:
     """Return drops per second on the grid t: from the last audible flow on, decaying."""
     flowing = np.nonzero(rel_flow > AUDIBLE_FLOW)[0]
     if profile.drip_rate_hz <= 0 or not len(flowing):
         return np.zeros(len(t))
-    after = t - t[flowing[-1]]
-    rate = profile.drip_rate_hz * np.exp(-np.maximum(after, 0.0) / profile.drip_decay_s)
-    return np.where(after > 0, rate, 0.0)
+    return drip_rate(profile.drip_rate_hz, profile.drip_decay_s, t - t[flowing[-1]])

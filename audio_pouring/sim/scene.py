@@ -2,7 +2,10 @@
 A pouring scene: the liquid world and its sound, one audio block per step.
 
 What fake_mic_node publishes and what the lockstep closed loop hears: the
-tilt in, LiquidWorld advanced by one block, PourSynth's block out.
+tilt in, LiquidWorld advanced by one block, PourSynth's block out. A scene
+may end each pour in drops (a dribbling end, as sim.pour draws it for the
+training clips): once the stream falls silent, the lip drains at drip_rate_hz,
+decaying over drip_decay_s; the next audible stream starts the count over.
 """
 
 import math
@@ -10,6 +13,8 @@ import math
 import numpy as np
 
 from .dataset import random_acoustics
+from .pour import AUDIBLE_FLOW
+from .pour import drip_rate
 from .synth import NOISE_KINDS
 from .synth import PourSynth
 from .synth import Room
@@ -35,6 +40,8 @@ class PouringScene:
         gain_db=-30.0,
         sample_rate=44100,
         seed=0,
+        drip_rate_hz=0.0,
+        drip_decay_s=0.5,
     ):
         unknown = set(noise) - set(NOISE_KINDS)
         if unknown:
@@ -42,6 +49,7 @@ class PouringScene:
                 f'unknown noise kinds {sorted(unknown)}; known: {sorted(NOISE_KINDS)}'
             )
         self.container, self.source, self.initial_volume = container, source, initial_volume
+        self.drip_rate_hz, self.drip_decay_s = drip_rate_hz, drip_decay_s
         rng = np.random.default_rng(seed)
         each = -snr_db - 10 * np.log10(max(1, len(noise)))  # the noises add up to snr_db below
         room = Room(rt60_s=0.3, wet_db=-14.0, noise={k: each for k in noise}, gain_db=gain_db)
@@ -56,11 +64,20 @@ class PouringScene:
     def reset(self) -> None:
         """Empty the target and fill the source, for the next pour."""
         self.world = LiquidWorld(self.source, self.container, self.initial_volume)
+        self.silent_for = None  # s since the stream was last audible; None: not yet
 
     def step(self, tilt: float) -> np.ndarray:
         """Advance one block at this tilt (rad from upright); its audio samples."""
-        self.world.advance(self.block_s, tilt)
-        return self.synth.block(self.world.relative_flow, self.world.level)
+        world = self.world
+        world.advance(self.block_s, tilt)
+        if world.relative_flow > AUDIBLE_FLOW:
+            self.silent_for = 0.0
+        elif self.silent_for is not None:
+            self.silent_for += self.block_s
+        drops = 0.0
+        if self.drip_rate_hz > 0 and self.silent_for:
+            drops = float(drip_rate(self.drip_rate_hz, self.drip_decay_s, self.silent_for))
+        return self.synth.block(world.relative_flow, world.level, drops=drops * self.block_s)
 
     def run_until(self, now: float, tilt: float, max_burst_s: float = MAX_BURST_S) -> list:
         """
