@@ -293,6 +293,20 @@ def test_the_settled_level_is_the_end_of_the_pours_own_readings():
     assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
 
 
+def test_a_stall_of_the_controller_itself_does_not_end_the_settling_run():
+    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    level = lambda t: max(0.08 - 0.01 * t, 0.046)  # noqa: E731 (settles at 46 mm)
+    _, t = feed(c, 0.0, 3.2, level)
+    assert c.state == PourState.STOPPING
+    _, t = feed(c, t, t + 0.05, level)
+    t += 0.3  # descheduled: the readings of the stall wait in the queue
+    c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+    c.tick(t)  # rclpy runs the timer first
+    _, t = feed(c, t, t + 0.3, level)
+    feed(c, t, t + 0.3, lambda t: None)
+    assert c.result.last_reading_after_stop == pytest.approx(0.046, abs=1e-4)
+
+
 def test_a_target_volume_becomes_an_air_column_through_the_container():
     from audio_pouring.config_paths import default_containers_file
     from audio_pouring.core.containers import load_containers

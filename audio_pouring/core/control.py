@@ -18,21 +18,20 @@ lands on it; the paper just stops at the target and overshoots. The lead time
 learns from each finished pour: the level heard settling after the stop (the
 median of the last readings of the pour's own run, before it falls silent;
 drops that ring on after it are not the level) against the reading and rate
-at the stop says
-how long the container really kept filling, on this robot with this
-perception latency; an exponential average of that replaces the configured
-value (`adapt_stop_lead`).
+at the stop says how long the container really kept filling, on this robot
+with this perception latency; an exponential average of that replaces the
+configured value (`adapt_stop_lead`).
 
 The pour counts as heard once readings have come without a break for
 `lock_on_time`: a lone reading (a drop still falling from the last pour, a
 clatter) neither starts the `no_reading_timeout` clock nor stops the pour.
-Readings from that first `lock_on_time` are not used for the stop or the
-rate either: the network is still locking on, and a swing there would read as
-a huge rate. Nor
-is a rate used before the readings span a whole `rate_window`: a slope over the
-first few tenths of a second of a pour swung between -12 and +5 mm/s while the
-level fell at 1-2.5 mm/s, and times a learned lead near 1 s that stopped a CI pour
-to 100 mm in a 120 mm glass with 1 mm poured. Until then only H_a <= target stops.
+Readings from that first `lock_on_time` are not used for the stop or the rate
+either: the network is still locking on, and a swing there would read as a
+huge rate. Nor is a rate used before the readings span a whole `rate_window`:
+a slope over the first few tenths of a second of a pour swung between -12 and
++5 mm/s while the level fell at 1-2.5 mm/s, and times a learned lead near 1 s
+that stopped a CI pour to 100 mm in a 120 mm glass with 1 mm poured. Until
+then only H_a <= target stops.
 """
 
 from collections import deque
@@ -54,9 +53,10 @@ UR5_JOINTS = (
 
 
 LEAD_GAIN = 0.5  # weight of the newest pour in the learned stop lead time
-# s between readings that breaks a run of them before the pour is heard: 6 frames.
-# A CI pour was aborted for "no reading" 1.1 s after its start: a reading of the
-# last pour's drops, in flight at the start, had counted as the pour heard.
+# s between readings that breaks a run of them (6 frames), before the pour is heard
+# and after the stop. A CI pour was aborted for "no reading" 1.1 s after its start:
+# a reading of the last pour's drops, in flight at the start, had counted as the
+# pour heard.
 HEARD_GAP_S = 0.1
 # The level heard settling after the stop: the median of the last this many readings
 # of the pour's own run. Its single last reading was 5-9 mm off in DDS runs whose
@@ -171,7 +171,11 @@ class PourController:
         self._last_message = now
         if air_column is None:
             return
-        broken = self._last_reading_at is None or now - self._last_reading_at > HEARD_GAP_S
+        last = self._last_reading_at
+        # (a gap that spans this controller's own stall is not a gap in the readings)
+        broken = last is None or (
+            now - last > HEARD_GAP_S and (self._awake_since is None or last >= self._awake_since)
+        )
         self._last_reading_at = now
         self.result.last_reading = air_column
         if self.result.stop_time is not None and self.state != PourState.ABORTED:
