@@ -22,21 +22,18 @@ import pytest
 # glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
 # 240 mm tall) is outside it.
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
-# The acceptance bar is 3 mm (issue 3). With the H_a rate taken over 1.5 s,
-# 27 of 28 pours through this loop landed within it on this machine (worst
-# -3.1 mm; three runs of this test, one beside a busy loop, and a 5-target run
-# of each container). The glass errs on the full side: PouringNet reads this
-# glass's sound +3 to +4 mm high at 40-60 mm, in lockstep as well. 8 mm in the
-# glass, so a regression fails it (the 0.5 s rate window missed by 10.5 mm in
-# one CI run, a stop before the rate window spanned by 19.4 mm). 6 mm failed
-# one clean-clone run of eight this session: its 70 mm pour ended -7.0 mm, its
-# slope at the stop -8.8 mm/s where the first 70 mm pour's was -11.3; five
-# local runs gave -1.0 to -3.7 mm there, with the spike filter on or off.
-# 15 mm in the narrow tall vase, which fills at
-# ~30 mm/s near 40 mm, where 0.1 s of extra latency on a loaded 2-core machine
-# is 3 mm: a clean-clone CI run gave -6.6 mm on its 40 mm pour (-9 to -16 mm
-# with the 0.5 s window).
-TOLERANCE_M = {'glass': 0.008, 'tall_vase': 0.015}
+# The acceptance bar is 3 mm (issue 3). With the controller's settling level taken
+# from the pour's own run of readings (and a lone reading no longer the pour heard),
+# 30 of 30 scored pours of this test landed within it on this machine, with drops
+# at each pour's end: worst 2.9 mm, five runs, two of them beside a busy loop. Beside
+# two busy loops (both cores taken) the tall vase missed by -3.7 and +5.8 mm: it
+# fills at ~30 mm/s near 40 mm, so 0.1 s of extra latency is 3 mm there. Before
+# that fix, with drops, this test gave up to +6.1 mm on a quiet machine; CI runs, -7.0 mm
+# (glass) and -6.6 mm (tall vase). The tolerances leave room for a loaded CI host
+# and still fail a regression: the 0.5 s rate window missed by 10.5 mm in one CI
+# run, a stop before the rate window spanned by 19.4 mm, and the vase by -9 to
+# -16 mm with the 0.5 s window.
+TOLERANCE_M = {'glass': 0.008, 'tall_vase': 0.010}
 # Each pour's stream ends in drops, as a real pour's does (the lip drains): they
 # ring the air column while the arm returns, and must read as no pour, neither
 # as liquid nor into the stop lead the controller learns. In lockstep (glass,
