@@ -110,6 +110,32 @@ def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
     assert r['max_jump_mm'] <= 10.0  # between consecutive frames once locked on
 
 
+def test_the_controller_hears_the_real_pour_as_one_and_stops_it_at_its_target():
+    """The real pour's readings, fed to the controller as inference_node publishes them."""
+    from audio_pouring.config_paths import default_model_path
+    from audio_pouring.core.control import PourConfig
+    from audio_pouring.core.control import PourController
+    from audio_pouring.core.control import PourState
+    from audio_pouring.estimate import estimate
+
+    readings, _, _ = estimate(REAL, default_model_path(), 0.03)
+    heard = [r for r in readings if r.air_column_mm is not None]
+    target = 0.5 * (heard[30].air_column_mm + heard[-30].air_column_mm) / 1e3
+    c = PourController(PourConfig(target_air_column=target, stop_compensation=False))
+    c.on_joints(0.0, c.cfg.start_pose, [0.0] * 6)
+    c.on_air_column(0.0, None)
+    c.start(0.0)
+    for r in readings:
+        c.on_joints(r.time_s, c.cfg.start_pose, [0.1] + [0.0] * 5)
+        c.on_air_column(r.time_s, None if r.air_column_mm is None else r.air_column_mm / 1e3)
+        c.tick(r.time_s)
+        if c.state != PourState.POURING:
+            break
+    # heard (readings in one run, gaps of no reading and all) and stopped on its reading
+    assert c.state == PourState.STOPPING, (c.state, c.result.reason)
+    assert c.result.air_column_at_stop <= target
+
+
 def test_ensemble_combines_model_files_and_refuses_mismatched_ones(tiny_model, tmp_path, capsys):
     from audio_pouring.core.model import ModelConfig
     from audio_pouring.core.model import PouringEnsemble
