@@ -336,14 +336,14 @@ FAKE_MIC = (
         'drip_rate',
         0.0,
         'drops per second as the stream of a pour ends (a dribbling end, as in the '
-        'training clips: 4-30); 0: a clean end',
+        'training clips: sim/dataset.py RANGES); 0: a clean end',
         (0.0, 50.0),
         read_only=True,
     ),
     Param(
         'drip_decay',
         0.5,
-        'e-folding time of the drip rate (s; the training clips: 0.15-1.2)',
+        'e-folding time of the drip rate (s)',
         (0.05, 5.0),
         read_only=True,
     ),
