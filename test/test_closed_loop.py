@@ -98,6 +98,9 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             s.wait_connected()
             s.pour_until_heard(0.5)
             n = s.node
+            arm = n.diagnostics
+            s.spin_until(lambda: 'fake_arm_node' in arm, 10.0, 'the arm diagnostics')
+            deadman_stops = int(arm['fake_arm_node'][2]['deadman_stops'])
             controller = procs.procs['pour_controller_node']
             controller.send_signal(signal.SIGSTOP)
             stopped = n.t()
@@ -106,12 +109,25 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             resumed = n.t()
             s.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), 60.0, 'the pour to end')
             assert n.state == 'DONE', n.state
-            # on the arm's own stamps (same clock): a CI run's busy test process heard
-            # nothing within the stall's last 0.1 s by its own receipt times
+            # The arm's own count says its deadman stopped it, and its own clock that
+            # it kept publishing meanwhile. Two CI runs' test process heard no
+            # joint_states of the stall's last 0.4 s (best effort, depth 5), by receipt
+            # times or by the arm's stamps; those it heard show the arm still.
+            s.spin_until(
+                lambda: int(arm['fake_arm_node'][2]['deadman_stops']) > deadman_stops,
+                5.0,
+                "the deadman's stop in the arm's diagnostics",
+            )
+            gap_ms = float(arm['fake_arm_node'][2]['max_tick_gap_ms'])
+            print(f"the arm's longest gap between joint_states while moving: {gap_ms:.0f} ms")
+            assert gap_ms < 1e3 * stall_s / 2
             during = [v for _, v, _, stamp in n.joint_log if stopped + 0.4 < stamp < resumed]
-            assert during, 'no joint_states heard during the stall'
-            print(f'arm speed late in the stall: max {max(during):.4f} rad/s')
-            assert max(during) < 1e-4  # the deadman stopped it
+            stamps = np.array([j[3] for j in n.joint_log])
+            gaps = np.diff(stamps[(stamps > stopped - 1.0) & (stamps < resumed + 1.0)])
+            print(f'longest gap in the joint_states heard near it: {gaps.max(initial=0):.3f} s')
+            fastest = max(during, default=0.0)
+            print(f'{len(during)} joint_states heard late in the stall, max speed {fastest:.4f}')
+            assert fastest < 1e-4
 
 
 def test_killing_the_controller_lets_the_deadman_stop_the_arm():

@@ -43,6 +43,11 @@ class FakeArmNode(Node):
             JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS
         )
         self.dt = 1.0 / self.p['publish_rate']
+        self.last_tick = None
+        # s: the longest this node went without publishing joint_states while the arm
+        # moved (a starved process is a hazard then; at start-up it is only slow)
+        self.max_tick_gap = 0.0
+        self.was_moving = False
         self.create_timer(self.dt, self.on_timer)
         Diagnostics(self, self.diagnostics)
 
@@ -79,7 +84,12 @@ class FakeArmNode(Node):
             self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
 
     def on_timer(self):
-        self.arm.step(self.now(), self.dt)
+        now = self.now()
+        if self.was_moving:
+            self.max_tick_gap = max(self.max_tick_gap, now - self.last_tick)
+        self.last_tick = now
+        self.arm.step(now, self.dt)
+        self.was_moving = self.arm.moving
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = self.names
@@ -96,6 +106,7 @@ class FakeArmNode(Node):
                 'deadman_stops': self.arm.deadman_stops,
                 'rejected_commands': self.rejected,
                 'max_speed_rad_s': float(abs(self.arm.vel).max()),
+                'max_tick_gap_ms': 1e3 * self.max_tick_gap,
             },
         )
 
