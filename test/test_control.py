@@ -278,13 +278,19 @@ def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
     assert fixed.stop_lead_time == 0.1
 
 
+def _stopped_at_target(settles_at):
+    """Return a pour stopped at its 50 mm target (no compensation), its level and the time."""
+    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    level = lambda t: max(0.08 - 0.01 * t, settles_at)  # noqa: E731
+    _, t = feed(c, 0.0, 3.2, level)
+    assert c.state == PourState.STOPPING
+    return c, level, t
+
+
 def test_the_settled_level_is_the_end_of_the_pours_own_readings():
     # DDS pours that ended in drops heard "settling" 5-9 mm off the truth: their last
     # reading was a drop's, or one misread frame at the stream's end.
-    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
-    level = lambda t: max(0.08 - 0.01 * t, 0.048)  # noqa: E731 (settles at 48 mm)
-    _, t = feed(c, 0.0, 3.3, level)
-    assert c.state == PourState.STOPPING
+    c, level, t = _stopped_at_target(0.048)
     _, t = feed(c, t, t + 0.4, level)
     _, t = feed(c, t, t + 0.01, lambda t: 0.040)  # the stream's last frame, misread 8 mm off
     _, t = feed(c, t, t + 0.2, lambda t: None)  # the stream has fallen silent
@@ -294,10 +300,7 @@ def test_the_settled_level_is_the_end_of_the_pours_own_readings():
 
 
 def test_a_stall_of_the_controller_itself_does_not_end_the_settling_run():
-    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
-    level = lambda t: max(0.08 - 0.01 * t, 0.046)  # noqa: E731 (settles at 46 mm)
-    _, t = feed(c, 0.0, 3.2, level)
-    assert c.state == PourState.STOPPING
+    c, level, t = _stopped_at_target(0.046)
     _, t = feed(c, t, t + 0.05, level)
     t += 0.3  # descheduled: the readings of the stall wait in the queue
     c.on_joints(t, HOME, [0.1] + [0.0] * 5)
