@@ -260,7 +260,8 @@ def make_monitor():
             self.reading_stamp = []  # per air_column message: header stamp
             self.reading_values = []  # per air_column message: H_a m or None
             self.stop_latency = []  # audio chunk -> stop command (s), pours that ended DONE
-            self.floor = []  # (receipt time, audio chunk -> dds_floor's last hop, s)
+            # (receipt time, audio chunk -> dds_floor's last hop (s), the chunk's publication)
+            self.floor = []
             self.create_subscription(Range, FLOOR_TOPIC, self.on_floor, STREAM_QOS)
             self.create_subscription(String, 'pour_state', self.on_state, LATCHED_QOS)
             self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
@@ -347,8 +348,8 @@ def make_monitor():
                 self.record.readings.append((self.reading_t[-1], np.nan if v is None else v))
 
         def on_floor(self, msg, info):
-            took = 1e-9 * info['source_timestamp'] - stamp_s(msg.header.stamp)
-            self.floor.append((self.t(), took))
+            chunk_src = stamp_s(msg.header.stamp)
+            self.floor.append((self.t(), 1e-9 * info['source_timestamp'] - chunk_src, chunk_src))
 
         def on_traj(self, msg, info):
             if not msg.points and self.record is not None:
@@ -420,7 +421,7 @@ def make_monitor():
 
         def floor_latencies(self, windows):
             """Audio chunk -> dds_floor's air_column, as published (s), in the windows."""
-            t, lat = np.array(self.floor).reshape(-1, 2).T
+            t, lat, _ = np.array(self.floor).reshape(-1, 3).T
             return lat[_within(t, windows)]
 
         def stop_latency_of(self, rec):

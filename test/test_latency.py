@@ -73,15 +73,28 @@ def test_the_dds_floor_relays_time_each_audio_chunk_through_two_hops():
             procs.start('dds_floor', {'hop': hop}, name=f'dds_floor_{hop}')
         with Session(procs) as s:
             n = s.node
-            s.spin_until(lambda: len(n.floor) >= 100, 60.0, '100 relayed chunks')
-            first_audio, first_floor = n.counts['audio'], len(n.floor)
+            # the monitor's own audio reader may match fake_mic after the relays do
+            s.spin_until(
+                lambda: len(n.floor) >= 100 and len(n.chunk_seq) >= 10,
+                60.0,
+                '100 relayed chunks, and audio at the monitor',
+            )
+            first_chunk = len(n.chunk_seq)
             s.spin_for(1.0)
-            lat = np.array([x for _, x in n.floor])
+            lat = np.array([x for _, x, _ in n.floor])
             print(f'bare two hops: p50 {np.median(lat) * 1e3:.2f} ms over {len(lat)} chunks')
             assert np.all((lat > 0.0) & (lat < 0.5))
-            # one relayed message per audio chunk
-            relayed, heard = len(n.floor) - first_floor, n.counts['audio'] - first_audio
-            assert abs(relayed - heard) <= 3, (relayed, heard)
+            # One relayed message per audio chunk. fake_mic's sequence numbers count the
+            # chunks it published between two the monitor heard, whether the monitor (best
+            # effort) heard those between or not.
+            seq, src = n.chunk_seq[first_chunk:], n.chunk_src[first_chunk:]
+            assert len(seq) >= 2, f'the monitor heard {len(seq)} audio chunks in 1 s'
+            published = seq[-1] - seq[0] + 1
+            relayed = np.array([c for *_, c in n.floor if src[0] - 1e-3 < c < src[-1] + 1e-3])
+            print(f'{published} chunks published, {len(relayed)} relayed, {len(seq)} heard')
+            assert abs(len(relayed) - published) <= 3, (len(relayed), published)
+            # none twice: relayed chunks are a chunk's length (16 ms) apart
+            assert np.all(np.diff(np.sort(relayed)) > 5e-3)
             procs.check_alive()
 
 
