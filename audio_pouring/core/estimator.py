@@ -76,8 +76,9 @@ class StreamingEstimator:
             self.physics.reset()
 
     def frame_time(self, k: int) -> float:
+        # the causal resampler's output lags the sound by its group delay
         dsp = self.cfg.dsp
-        return (k * dsp.hop + dsp.n_fft) / dsp.sample_rate + self.resampler.delay_s
+        return (k * dsp.hop + dsp.n_fft) / dsp.sample_rate - self.resampler.delay_s
 
     def step_frame(self, frame_db: np.ndarray) -> Reading:
         ha, presence = self.readout.step(frame_db)
