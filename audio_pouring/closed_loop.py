@@ -81,7 +81,7 @@ def simulate_pour(
         audio = scene.step(tilt)
         for r in est.push(audio):
             ha = None if r.air_column_mm is None else r.air_column_mm / 1000.0
-            ctl.on_air_column(t, ha)
+            ctl.on_air_column(t, ha, r.time_s)  # est was reset at t = 0: the same clock
             _send(ctl.tick(t), arm, t)
             if record:
                 trace['pred'].append((t, np.nan if ha is None else ha))

@@ -147,3 +147,8 @@ def air_column_range(stamp, air_column_m: float, span_m, frame_id='container_mou
 def reading_of(msg: Range):
     """H_a in metres, or None when the message is REP 117 'no reading'/'invalid'."""
     return msg.range if math.isfinite(msg.range) else None
+
+
+def seconds(t) -> float:
+    """Convert a builtin_interfaces Time or Duration to seconds."""
+    return t.sec + 1e-9 * t.nanosec

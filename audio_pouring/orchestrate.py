@@ -209,10 +209,6 @@ class Record:
         return float(np.nanmean(h - np.interp(t, tt, th)))
 
 
-def stamp_s(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
 def make_monitor():
     """Define the monitor: an rclpy node in this process that watches the graph."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -233,6 +229,7 @@ def make_monitor():
     from .dds_floor import OUT_TOPIC as FLOOR_TOPIC
     from .messages import AudioMessageError
     from .messages import reading_of
+    from .messages import seconds
     from .messages import unpack_audio
     from .nodes.common import LATCHED_QOS
     from .nodes.common import RELIABLE_QOS
@@ -335,20 +332,20 @@ def make_monitor():
                 self.record.audio.append((self.chunk_t[-1], samples, rate))
 
         def on_spectrogram(self, msg, info):
-            self.frame_no[stamp_s(msg.header.stamp)] = info['publication_sequence_number']
+            self.frame_no[seconds(msg.header.stamp)] = info['publication_sequence_number']
 
         def on_reading(self, msg, info):
             self.counts['air_column'] += 1
             self.reading_t.append(self.t())
             self.reading_src.append(1e-9 * info['source_timestamp'])
-            self.reading_stamp.append(stamp_s(msg.header.stamp))
+            self.reading_stamp.append(seconds(msg.header.stamp))
             v = reading_of(msg)
             self.reading_values.append(v)
             if self.record is not None:
                 self.record.readings.append((self.reading_t[-1], np.nan if v is None else v))
 
         def on_floor(self, msg, info):
-            chunk_src = stamp_s(msg.header.stamp)
+            chunk_src = seconds(msg.header.stamp)
             self.floor.append((self.t(), 1e-9 * info['source_timestamp'] - chunk_src, chunk_src))
 
         def on_traj(self, msg, info):
@@ -359,7 +356,7 @@ def make_monitor():
 
         def on_joints(self, msg):
             speed = max(map(abs, msg.velocity), default=0.0)
-            stamp = stamp_s(msg.header.stamp)
+            stamp = seconds(msg.header.stamp)
             self.joint_log.append((self.t(), speed, tuple(msg.position), stamp))
             if len(self.joint_log) > 20000:
                 del self.joint_log[:10000]

@@ -152,13 +152,13 @@ CONTROLLER = (
     Param(
         'stop_compensation',
         _POUR.stop_compensation,
-        'stop early by the measured H_a rate x '
-        'stop_lead_time so the final H_a lands on the target',
+        'stop early by the measured H_a rate x (age of the last reading + stop_lead_time) '
+        'so the final H_a lands on the target',
     ),
     Param(
         'stop_lead_time',
         _POUR.stop_lead_time,
-        'how long the container keeps filling after ' 'the stop command (s)',
+        'how long the container keeps filling after the stop command (s)',
         (0.0, 3.0),
     ),
     Param(

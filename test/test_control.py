@@ -70,6 +70,41 @@ def test_compensation_stops_early_by_rate_times_lead():
     assert c.result.rate_at_stop == pytest.approx(rate, rel=0.05)
 
 
+@pytest.mark.parametrize('bunch', [6, 10])
+def test_a_pour_stops_when_its_sound_says_though_the_readings_come_late_in_bunches(bunch):
+    # A loaded host's pipeline falls behind and passes its readings on in bunches,
+    # the newest 32 ms after it was heard. Taken when they came, each bunch is a step
+    # in the level and the stop comes late; bunches 0.16 s apart are not even a run
+    # of readings, and the pour is never heard. Their stamps say when each was heard.
+    level = lambda t: 0.08 - 0.01 * t  # noqa: E731
+
+    def pour(stamped):
+        c = started(PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.5}))
+        heard = [0.016 * k for k in range(400)]
+        due = [0.016 * bunch * (k // bunch + 1) + 0.032 for k in range(400)]
+        t, k = 0.0, 0
+        while c.state == PourState.POURING and t < 5.0:
+            c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+            while due[k] <= t:
+                c.on_air_column(t, level(heard[k]), heard[k] if stamped else None)
+                k += 1
+            c.tick(t)
+            t += 0.004
+        return c
+
+    c = pour(stamped=True)
+    assert c.state == PourState.STOPPING
+    # stopped at target - rate * lead: 55 mm, as if the readings had come at once
+    assert level(c.result.stop_time) == pytest.approx(0.055, abs=1e-4)
+    assert c.result.rate_at_stop == pytest.approx(-0.01, rel=0.02)
+    assert c.result.air_column_at_stop == pytest.approx(level(c.result.stop_time), abs=1e-4)
+    late = pour(stamped=False)
+    if bunch == 6:
+        assert level(late.result.stop_time) < 0.055 - 3e-4
+    else:
+        assert late.state == PourState.POURING and late.result.stop_time is None
+
+
 def test_a_new_target_applies_mid_pour():
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
     _, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)

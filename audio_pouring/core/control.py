@@ -13,8 +13,12 @@ configured speed, or a stop.
 Stop compensation: liquid in flight and the arm's deceleration keep filling
 after the stop command, and perception lags the sound. The controller measures
 the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
-when H_a + rate * stop_lead_time reaches the target, so that the final H_a
-lands on it; the paper just stops at the target and overshoots. The lead time
+when H_a + rate * (age + stop_lead_time) reaches the target, so that the final
+H_a lands on it; the paper just stops at the target and overshoots. Readings
+count at the time their sound was heard (their stamp), not when they came:
+age is how old the last one is at the tick, so a reading that comes late, or
+with others in a bunch from a pipeline that fell behind, neither stops the
+pour late nor skews the rate. The lead time
 learns from each finished pour: the level heard settling after the stop (the
 median of the last readings of the pour's own run, before it falls silent;
 drops that ring on after it are not the level) against the reading and rate
@@ -117,7 +121,7 @@ class PourResult:
     reason: str = ''
     start_time: Optional[float] = None
     stop_time: Optional[float] = None
-    air_column_at_stop: Optional[float] = None
+    air_column_at_stop: Optional[float] = None  # the last reading, carried on to the stop
     rate_at_stop: Optional[float] = None  # m/s (negative while filling)
     last_reading: Optional[float] = None
     last_reading_after_stop: Optional[float] = None  # the settled level, as heard
@@ -166,17 +170,26 @@ class PourController:
         """Take the arm's own report: None when it is ready, else why it cannot move."""
         self._arm_fault = fault
 
-    def on_air_column(self, now, air_column: Optional[float]) -> None:
-        """Take a reading in metres, or None for 'no reading'."""
+    def on_air_column(self, now, air_column: Optional[float], heard_at=None) -> None:
+        """
+        Take a reading in metres, or None for 'no reading'.
+
+        heard_at: when its sound was heard (its stamp), on this controller's clock; the
+        runs of readings, the rate and the stop go by it. Missing, in the future or
+        older than perception_timeout (another clock), it is taken as now.
+        """
         self._last_message = now
+        if heard_at is None or not now - self.cfg.perception_timeout <= heard_at <= now:
+            heard_at = now
         if air_column is None:
             return
         last = self._last_reading_at
         # (a gap that spans this controller's own stall is not a gap in the readings)
         broken = last is None or (
-            now - last > HEARD_GAP_S and (self._awake_since is None or last >= self._awake_since)
+            heard_at - last > HEARD_GAP_S
+            and (self._awake_since is None or last >= self._awake_since)
         )
-        self._last_reading_at = now
+        self._last_reading_at = heard_at
         self.result.last_reading = air_column
         if self.result.stop_time is not None and self.state != PourState.ABORTED:
             # a reading after a break is a drop or a clatter, not the settling level
@@ -186,14 +199,14 @@ class PourController:
                 self.result.last_reading_after_stop = float(np.median(self._settling))
         if self._heard_at is None:
             if broken:
-                self._run_since = now
-            if now - self._run_since < self.cfg.lock_on_time:
+                self._run_since = heard_at
+            if heard_at - self._run_since < self.cfg.lock_on_time:
                 return  # not heard yet, or the network is still locking on
             self._heard_at = self._run_since
         if self._counted_since is None:
-            self._counted_since = now
-        self._readings.append((now, air_column))
-        while self._readings and self._readings[0][0] < now - self.cfg.rate_window:
+            self._counted_since = heard_at
+        self._readings.append((heard_at, air_column))
+        while self._readings and self._readings[0][0] < heard_at - self.cfg.rate_window:
             self._readings.popleft()
 
     def start(self, now) -> None:
@@ -241,15 +254,20 @@ class PourController:
         denom = float(np.dot(t, t))
         return float(np.dot(t, h - h.mean()) / denom) if denom > 0 else None
 
-    def _should_stop(self) -> bool:
+    def _level_now(self, now):
+        """(H_a now, rate): the last reading carried on to now at the rate, if any."""
+        heard_at, h = self._readings[-1]
+        r = self.rate()
+        return (h if r is None else h + r * (now - heard_at)), r
+
+    def _should_stop(self, now) -> bool:
         if not self._readings:
             return False
-        h = self._readings[-1][1]
         target = self.cfg.target_air_column
-        if h <= target:
+        if self._readings[-1][1] <= target:
             return True
         if self.cfg.stop_compensation:
-            r = self.rate()
+            h, r = self._level_now(now)
             if r is not None and r < 0 and h + r * self.stop_lead_time <= target:
                 return True
         return False
@@ -300,11 +318,10 @@ class PourController:
             return None
         if self._phase == 'halted':
             self._phase = 'stop'
-        if self.state == PourState.POURING and self._should_stop():
+        if self.state == PourState.POURING and self._should_stop(now):
             self.state = self.result.state = PourState.STOPPING
             self.result.stop_time = now
-            self.result.air_column_at_stop = self._readings[-1][1]
-            self.result.rate_at_stop = self.rate()
+            self.result.air_column_at_stop, self.result.rate_at_stop = self._level_now(now)
             self._phase = 'stop'
         if self._phase == 'tilt':
             return self._move_toward(self._tilt_goal(), cfg.tilt_speed)

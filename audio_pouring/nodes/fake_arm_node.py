@@ -23,6 +23,7 @@ from .common import WARN
 from ..arm.sim_arm import ArmLimits
 from ..arm.sim_arm import SimArm
 from ..messages import ARM_READY
+from ..messages import seconds
 from ..params import FAKE_ARM
 
 
@@ -75,7 +76,7 @@ class FakeArmNode(Node):
             order = [list(msg.joint_names).index(n) for n in self.names]
             pt = msg.points[-1]
             goal = [pt.positions[i] for i in order]
-            self.arm.move(now, goal, pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
+            self.arm.move(now, goal, seconds(pt.time_from_start))
         except (ValueError, IndexError) as exc:
             # A command we cannot follow must not leave the arm on an old one.
             self.arm.stop(now)

@@ -42,6 +42,7 @@ from ..core.control import resolve_target
 from ..core.control import UR5_JOINTS
 from ..messages import ARM_READY
 from ..messages import reading_of
+from ..messages import seconds
 from ..params import CONTROLLER
 
 CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
@@ -146,7 +147,7 @@ class PourControllerNode(Node):
         self.step()
 
     def on_air_column(self, msg):
-        self.ctl.on_air_column(self.now(), reading_of(msg))
+        self.ctl.on_air_column(self.now(), reading_of(msg), seconds(msg.header.stamp))
         if self.ctl.state == PourState.POURING:
             self.step()
 

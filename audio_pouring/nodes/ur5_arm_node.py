@@ -35,6 +35,7 @@ from .common import run
 from .common import SENSOR_QOS
 from ..arm.ur_link import URLink
 from ..messages import ARM_READY
+from ..messages import seconds
 from ..params import UR5_ARM
 
 FIRST_RETRY_S = 0.5
@@ -227,7 +228,7 @@ class UR5ArmNode(Node):
         order = [list(msg.joint_names).index(n) for n in self.names]
         pt = msg.points[-1]
         goal = np.array([pt.positions[i] for i in order])
-        duration = max(pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9, 1e-3)
+        duration = max(seconds(pt.time_from_start), 1e-3)
         here = np.array(self.state.q)
         speed = float(np.clip(np.abs(goal - here).max() / duration, 1e-3, self.p['max_speed']))
         if self.goal is not None:
