@@ -373,6 +373,7 @@ def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
     return {
         'mouth_radius_m': mouth_radius_m,
         'lock_on_s': float(first - REAL_POUR_S[0]),
+        'judged_after_s': LOCK_S,
         'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
         'max_jump_mm': float(jumps.max()) if len(jumps) else None,
         'jumps_over_10mm': int((jumps > 10).sum()),

@@ -80,7 +80,7 @@ def markdown() -> str:
             '### The real recording (`../shared/data/real`, told a 30 mm mouth radius)',
             '',
             f'- first reading {_f(real["lock_on_s"])} s after the pour starts; judged from '
-            f'0.75 s after that: a reading on '
+            f'{_f(real["judged_after_s"])} s after that: a reading on '
             f'{100 * real["reading_fraction_during_pour"]:.1f} % of the frames,',
             f'- H_a from {_f(real["start_mm"], ".0f")} mm to {_f(real["end_mm"], ".0f")} mm, '
             f'trend {_f(real["trend_mm_per_s"])} mm/s; largest jump between consecutive '
