@@ -151,6 +151,8 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
         e = np.array([abs(o.error_m) for o in outs]) * 1e3
         v = np.array([abs(o.error_m3) for o in outs]) * 1e6
         flows = [1e6 * (o.flow_at_stop or 0.0) for o in outs]
+        read = [o for o in outs if o.reading_error_at_stop is not None]
+        read_mm = np.array([o.reading_error_at_stop for o in read]) * 1e3
         return {
             'n': len(outs),
             'mean_mm': float(e.mean()),
@@ -166,6 +168,12 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
             'per_container_mean_mm': {
                 n: float(np.mean([abs(o.error_m) * 1e3 for o in outs if o.container == n]))
                 for n in CLOSED_LOOP_CONTAINERS
+            },
+            'reading_error_at_stop_mm': {
+                'n': len(read),
+                'mean': float(read_mm.mean()),
+                'mean_abs': float(np.abs(read_mm).mean()),
+                'max_abs': float(np.abs(read_mm).max()),
             },
         }
 

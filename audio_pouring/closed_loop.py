@@ -9,6 +9,7 @@ exercised as separate processes by the closed-loop tests and `make demo`.
 """
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -39,6 +40,9 @@ class PourOutcome:
     error_m3: float  # volume error (+: too much liquid)
     rate_at_stop: float  # m/s, the controller's H_a rate when it stopped
     flow_at_stop: float  # m^3/s landing in the target when the controller stopped
+    # m: the level the controller stopped on (its last reading carried on to the stop)
+    # minus the true H_a then; None if it never had one
+    reading_error_at_stop: Optional[float]
     trace: dict  # time series for plots
 
 
@@ -70,7 +74,7 @@ def simulate_pour(
     ctl.start(t)
     est.reset()
     trace = {k: [] for k in ('t', 'true', 'pred', 'flow', 'tilt')}
-    done_at = flow_at_stop = None
+    done_at = flow_at_stop = true_at_stop = None
     while t < max_s:
         # the arm, at its own rate, following the controller's latest command
         for _ in range(int(round(block_s / ARM_DT))):
@@ -87,7 +91,7 @@ def simulate_pour(
                 trace['pred'].append((t, np.nan if ha is None else ha))
         _send(ctl.tick(t), arm, t)
         if flow_at_stop is None and ctl.result.stop_time is not None:
-            flow_at_stop = world.flow_in
+            flow_at_stop, true_at_stop = world.flow_in, world.air_column
         if record:
             for k, v in (
                 ('t', t),
@@ -102,6 +106,9 @@ def simulate_pour(
                 break
     r = ctl.result
     final = world.air_column
+    read_err = None
+    if r.air_column_at_stop is not None and true_at_stop is not None:
+        read_err = r.air_column_at_stop - true_at_stop
     err_v = float(
         container.volume_for_air_column(final) - container.volume_for_air_column(target_m)
     )
@@ -117,6 +124,7 @@ def simulate_pour(
         err_v,
         r.rate_at_stop,
         flow_at_stop,
+        read_err,
         trace,
     )
 

@@ -159,6 +159,15 @@ def markdown() -> str:
                 'mL/s).',
                 '',
             ]
+        read = cl['compensated'].get('reading_error_at_stop_mm')
+        if read:
+            out += [
+                'The level each compensated pour stopped on (its last reading, carried on to '
+                'the stop at the rate) against the true H_a then: mean '
+                f'{_f(read["mean"], "+.2f")} mm, mean |error| {_f(read["mean_abs"])} mm, '
+                f'max |error| {_f(read["max_abs"])} mm.',
+                '',
+            ]
     lat = _load('latency.json')
     if lat:
         e2e = lat.get('e2e_ms') or {}
