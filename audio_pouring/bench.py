@@ -132,20 +132,34 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     from .closed_loop import simulate_pour
     from .core.control import PourConfig
 
-    rows = {'compensated': [], 'uncompensated': []}
+    rows = {'compensated': [], 'uncompensated': [], 'learned_lead': []}
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]
+        lead = PourConfig().stop_lead_time
         for j, target in enumerate(targets):
             if target >= c.height - 0.01 or c.volume_for_air_column(target) > 400e-6:
                 continue  # the source holds 450 mL; keep every pour reachable
-            for mode, comp in (('compensated', True), ('uncompensated', False)):
-                o = simulate_pour(model, c, target, compensation=comp, seed=1000 + j)
+            for mode in rows:
+                # learned_lead: as pour_controller_node pours again and again into one
+                # container, each pour starts from the lead time its earlier pours taught
+                cfg = PourConfig(stop_lead_time=lead) if mode == 'learned_lead' else None
+                o = simulate_pour(
+                    model,
+                    c,
+                    target,
+                    compensation=mode != 'uncompensated',
+                    pour_cfg=cfg,
+                    seed=1000 + j,
+                )
                 rows[mode].append(o)
                 log(
                     f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: '
                     f'final {o.final_m * 1e3:6.1f} mm '
                     f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}'
+                    + (f', lead {lead:.3f} -> {o.stop_lead_after:.3f} s' if cfg else '')
                 )
+                if mode == 'learned_lead':
+                    lead = o.stop_lead_after
 
     def summary(outs):
         e = np.array([abs(o.error_m) for o in outs]) * 1e3

@@ -43,6 +43,7 @@ class PourOutcome:
     # m: the level the controller stopped on (its last reading carried on to the stop)
     # minus the true H_a then; None if it never had one
     reading_error_at_stop: Optional[float]
+    stop_lead_after: float  # s: the controller's stop lead time, learned from this pour
     trace: dict  # time series for plots
 
 
@@ -125,6 +126,7 @@ def simulate_pour(
         r.rate_at_stop,
         flow_at_stop,
         read_err,
+        ctl.stop_lead_time,
         trace,
     )
 

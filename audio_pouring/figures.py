@@ -128,15 +128,25 @@ def markdown() -> str:
             '### Closed loop (lockstep simulation, `closed_loop.py`)',
             '',
             'Targets 40-100 mm in 5 containers (wide_jar and tall_vase outside the training '
-            'geometry), the same pours with and without stop compensation.',
+            'geometry), the same pours with and without stop compensation. Each '
+            'compensated pour starts from the default lead time, or, in the second row, '
+            'from the lead the earlier pours into that container taught the controller '
+            '(targets in rising order), as pour_controller_node learns it from pour to pour.',
             '',
             '| | pours | mean error | max error | mean error | max error | DONE | spilled |',
             '|---|---|---|---|---|---|---|---|',
         ]
-        for mode in ('compensated', 'uncompensated'):
-            c = cl[mode]
+        labels = {
+            'compensated': 'compensated',
+            'learned_lead': "compensated, lead learned from the container's earlier pours",
+            'uncompensated': 'uncompensated',
+        }
+        for mode, label in labels.items():
+            c = cl.get(mode)
+            if c is None:
+                continue
             out.append(
-                f'| {mode} | {c["n"]} | {_f(c["mean_mm"])} mm | {_f(c["max_mm"])} mm | '
+                f'| {label} | {c["n"]} | {_f(c["mean_mm"])} mm | {_f(c["max_mm"])} mm | '
                 f'{_f(c["mean_ml"], ".1f")} mL | {_f(c["max_ml"], ".1f")} mL | {c["done"]} | '
                 f'{c["spilled"]} |'
             )
