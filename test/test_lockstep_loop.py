@@ -4,6 +4,7 @@ from audio_pouring.closed_loop import simulate_pour
 from audio_pouring.config_paths import default_containers_file
 from audio_pouring.config_paths import default_model_path
 from audio_pouring.core.containers import load_containers
+from audio_pouring.core.control import PourConfig
 from audio_pouring.core.model import load_model
 import numpy as np
 import pytest
@@ -30,3 +31,5 @@ def test_a_pour_stops_near_its_target_and_reports_the_reading_error_at_its_stop(
     # the stop level is the last reading carried on to the stop: within a frame's fill
     assert abs((last[1] - at_stop) - o.reading_error_at_stop) < 0.0005
     assert o.final_m < at_stop  # it went on filling after the stop
+    # and the controller learned its lead from this pour, for the bench's next one
+    assert o.stop_lead_after != PourConfig().stop_lead_time
