@@ -113,11 +113,22 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             # it kept publishing meanwhile. Two CI runs' test process heard no
             # joint_states of the stall's last 0.4 s (best effort, depth 5), by receipt
             # times or by the arm's stamps; those it heard show the arm still.
-            s.spin_until(
-                lambda: int(arm['fake_arm_node'][2]['deadman_stops']) > deadman_stops,
-                5.0,
-                "the deadman's stop in the arm's diagnostics",
-            )
+            try:
+                s.spin_until(
+                    lambda: int(arm['fake_arm_node'][2]['deadman_stops']) > deadman_stops,
+                    5.0,
+                    "the deadman's stop in the arm's diagnostics",
+                )
+            except TimeoutError as exc:
+                # A clean-clone CI run on 2026-12-17 ended here, cause not yet known: keep the
+                # evidence (the arm's own counters, the joint_states heard near the stall).
+                near = [j for j in n.joint_log if stopped - 0.5 < j[3] < resumed + 0.5]
+                raise AssertionError(
+                    f"{exc}; before the stall {deadman_stops}; the arm's diagnostics "
+                    f"{arm['fake_arm_node']}; stall {stopped:.3f}-{resumed:.3f}; "
+                    f'{len(near)} joint_states heard near it, fastest '
+                    f'{max((j[1] for j in near), default=0.0):.4f}'
+                ) from exc
             gap_ms = float(arm['fake_arm_node'][2]['max_tick_gap_ms'])
             print(f"the arm's longest gap between joint_states while moving: {gap_ms:.0f} ms")
             assert gap_ms < 1e3 * stall_s / 2
