@@ -142,7 +142,8 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
             for mode in rows:
                 # learned_lead: as pour_controller_node pours again and again into one
                 # container, each pour starts from the lead time its earlier pours taught
-                cfg = PourConfig(stop_lead_time=lead) if mode == 'learned_lead' else None
+                learned = mode == 'learned_lead'
+                cfg = PourConfig(stop_lead_time=lead) if learned else None
                 o = simulate_pour(
                     model,
                     c,
@@ -156,9 +157,9 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
                     f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: '
                     f'final {o.final_m * 1e3:6.1f} mm '
                     f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}'
-                    + (f', lead {lead:.3f} -> {o.stop_lead_after:.3f} s' if cfg else '')
+                    + (f', lead {lead:.3f} -> {o.stop_lead_after:.3f} s' if learned else '')
                 )
-                if mode == 'learned_lead':
+                if learned:
                     lead = o.stop_lead_after
 
     def summary(outs):
