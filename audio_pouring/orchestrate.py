@@ -25,6 +25,7 @@ from .latency import chunk_publication
 from .messages import ARM_READY
 from .params import NODES
 from .rosenv import apply_to_this_process
+from .rosenv import clean_dead_shm
 from .rosenv import ros_env
 
 NODE_MODULES = {node: f'audio_pouring.nodes.{node}' for node in NODES}
@@ -71,6 +72,7 @@ class NodeProcesses:
         self.env = ros_env(domain_id, self.workdir)
         self.procs = {}
         self.one_shot = set()
+        self.killed = False  # a process died without closing its shared memory
 
     def start(self, exe, params=None, remaps=None, name=None, one_shot=False, env=None):
         """Start a node; one_shot: it may end by itself (exit 0), e.g. a replay; env: extra."""
@@ -115,6 +117,7 @@ class NodeProcesses:
         p = self.procs.pop(name)
         p.send_signal(sig)
         p.wait(timeout=10)
+        self.killed = True
 
     def stop_all(self, timeout=5.0):
         for p in self.procs.values():
@@ -127,6 +130,7 @@ class NodeProcesses:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+            self.killed = self.killed or p.returncode < 0
 
     def __enter__(self):
         apply_to_this_process(self.env)  # the in-process monitor joins the same graph
@@ -134,6 +138,8 @@ class NodeProcesses:
 
     def __exit__(self, exc_type, *exc):
         self.stop_all()
+        if self.killed:
+            clean_dead_shm()
         if not self._remove_workdir:
             return
         if exc_type is None:

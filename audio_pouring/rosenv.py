@@ -10,12 +10,18 @@ Transports cannot be set here: under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 rmw_fastrtps replaces the participant's transports with shared memory + UDPv4
 whatever the XML says (rmw_fastrtps_shared_cpp participant.cpp), so a
 SIGKILLed node leaves its segments in /dev/shm (`fastdds shm clean` removes
-them) and the SIGKILL hazards of eProsima/Fast-DDS#5469 apply.
+them) and the SIGKILL hazards of eProsima/Fast-DDS#5469 apply: on a machine
+that had run the test suite all day, a graph on a reused domain stalled on them
+(a fake arm's joint_states stopped for 0.2 s as a killed mic's port filled).
+NodeProcesses cleans them up after a graph in which it killed a process.
 """
 
 import itertools
 import os
 from pathlib import Path
+import shutil
+import subprocess
+import sys
 import tempfile
 
 # Each graph of a run gets its own domain: a process left over by one test
@@ -51,6 +57,23 @@ def ros_env(domain_id: int = None, workdir: Path = None) -> dict:
         }
     )
     return env
+
+
+def clean_dead_shm() -> str:
+    """
+    Remove the Fast DDS shared-memory ports and segments of processes that died.
+
+    `fastdds shm clean` removes only those whose owner is gone, so it is safe
+    beside live graphs. Returns its report ('' when the tool is not installed).
+    """
+    tool = Path(sys.executable).with_name('fastdds')
+    tool = str(tool) if tool.exists() else shutil.which('fastdds')
+    if not tool:
+        return ''
+    done = subprocess.run(
+        [tool, 'shm', 'clean'], capture_output=True, text=True, timeout=60, check=False
+    )
+    return done.stdout
 
 
 def apply_to_this_process(env: dict) -> None:
