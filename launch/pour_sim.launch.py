@@ -25,7 +25,11 @@ def generate_launch_description():
                 parameters=[{'container': container}],
             ),
             Node(package='audio_pouring', executable='spectrogram_node'),
-            Node(package='audio_pouring', executable='inference_node'),
+            Node(
+                package='audio_pouring',
+                executable='inference_node',
+                parameters=[{'container': container}],
+            ),
             Node(
                 package='audio_pouring',
                 executable='pour_controller_node',

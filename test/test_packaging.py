@@ -1,5 +1,6 @@
 """Packaging: what `ros2 run`, colcon and a pip install rely on."""
 
+import ast
 import os
 from pathlib import Path
 import re
@@ -9,6 +10,7 @@ import sys
 import xml.etree.ElementTree as ET
 
 from audio_pouring.orchestrate import NODE_MODULES
+from audio_pouring.orchestrate import pour_graph
 from audio_pouring.params import NODES
 from audio_pouring.params import params_yaml
 from audio_pouring.params import readme_with_tables
@@ -27,6 +29,31 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks():
     cfg = (ROOT / 'setup.cfg').read_text()
     assert 'script_dir=$base/lib/audio_pouring' in cfg
     assert 'install_scripts=$base/lib/audio_pouring' in cfg
+
+
+def test_the_launch_file_starts_the_nodes_the_orchestrator_does_with_their_container():
+    # (no `launch` package here: read the file's Node(...) calls)
+    tree = ast.parse((ROOT / 'launch' / 'pour_sim.launch.py').read_text())
+    launched = {}
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, 'id', '') == 'Node':
+            kw = {k.arg: k.value for k in call.keywords}
+            params = kw.get('parameters', ast.List(elts=[]))
+            launched[kw['executable'].value] = {
+                key.value for d in params.elts for key in d.keys
+            }
+
+    class Started:
+        nodes = {}
+
+        def start(self, exe, params=None):
+            self.nodes[exe] = set(params or {})
+
+    pour_graph(Started(), 'glass')
+    assert set(launched) == set(Started.nodes)
+    for exe, params in Started.nodes.items():
+        if 'container' in params:
+            assert 'container' in launched[exe], exe
 
 
 def test_every_imported_ros_package_is_declared_in_package_xml():
