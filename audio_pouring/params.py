@@ -70,6 +70,15 @@ INFERENCE = (
     ),
 )
 
+# The arm's joints, as joint_states and joint_trajectory name them: the controller
+# and the arm nodes must agree.
+_JOINT_NAMES = Param(
+    'joint_names',
+    list(UR5_JOINTS),
+    'joint names in UR5 order, as joint_states and joint_trajectory carry them',
+    read_only=True,
+)
+
 CONTROLLER = (
     Param(
         'target_air_column',
@@ -103,6 +112,7 @@ CONTROLLER = (
         'model whose span bounds the target; empty: the shipped one',
         read_only=True,
     ),
+    _JOINT_NAMES,
     Param(
         'start_pose',
         list(_POUR.start_pose),
@@ -179,7 +189,6 @@ CONTROLLER = (
 )
 
 # The arm interface: fake_arm_node and ur5_arm_node take the same commands.
-_JOINT_NAMES = Param('joint_names', list(UR5_JOINTS), 'joint names, UR5 order', read_only=True)
 _ACCELERATION = Param(
     'acceleration',
     _ARM.acceleration,

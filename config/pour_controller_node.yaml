@@ -6,6 +6,8 @@ pour_controller_node:
     container: ''
     containers_file: ''
     model_path: ''
+    joint_names: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint,
+      wrist_2_joint, wrist_3_joint]
     start_pose: [0.0, -1.571, 1.571, -1.571, -1.571, 0.8]
     tilt_joint: 5
     max_tilt: 1.0
@@ -14,7 +16,7 @@ pour_controller_node:
     perception_timeout: 0.5
     joint_state_timeout: 0.2
     max_pour_duration: 40.0
-    hear_timeout: 20.0
+    hear_timeout: 10.0
     no_reading_timeout: 1.0
     stop_compensation: true
     stop_lead_time: 0.38

@@ -13,6 +13,7 @@ import time
 from audio_pouring.config_paths import default_containers_file
 from audio_pouring.core.containers import load_containers
 from audio_pouring.core.control import PourConfig
+from audio_pouring.core.control import UR5_JOINTS
 from audio_pouring.orchestrate import NodeProcesses
 from audio_pouring.orchestrate import pour_graph
 from audio_pouring.orchestrate import Session
@@ -85,6 +86,16 @@ def test_killing_the_mic_aborts_within_perception_timeout():
             print(f'aborted {took * 1e3:.0f} ms after the mic died: {s.node.state}')
             assert 'stale perception' in s.node.state
             assert took <= timeout + 0.05
+
+
+def test_an_arm_whose_joints_have_other_names_pours_when_the_controller_is_told_them():
+    names = [f'ur5_{n}' for n in UR5_JOINTS]  # a driver with a tf prefix
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass', arm={'joint_names': names}, controller={'joint_names': names})
+        with Session(procs) as s:
+            s.wait_connected()
+            s.pour_until_heard(0.5)  # the stream runs: the arm tilted on the commands
+            assert s.node.joint_log[-1][1] > 0.01
 
 
 def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_meanwhile():

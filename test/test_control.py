@@ -138,6 +138,50 @@ def test_aborts(situation, reason):
     assert c.state == PourState.ABORTED and reason in c.result.reason
 
 
+def test_readings_that_come_later_than_perception_timeout_after_their_sound_are_stale():
+    # A pipeline that lags by more than perception_timeout keeps air_column coming,
+    # but the arm must not keep moving on it: the readings are stale, not fresh.
+    lag = CFG.perception_timeout + 0.05
+    c = started()
+    t = 0.0
+    while t < 1.0:
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, 0.09, t if t < 0.5 else t - lag)
+        c.tick(t)
+        if c.state == PourState.ABORTED:
+            break
+        t += 0.016
+    assert c.state == PourState.ABORTED and 'stale perception' in c.result.reason
+    assert f'{lag:.2f} s after its sound' in c.result.reason
+    assert 0.5 + CFG.perception_timeout <= t <= 0.5 + CFG.perception_timeout + 0.02
+    assert c.stale_readings == pytest.approx((t - 0.5) / 0.016, abs=1)
+    # nor does a new pour start on them
+    c.on_joints(t, HOME, [0.0] * 6)  # back at rest
+    c.tick(t)
+    c.on_air_column(t, None, t - lag)
+    with pytest.raises(PourError, match='after its sound'):
+        c.start(t)
+
+
+def test_after_joint_states_stop_the_arm_is_only_held_until_they_come_again():
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
+    tilted = list(HOME)
+    tilted[5] += 0.3
+    c.on_joints(t, tilted, [0.0] * 6)  # the last joint_states: still, tilted
+    cmds = []
+    while t < 2.0:
+        c.on_air_column(t, 0.09)
+        cmds.append(c.tick(t))
+        t += 0.016
+    assert c.state == PourState.ABORTED and 'arm fault' in c.result.reason
+    # Never a move toward the start pose from where the arm was last heard to be
+    assert {cmd.kind for cmd in cmds[-50:]} == {'stop'}
+    c.on_joints(t, tilted, [0.0] * 6)  # heard again: now it goes back
+    cmd = c.tick(t)
+    assert cmd.kind == 'move' and cmd.positions == HOME
+
+
 def test_a_controller_that_was_itself_asleep_reads_its_queue_before_judging():
     c = started()
     _, t = feed(c, 0.0, 1.0, lambda t: 0.09)

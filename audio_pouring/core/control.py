@@ -87,10 +87,13 @@ class PourConfig:
     max_tilt: float = 1.0  # rad beyond the start pose
     tilt_speed: float = 0.05  # rad/s
     return_speed: float = 1.0  # rad/s
-    perception_timeout: float = 0.5  # s without any air_column message
+    perception_timeout: float = 0.5  # s without a fresh air_column message
     joint_state_timeout: float = 0.2  # s without joint_states
     max_pour_duration: float = 40.0  # s from start
-    hear_timeout: float = 20.0  # s from start until the pour must be heard
+    # s from start until the pour must be heard. The simulated 450 mL source pours
+    # 2.8 s into the tilt; at 10 s, 0.5 rad into it, one with 260 mL left. Full tilt is
+    # 20 s: a dead microphone must not let the whole tilt pour unheard.
+    hear_timeout: float = 10.0
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
     stop_lead_time: float = 0.38  # s of filling after the stop command (bench-measured)
@@ -150,6 +153,8 @@ class PourController:
         self._last_tick = None
         self._awake_since = None  # the first tick after the controller's own last stall
         self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
+        self.stale_readings = 0  # readings dropped for coming too late after their sound
+        self._stale_lag = None  # s: how late the stale readings since the last fresh one came
         self.stop_lead_time = cfg.stop_lead_time  # learned across pours
 
     # --- inputs -----------------------------------------------------------
@@ -175,11 +180,18 @@ class PourController:
         Take a reading in metres, or None for 'no reading'.
 
         heard_at: when its sound was heard (its stamp), on this controller's clock; the
-        runs of readings, the rate and the stop go by it. Missing, in the future or
-        older than perception_timeout (another clock), it is taken as now.
+        runs of readings, the rate and the stop go by it. Missing or in the future
+        (another clock), it is taken as now. Older than perception_timeout, the
+        reading is stale: counted and dropped, it does not keep perception fresh, so
+        a pipeline that lags by more than that aborts the pour as one that stopped.
         """
+        if heard_at is not None and heard_at < now - self.cfg.perception_timeout:
+            self.stale_readings += 1
+            self._stale_lag = now - heard_at
+            return
         self._last_message = now
-        if heard_at is None or not now - self.cfg.perception_timeout <= heard_at <= now:
+        self._stale_lag = None
+        if heard_at is None or heard_at > now:
             heard_at = now
         if air_column is None:
             return
@@ -219,7 +231,9 @@ class PourController:
         if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
             raise PourError('no fresh joint_states from the arm')
         if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
-            raise PourError('no fresh air_column: is inference_node running and connected?')
+            raise PourError(
+                'no fresh air_column: is inference_node running and connected?' + self._lag_note()
+            )
         self._readings.clear()
         self._settling.clear()
         self._run_over = False
@@ -272,6 +286,26 @@ class PourController:
                 return True
         return False
 
+    def _silent_for(self, now, last) -> float:
+        # Ages count from when this controller woke up at the latest: after a stall
+        # of its own, the messages of the stall wait unread in its queue, and the
+        # executor drains them over several callbacks (each of which ticks).
+        return now - max(self._awake_since, -math.inf if last is None else last)
+
+    def _joints_fresh(self, now) -> bool:
+        return (
+            self._joints is not None
+            and self._silent_for(now, self._joints[0]) <= self.cfg.joint_state_timeout
+        )
+
+    def _lag_note(self) -> str:
+        if self._stale_lag is None:
+            return ''
+        return (
+            f' (it comes {self._stale_lag:.2f} s after its sound was heard: a pipeline that '
+            'lags, or clocks that differ between hosts)'
+        )
+
     def _fault(self, now) -> Optional[str]:
         cfg = self.cfg
         if self._arm_fault:
@@ -283,19 +317,22 @@ class PourController:
             return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
 
         def silent_for(last):
-            # Ages count from when this controller woke up at the latest: after a stall
-            # of its own, the messages of the stall wait unread in its queue, and the
-            # executor drains them over several callbacks (each of which ticks).
-            return now - max(self._awake_since, -math.inf if last is None else last)
+            return self._silent_for(now, last)
 
-        if self._joints is None or silent_for(self._joints[0]) > cfg.joint_state_timeout:
+        if not self._joints_fresh(now):
             return f'arm fault: no joint_states for more than {cfg.joint_state_timeout:.3f} s'
         if self.state != PourState.POURING:
             return None
         if silent_for(self._last_message) > cfg.perception_timeout:
-            return f'stale perception: no air_column for more than {cfg.perception_timeout:.3f} s'
+            return (
+                f'stale perception: no air_column for more than {cfg.perception_timeout:.3f} s'
+                + self._lag_note()
+            )
         if self._heard_at is None and now - self.result.start_time > cfg.hear_timeout:
-            return f'no pour heard within hear_timeout {cfg.hear_timeout:.1f} s'
+            return (
+                f'no pour heard within hear_timeout {cfg.hear_timeout:.1f} s: is the microphone '
+                'live and near the pour? (a source with little left pours later in the tilt)'
+            )
         heard = self._heard_at is not None
         if heard and silent_for(self._last_reading_at) > cfg.no_reading_timeout:
             return f'no reading for more than {cfg.no_reading_timeout:.2f} s during the pour'
@@ -325,16 +362,19 @@ class PourController:
             self._phase = 'stop'
         if self._phase == 'tilt':
             return self._move_toward(self._tilt_goal(), cfg.tilt_speed)
+        # After the stop, the arm moves only on joint_states heard now: on old ones it
+        # would be steered by where it was, and the commands would feed its deadman.
+        fresh = self._joints_fresh(now)
         if self._phase == 'stop':
-            if self._joints and max(map(abs, self._joints[2])) < cfg.settled_velocity:
+            if fresh and max(map(abs, self._joints[2])) < cfg.settled_velocity:
                 self._phase = 'return'
                 if self.state == PourState.STOPPING:
                     self.state = self.result.state = PourState.RETURNING
             else:
                 return Command('stop')
         if self._phase == 'return':
-            if self._joints is None:
-                return Command('stop')
+            if not fresh:
+                return Command('stop')  # held until the arm is heard again
             err = max(abs(a - b) for a, b in zip(self._joints[1], cfg.start_pose))
             if (
                 err <= cfg.position_tolerance

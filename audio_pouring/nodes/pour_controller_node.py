@@ -88,6 +88,9 @@ class PourControllerNode(Node):
         _, reason = self.target(values)
         if reason:
             return reason
+        names = values['joint_names']
+        if len(names) != len(UR5_JOINTS) or len(set(names)) != len(names):
+            return f'joint_names needs {len(UR5_JOINTS)} different names, UR5 order'
         if len(values['start_pose']) != len(UR5_JOINTS):
             return f'start_pose needs {len(UR5_JOINTS)} joint positions'
         return None
@@ -128,10 +131,11 @@ class PourControllerNode(Node):
     def on_joint_states(self, msg):
         if self.joint_index is None or len(msg.name) != len(self.joint_index):
             try:
-                self.joint_index = [list(msg.name).index(n) for n in UR5_JOINTS]
+                self.joint_index = [list(msg.name).index(n) for n in self.p['joint_names']]
             except ValueError:
                 self.get_logger().error(
-                    f'joint_states lacks UR5 joints: {list(msg.name)}', throttle_duration_sec=5.0
+                    f'joint_states {list(msg.name)} lacks joint_names {self.p["joint_names"]}',
+                    throttle_duration_sec=5.0,
                 )
                 return
         pos = [msg.position[i] for i in self.joint_index]
@@ -147,7 +151,8 @@ class PourControllerNode(Node):
         self.step()
 
     def on_air_column(self, msg):
-        self.ctl.on_air_column(self.now(), reading_of(msg), seconds(msg.header.stamp))
+        stamp = seconds(msg.header.stamp)
+        self.ctl.on_air_column(self.now(), reading_of(msg), stamp or None)  # 0: unstamped
         if self.ctl.state == PourState.POURING:
             self.step()
 
@@ -194,7 +199,7 @@ class PourControllerNode(Node):
     def trajectory(self, cmd) -> JointTrajectory:
         msg = JointTrajectory()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.joint_names = list(UR5_JOINTS)
+        msg.joint_names = list(self.p['joint_names'])
         if cmd.kind == 'move':
             secs = int(cmd.duration)
             pt = JointTrajectoryPoint(
@@ -252,6 +257,7 @@ class PourControllerNode(Node):
                 'last_reading': r.last_reading if r.last_reading is not None else float('nan'),
                 'rate_m_s': self.ctl.rate() or 0.0,
                 'stop_lead_time_s': self.ctl.stop_lead_time,
+                'stale_readings': self.ctl.stale_readings,
                 'reason': r.reason,
             },
         )
