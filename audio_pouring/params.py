@@ -231,7 +231,8 @@ UR5_ARM = (
     _ACCELERATION,
     _STOP_DECELERATION,
     _DEADMAN,
-    Param('max_speed', 1.0, 'joint speed cap for every move (rad/s)', (0.01, 3.15)),
+    # ur_rtde's moveJ refuses more than 3.14 rad/s (ValueError)
+    Param('max_speed', 1.0, 'joint speed cap for every move (rad/s)', (0.01, 3.14)),
     Param(
         'move_horizon',
         0.5,
@@ -251,9 +252,10 @@ UR5_ARM = (
     ),
     Param(
         'rtde_frequency',
-        500.0,
-        'RTDE update rate (Hz): 500 for e-Series, 125 for CB3',
-        (10.0, 500.0),
+        0.0,
+        'RTDE update rate (Hz); 0: what the controller supports, as ur_rtde reads it from '
+        'its version (500 for e-Series, 125 for CB3)',
+        (0.0, 500.0),
         read_only=True,
     ),
     Param('publish_rate', 250.0, 'joint_states rate (Hz)', (125.0, 500.0), read_only=True),

@@ -11,7 +11,7 @@ ur5_arm_node:
     move_horizon: 0.5
     lower_limits: [-6.28, -6.28, -6.28, -6.28, -6.28, -6.28]
     upper_limits: [6.28, 6.28, 6.28, 6.28, 6.28, 6.28]
-    rtde_frequency: 500.0
+    rtde_frequency: 0.0
     publish_rate: 250.0
     link_timeout: 0.06
     connect_timeout: 5.0

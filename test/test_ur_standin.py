@@ -11,6 +11,7 @@ import struct
 import threading
 import time
 
+from audio_pouring.arm.ur_link import URLink
 from audio_pouring.sim.ur_standin import DASHBOARD_PORT
 from audio_pouring.sim.ur_standin import RTDE_PORT
 from audio_pouring.sim.ur_standin import UR5_HOME
@@ -246,3 +247,23 @@ def test_close_frees_ports(connect):
         assert threading.active_count() == threads
     with pytest.raises(ConnectionRefusedError):
         rtde_version_handshake('127.0.0.16')
+
+
+def test_a_command_ur_rtde_refuses_comes_up_the_link_with_its_reason():
+    # (a speed above 3.14 rad/s: ur_rtde's moveJ raises ValueError)
+    standin = URStandInProcess('127.0.0.17').start()
+    link = URLink('127.0.0.17')
+    try:
+        got = []
+        wait_for(lambda: got.extend(link.receive()) or ('connected', '127.0.0.17') in got, 30,
+                 'connected')
+        link.send('move', UR5_HOME, 3.5, 1.0, 0.5, 4.0)
+        wait_for(lambda: got.extend(link.receive()) or any(m[0] == 'error' for m in got), 10,
+                 'the error')
+        reason = next(m[1] for m in got if m[0] == 'error')
+        print(reason)
+        assert 'ValueError' in reason and '3.14' in reason
+        wait_for(lambda: not link.alive, 10, 'the child to end')
+    finally:
+        link.close(wait=True)
+        standin.close()

@@ -109,6 +109,11 @@ def _run(conn, host, frequency, stream_hz, probe_timeout):
             time.sleep(max(0.0, next_t - time.monotonic()))
     except (EOFError, BrokenPipeError, OSError):
         pass  # the node is gone or closed the link: stop the arm on the way out
+    except Exception as exc:  # ur_rtde refused a command or failed: say why, then stop
+        try:
+            conn.send(('error', f'ur_rtde failed: {type(exc).__name__}: {exc}'))
+        except OSError:
+            pass
     finally:
         try:
             ctl.stopJ(last_decel, False)
@@ -121,7 +126,7 @@ def _run(conn, host, frequency, stream_hz, probe_timeout):
 class URLink:
     """The node's end: start the child, send commands, read what came up."""
 
-    def __init__(self, host, frequency=500.0, stream_hz=250.0, probe_timeout=0.8):
+    def __init__(self, host, frequency=-1.0, stream_hz=250.0, probe_timeout=0.8):
         ctx = multiprocessing.get_context('spawn')  # no fork of a DDS process
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(

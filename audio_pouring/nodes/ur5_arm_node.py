@@ -96,7 +96,9 @@ class UR5ArmNode(Node):
 
     # --- the link -----------------------------------------------------------
     def connect(self):
-        self.link = URLink(self.p['robot_ip'], self.p['rtde_frequency'], self.p['publish_rate'])
+        # (ur_rtde takes -1 for the controller's own rate)
+        rate = self.p['rtde_frequency'] or -1.0
+        self.link = URLink(self.p['robot_ip'], rate, self.p['publish_rate'])
         self.connected, self.state, self.clock_advanced_at = False, None, None
         self.script_stopped_at = None
 
@@ -148,6 +150,8 @@ class UR5ArmNode(Node):
     def poll_link(self, now):
         for kind, *body in self.link.receive():
             if kind == 'error':
+                if self.connected:  # it failed under a running arm: a fault, as a lost link
+                    self.set_fault(body[0])
                 self.drop(body[0], now)
                 return
             if kind == 'connected':
