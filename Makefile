@@ -21,7 +21,7 @@ $(VENV)/.system: Makefile
 	fi
 	mkdir -p $(VENV) && touch $@
 
-$(VENV)/.deps: requirements.txt $(VENV)/.system
+$(VENV)/.deps: requirements.txt requirements-core.txt $(VENV)/.system
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade 'pip<26' 'setuptools<80' wheel
 	$(PY) -m pip install --quiet -r requirements.txt

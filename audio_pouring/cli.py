@@ -16,6 +16,17 @@ def _threads(n):
     torch.set_num_threads(n)
 
 
+def mouth_radius_m(text) -> float:
+    from .core.containers import MAX_RADIUS_M
+
+    r = float(text)
+    if not 0.0 < r <= MAX_RADIUS_M:
+        raise argparse.ArgumentTypeError(
+            f'{text}: a mouth radius in metres, 0 .. {MAX_RADIUS_M:g} (is this millimetres?)'
+        )
+    return r
+
+
 def cmd_train(a):
     _threads(a.threads)
     if a.bags:
@@ -206,7 +217,9 @@ def build_parser():
     s.add_argument('--plot', help='write a PNG of spectrogram and H_a')
     s.add_argument('--model', default=str(default_model_path()))
     s.add_argument(
-        '--mouth-radius', type=float, help='container mouth radius (m): adds the physics estimate'
+        '--mouth-radius',
+        type=mouth_radius_m,
+        help='container mouth radius (m): adds the physics estimate',
     )
     s.set_defaults(func=cmd_estimate)
     d = sub.add_parser('demo', help='the simulated closed-loop pour, every node its own process')

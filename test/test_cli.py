@@ -71,6 +71,15 @@ def test_estimate_explains_a_bad_recording(tmp_path, content, capsys, tiny_model
     assert 'bad.wav' in err and 'error' in err
 
 
+def test_a_mouth_radius_in_millimetres_is_refused(stereo_wav, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(['estimate', str(stereo_wav), '--csv', str(tmp_path / 'x.csv'), '--mouth-radius',
+              '30'])
+    assert exit_.value.code == 2
+    assert 'millimetres' in capsys.readouterr().err
+    assert not (tmp_path / 'x.csv').exists()
+
+
 def test_a_missing_model_is_a_clear_error(stereo_wav, tmp_path, capsys):
     assert (
         main(

@@ -40,6 +40,12 @@ def test_bad_profiles_are_rejected(profile):
         cont.Container('bad', profile)
 
 
+@pytest.mark.parametrize('profile', [((0, 30), (120, 30)), ((0.0, 30.0), (0.12, 30.0))])
+def test_a_profile_in_millimetres_is_refused_as_such(profile):
+    with pytest.raises(ValueError, match='millimetres'):
+        cont.Container('mm', profile)
+
+
 def test_load_containers(tmp_path):
     p = tmp_path / 'c.yaml'
     p.write_text('containers:\n  glass: {profile: [[0, 0.03], [0.12, 0.033]]}\n')

@@ -16,6 +16,10 @@ import numpy as np
 import yaml
 
 
+# Beyond these a profile is not a container a UR5 pours into: most likely millimetres
+MAX_HEIGHT_M, MAX_RADIUS_M = 1.0, 0.3
+
+
 @dataclass(frozen=True)
 class Container:
     name: str
@@ -32,6 +36,11 @@ class Container:
             raise ValueError(f'container {self.name!r}: heights must start at 0 and increase')
         if np.any(pts[:, 1] <= 0):
             raise ValueError(f'container {self.name!r}: radii must be positive')
+        if pts[-1, 0] > MAX_HEIGHT_M or np.any(pts[:, 1] > MAX_RADIUS_M):
+            raise ValueError(
+                f'container {self.name!r}: {pts[-1, 0]:g} high, radius up to '
+                f'{pts[:, 1].max():g}: profiles are in metres (is this millimetres?)'
+            )
         if self.calibration and (np.ndim(self.calibration) != 2 or len(self.calibration) < 3):
             raise ValueError(
                 f'container {self.name!r}: calibration needs >= 3 [grams, air_column_m] pairs'
