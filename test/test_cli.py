@@ -130,7 +130,11 @@ def test_the_controller_hears_the_real_pour_as_one_and_stops_it_at_its_target():
     readings, _, _ = estimate(REAL, default_model_path(), 0.03)
     heard = [r for r in readings if r.air_column_mm is not None]
     target = 0.5 * (heard[30].air_column_mm + heard[-30].air_column_mm) / 1e3
-    c = PourController(PourConfig(target_air_column=target, stop_compensation=False))
+    # (the recording runs 10.7 s before the pour starts: more than the hear_timeout a
+    # pour started by the controller gets)
+    c = PourController(
+        PourConfig(target_air_column=target, stop_compensation=False, hear_timeout=30.0)
+    )
     c.on_joints(0.0, c.cfg.start_pose, [0.0] * 6)
     c.on_air_column(0.0, None)
     c.start(0.0)
