@@ -11,9 +11,10 @@ rmw_fastrtps replaces the participant's transports with shared memory + UDPv4
 whatever the XML says (rmw_fastrtps_shared_cpp participant.cpp), so a
 SIGKILLed node leaves its segments in /dev/shm (`fastdds shm clean` removes
 them) and the SIGKILL hazards of eProsima/Fast-DDS#5469 apply: on a machine
-that had run the test suite all day, a graph on a reused domain stalled on them
-(a fake arm's joint_states stopped for 0.2 s as a killed mic's port filled).
-NodeProcesses cleans them up after a graph in which it killed a process.
+whose /dev/shm held 842 such files after a day of test runs, the mic-kill test
+aborted on 'no joint_states' (the arm's writer stalled, most likely on a dead
+port), and passed again once they were removed. NodeProcesses cleans up after
+a graph in which a process was killed.
 """
 
 import itertools
