@@ -315,15 +315,11 @@ class PourController:
             and now - self.result.start_time > cfg.max_pour_duration
         ):
             return f'max_pour_duration {cfg.max_pour_duration:.1f} s exceeded'
-
-        def silent_for(last):
-            return self._silent_for(now, last)
-
         if not self._joints_fresh(now):
             return f'arm fault: no joint_states for more than {cfg.joint_state_timeout:.3f} s'
         if self.state != PourState.POURING:
             return None
-        if silent_for(self._last_message) > cfg.perception_timeout:
+        if self._silent_for(now, self._last_message) > cfg.perception_timeout:
             return (
                 f'stale perception: no air_column for more than {cfg.perception_timeout:.3f} s'
                 + self._lag_note()
@@ -334,7 +330,7 @@ class PourController:
                 'live and near the pour? (a source with little left pours later in the tilt)'
             )
         heard = self._heard_at is not None
-        if heard and silent_for(self._last_reading_at) > cfg.no_reading_timeout:
+        if heard and self._silent_for(now, self._last_reading_at) > cfg.no_reading_timeout:
             return f'no reading for more than {cfg.no_reading_timeout:.2f} s during the pour'
         return None
 
