@@ -131,8 +131,9 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
                     "the deadman's stop in the arm's diagnostics",
                 )
             except TimeoutError as exc:
-                # A clean-clone CI run on 2026-12-17 ended here, cause not yet known: keep the
-                # evidence (the arm's own counters, the joint_states heard near the stall).
+                # A local clean-clone run on 2026-12-17 ended here, most likely on the shared
+                # memory a day of SIGKILLed nodes had left (rosenv; NodeProcesses now cleans
+                # it): keep the evidence (the arm's counters, the joint_states near the stall).
                 near = [j for j in n.joint_log if stopped - 0.5 < j[3] < resumed + 0.5]
                 raise AssertionError(
                     f"{exc}; before the stall {deadman_stops}; the arm's diagnostics "
