@@ -93,8 +93,10 @@ def test_the_dds_floor_relays_time_each_audio_chunk_through_two_hops():
             relayed = np.array([c for *_, c in n.floor if src[0] - 1e-3 < c < src[-1] + 1e-3])
             print(f'{published} chunks published, {len(relayed)} relayed, {len(seq)} heard')
             assert abs(len(relayed) - published) <= 3, (len(relayed), published)
-            # none twice: relayed chunks are a chunk's length (16 ms) apart
-            assert np.all(np.diff(np.sort(relayed)) > 5e-3)
+            # none twice: a chunk relayed twice carries its publication time twice. (Not
+            # a chunk's length apart: a clean-clone run saw fake_mic catch up by publishing
+            # two chunks 0.23 ms apart.)
+            assert np.all(np.diff(np.sort(relayed)) > 0.0)
             procs.check_alive()
 
 
