@@ -74,8 +74,12 @@ def test_pours_stop_on_target(container):
 
 def test_killing_the_mic_aborts_within_perception_timeout():
     timeout = 0.25
+    # The arm's joint_states get the patience the UR tests give them: one CI run
+    # aborted 174 ms after the kill on 'no joint_states for more than 0.200 s'
+    # (an abort, but on the arm, which is not what this test kills).
+    controller = {'perception_timeout': timeout, 'joint_state_timeout': 0.5}
     with NodeProcesses() as procs:
-        pour_graph(procs, 'glass', controller={'perception_timeout': timeout})
+        pour_graph(procs, 'glass', controller=controller)
         with Session(procs) as s:
             s.wait_connected()
             s.pour_until_heard()
@@ -83,7 +87,11 @@ def test_killing_the_mic_aborts_within_perception_timeout():
             killed = time.monotonic()
             s.spin_until(lambda: s.node.state.startswith('ABORTED'), 5.0, 'ABORTED')
             took = time.monotonic() - killed
-            print(f'aborted {took * 1e3:.0f} ms after the mic died: {s.node.state}')
+            arm = s.node.diagnostics.get('fake_arm_node', (None, '', {}))[2]
+            print(
+                f'aborted {took * 1e3:.0f} ms after the mic died: {s.node.state}; the arm '
+                f"went {arm.get('max_tick_gap_ms', '?')} ms at most without joint_states"
+            )
             assert 'stale perception' in s.node.state
             assert took <= timeout + 0.05
 

@@ -10,7 +10,7 @@ The deadman lives here too, next to the robot: a move that gets no heartbeat
 for its deadman timeout is stopped even when the node itself has stalled.
 
 Messages up: ('connected', host), ('error', reason), ('state', RobotState),
-('deadman',) when it stopped a move.
+('deadman', silent_s) when it stopped a move that had heard nothing for silent_s.
 Messages down: ('move', q, speed, acceleration, deadman_timeout, deceleration),
 ('leg', ...the same): the next leg of a move (not a sign of life: a node that
 kept sending legs after its commands stopped must not defeat the deadman),
@@ -87,10 +87,11 @@ def _run(conn, host, frequency, stream_hz, probe_timeout):
                 elif cmd[0] == 'stop':
                     last_decel, deadman = cmd[1], None
                     ctl.stopJ(last_decel, True)
-            if deadman is not None and time.monotonic() - deadman[1] > deadman[0]:
+            silent = time.monotonic() - deadman[1] if deadman is not None else 0.0
+            if deadman is not None and silent > deadman[0]:
                 ctl.stopJ(last_decel, True)
                 deadman = None
-                conn.send(('deadman',))
+                conn.send(('deadman', silent))
             # the script flag first: a stop ends the script after it sets the
             # safety flags, so this order never reads 'script ended' for a stop
             running = ctl.isProgramRunning()

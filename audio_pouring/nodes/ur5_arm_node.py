@@ -75,6 +75,7 @@ class UR5ArmNode(Node):
             'ticks': 0,
             'faults': 0,
             'max_clock_gap_ms': 0.0,  # longest the robot clock stood still (link quality)
+            'deadman_silence_ms': 0.0,  # how long the last deadman stop had heard nothing
         }
         self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.state_pub = self.create_publisher(String, 'arm_state', LATCHED_QOS)
@@ -163,7 +164,11 @@ class UR5ArmNode(Node):
             elif kind == 'deadman':
                 self.goal = None
                 self.counts['deadman_stops'] += 1
-                self.get_logger().warn('no command within deadman_timeout: stopped')
+                self.counts['deadman_silence_ms'] = 1e3 * body[0]
+                self.get_logger().warn(
+                    f'no command for {body[0]:.3f} s (deadman_timeout '
+                    f'{self.p["deadman_timeout"]:.3f} s): stopped'
+                )
         if not self.connected:
             if not self.link.alive:
                 self.drop('the ur_rtde process ended', now)
