@@ -6,15 +6,18 @@ Fast DDS profile that announces a new participant 20 times in its first
 2 s, so two fresh processes find each other in < 1 s instead of ~2.5 s a third
 of the time (ros2-wheels-facts.md).
 
-Transports cannot be set here: under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-rmw_fastrtps replaces the participant's transports with shared memory + UDPv4
-whatever the XML says (rmw_fastrtps_shared_cpp participant.cpp), so a
-SIGKILLed node leaves its segments in /dev/shm (`fastdds shm clean` removes
-them) and the SIGKILL hazards of eProsima/Fast-DDS#5469 apply: on a machine
-whose /dev/shm held 842 such files after a day of test runs, the mic-kill test
-aborted on 'no joint_states' (the arm's writer stalled, most likely on a dead
-port), and passed again once they were removed. NodeProcesses cleans up after
-a graph in which a process was killed.
+User data goes over UDPv4 on 127.0.0.1 (the profile's default unicast
+locator); discovery keeps what ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST gives
+it (rmw_fastrtps sets shared memory + UDPv4 for it whatever the XML says).
+Why: over shared memory, a SIGKILLed subscriber can black out a writer's
+delivery to all its other readers for about a second (as long as Fast
+DDS's SHM port health check waits, healthy_check_timeout_ms). Killing fake_mic_node mid-pour
+with one core kept busy, the controller lost the arm's joint_states for
+969-1004 ms, beginning ~40 ms after the kill, in 2 of 15 runs (the arm's own
+timer never went 30 ms without a tick) and aborted on 'no joint_states'; CI
+saw it once. With user data on UDP: 0 of 10. A SIGKILLed node still leaves
+its discovery segments in /dev/shm; NodeProcesses cleans up after a graph
+in which a process was killed (`fastdds shm clean`).
 """
 
 import itertools
@@ -31,7 +34,9 @@ _domains = (1 + (os.getpid() * 7 + k) % 230 for k in itertools.count())
 
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <participant profile_name="default_participant" is_default_profile="true"><rtps><builtin>
+  <participant profile_name="default_participant" is_default_profile="true"><rtps>
+    <defaultUnicastLocatorList><locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+    </defaultUnicastLocatorList><builtin>
     <discovery_config><initialAnnouncements><count>20</count>
       <period><nanosec>100000000</nanosec></period></initialAnnouncements></discovery_config>
   </builtin></rtps></participant>

@@ -74,12 +74,11 @@ def test_pours_stop_on_target(container):
 
 def test_killing_the_mic_aborts_within_perception_timeout():
     timeout = 0.25
-    # The arm's joint_states get the patience the UR tests give them: one CI run
-    # aborted 174 ms after the kill on 'no joint_states for more than 0.200 s'
-    # (an abort, but on the arm, which is not what this test kills).
-    controller = {'perception_timeout': timeout, 'joint_state_timeout': 0.5}
+    # One CI run aborted here 174 ms after the kill on 'no joint_states for more
+    # than 0.200 s': the kill had blacked out the arm's shared-memory delivery to
+    # the controller (rosenv; user data now goes over UDP)
     with NodeProcesses() as procs:
-        pour_graph(procs, 'glass', controller=controller)
+        pour_graph(procs, 'glass', controller={'perception_timeout': timeout})
         with Session(procs) as s:
             s.wait_connected()
             s.pour_until_heard()
