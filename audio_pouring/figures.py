@@ -182,7 +182,7 @@ def markdown() -> str:
     if lat:
         e2e = lat.get('e2e_ms') or {}
         out += [
-            '### Latency across processes (DDS on loopback)',
+            '### Latency across processes (DDS, user data over UDP on loopback)',
             '',
             'Publication to publication (DDS source times), while pouring, from the '
             'audio chunk that completed a frame (so on top of the '
