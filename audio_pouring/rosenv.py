@@ -10,14 +10,15 @@ User data goes over UDPv4 on 127.0.0.1 (the profile's default unicast
 locator); discovery keeps what ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST gives
 it (rmw_fastrtps sets shared memory + UDPv4 for it whatever the XML says).
 Why: over shared memory, a SIGKILLed subscriber can black out a writer's
-delivery to all its other readers for about a second (as long as Fast
-DDS's SHM port health check waits, healthy_check_timeout_ms). Killing fake_mic_node mid-pour
-with one core kept busy, the controller lost the arm's joint_states for
-969-1004 ms, beginning ~40 ms after the kill, in 2 of 15 runs (the arm's own
-timer never went 30 ms without a tick) and aborted on 'no joint_states'; CI
-saw it once. With user data on UDP: 0 of 10. A SIGKILLed node still leaves
-its discovery segments in /dev/shm; NodeProcesses cleans up after a graph
-in which a process was killed (`fastdds shm clean`).
+delivery to all its other readers for about a second (about as long as Fast
+DDS's SHM port health check waits, healthy_check_timeout_ms: an inference).
+Killing fake_mic_node mid-pour with one core kept busy, the controller lost
+the arm's joint_states for 969-1004 ms, beginning ~40 ms after the kill, in
+2 of 15 runs, and aborted on 'no joint_states', while the arm's own timer
+kept ticking (at most 15-18 ms between ticks in those runs); CI saw it once.
+With user data on UDP: 0 of 10. A SIGKILLed node still leaves its discovery
+segments in /dev/shm; NodeProcesses cleans up after a graph in which a
+process was killed (`fastdds shm clean`).
 """
 
 import itertools
