@@ -13,7 +13,9 @@ import time
 
 from audio_pouring.arm.ur_link import URLink
 from audio_pouring.sim.ur_standin import DASHBOARD_PORT
+from audio_pouring.sim.ur_standin import MOVEJ
 from audio_pouring.sim.ur_standin import RTDE_PORT
+from audio_pouring.sim.ur_standin import STOPS
 from audio_pouring.sim.ur_standin import UR5_HOME
 from audio_pouring.sim.ur_standin import URStandIn
 from audio_pouring.sim.ur_standin import URStandInProcess
@@ -264,6 +266,27 @@ def test_a_command_ur_rtde_refuses_comes_up_the_link_with_its_reason():
         print(reason)
         assert 'ValueError' in reason and '3.14' in reason
         wait_for(lambda: not link.alive, 10, 'the child to end')
+    finally:
+        link.close(wait=True)
+        standin.close()
+
+
+def test_a_move_that_hears_nothing_is_stopped_by_the_deadman_which_says_how_long():
+    standin = URStandInProcess('127.0.0.18').start()
+    link = URLink('127.0.0.18')
+    try:
+        got = []
+        wait_for(lambda: got.extend(link.receive()) or ('connected', '127.0.0.18') in got, 30,
+                 'connected')
+        goal = tuple(q + 0.5 for q in UR5_HOME)
+        link.send('move', goal, 0.2, 1.0, 0.3, 4.0)  # deadman_timeout 0.3 s, then no beat
+        wait_for(lambda: got.extend(link.receive()) or any(m[0] == 'deadman' for m in got), 10,
+                 'the deadman')
+        silent = next(m[1] for m in got if m[0] == 'deadman')
+        print(f'the deadman stopped the move after {silent * 1e3:.0f} ms without a command')
+        assert silent > 0.3
+        log = [cmd for _, cmd, _ in standin.commands]
+        assert MOVEJ in log and set(STOPS) & set(log[log.index(MOVEJ):]), log
     finally:
         link.close(wait=True)
         standin.close()

@@ -87,8 +87,8 @@ def _run(conn, host, frequency, stream_hz, probe_timeout):
                 elif cmd[0] == 'stop':
                     last_decel, deadman = cmd[1], None
                     ctl.stopJ(last_decel, True)
-            silent = time.monotonic() - deadman[1] if deadman is not None else 0.0
-            if deadman is not None and silent > deadman[0]:
+            silent = None if deadman is None else time.monotonic() - deadman[1]
+            if silent is not None and silent > deadman[0]:
                 ctl.stopJ(last_decel, True)
                 deadman = None
                 conn.send(('deadman', silent))
