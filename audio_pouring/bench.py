@@ -131,11 +131,12 @@ CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40
 def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     from .closed_loop import simulate_pour
     from .core.control import PourConfig
+    from .core.control import StopLead
 
     rows = {'compensated': [], 'uncompensated': [], 'learned_lead': []}
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]
-        lead = PourConfig().stop_lead_time
+        lead = StopLead(PourConfig().stop_lead_time)
         for j, target in enumerate(targets):
             if target >= c.height - 0.01 or c.volume_for_air_column(target) > 400e-6:
                 continue  # the source holds 450 mL; keep every pour reachable
@@ -143,13 +144,13 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
                 # learned_lead: as pour_controller_node pours again and again into one
                 # container, each pour starts from the lead time its earlier pours taught
                 learned = mode == 'learned_lead'
-                cfg = PourConfig(stop_lead_time=lead) if learned else None
+                lead_before = lead.time
                 o = simulate_pour(
                     model,
                     c,
                     target,
                     compensation=mode != 'uncompensated',
-                    pour_cfg=cfg,
+                    stop_lead=lead if learned else None,
                     seed=1000 + j,
                 )
                 rows[mode].append(o)
@@ -157,10 +158,8 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
                     f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: '
                     f'final {o.final_m * 1e3:6.1f} mm '
                     f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}'
-                    + (f', lead {lead:.3f} -> {o.stop_lead_after:.3f} s' if learned else '')
+                    + (f', lead {lead_before:.3f} -> {o.stop_lead_after:.3f} s' if learned else '')
                 )
-                if learned:
-                    lead = o.stop_lead_after
 
     def summary(outs):
         e = np.array([abs(o.error_m) for o in outs]) * 1e3

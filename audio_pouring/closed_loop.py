@@ -19,6 +19,7 @@ from .core.containers import Container
 from .core.control import PourConfig
 from .core.control import PourController
 from .core.control import PourState
+from .core.control import StopLead
 from .core.estimator import StreamingEstimator
 from .core.model import PouringNet
 from .sim.scene import PouringScene
@@ -54,12 +55,18 @@ def simulate_pour(
     *,
     compensation=True,
     pour_cfg: PourConfig = None,
+    stop_lead: StopLead = None,
     seed=0,
     max_s=60.0,
     record=False,
     **scene_kwargs
 ) -> PourOutcome:
-    """One pour; scene_kwargs go to PouringScene (noise, snr_db, gain_db, ...)."""
+    """
+    One pour; scene_kwargs go to PouringScene (noise, snr_db, gain_db, ...).
+
+    stop_lead: the lead time the controller goes on from and learns into, as
+    pour_controller_node's does across its pours; None: pour_cfg's, afresh.
+    """
     base = pour_cfg or PourConfig()
     cfg = PourConfig(
         **{**base.__dict__, 'target_air_column': target_m, 'stop_compensation': compensation}
@@ -68,7 +75,7 @@ def simulate_pour(
     world, block_s = scene.world, scene.block_s
     arm = SimArm(cfg.start_pose, ArmLimits())
     est = StreamingEstimator(model, scene.sample_rate, container.mouth_radius)
-    ctl = PourController(cfg)
+    ctl = PourController(cfg, stop_lead)
     t = 0.0
     ctl.on_joints(t, arm.pos, arm.vel)
     ctl.on_air_column(t, None)  # in lockstep, perception is alive by construction

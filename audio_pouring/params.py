@@ -175,7 +175,8 @@ CONTROLLER = (
         'adapt_stop_lead',
         _POUR.adapt_stop_lead,
         'learn stop_lead_time from each pour that ends DONE (the level heard after the '
-        'stop against the reading and rate at the stop); setting stop_lead_time restarts it',
+        'stop against the reading and rate at the stop, weighed by that rate squared); '
+        'setting stop_lead_time restarts it',
     ),
     Param('rate_window', _POUR.rate_window, 'readings used for the H_a rate (s)', (0.05, 5.0)),
     Param(

@@ -43,6 +43,12 @@ TOLERANCE_M = {'glass': 0.008, 'tall_vase': 0.010}
 DRIPS = {'drip_rate': 20.0, 'drip_decay': 0.8}
 
 
+def _stop_line(procs) -> str:
+    """Return the controller's account of its last stop: reading, rate, level heard, lead."""
+    lines = [x for x in procs.log('pour_controller_node').splitlines() if 'stopped at' in x]
+    return lines[-1].split(']: ', 1)[-1] if lines else 'no stop logged'
+
+
 @pytest.mark.parametrize('container', sorted(TARGETS))
 def test_pours_stop_on_target(container):
     containers = load_containers(default_containers_file())
@@ -54,7 +60,10 @@ def test_pours_stop_on_target(container):
             # from it (README, "The stop lead time learns")
             s.reset_world()
             first = s.pour(0.07)
-            print(f'{container} first pour to 70 mm: {(first.final_m - 0.07) * 1e3:+.1f} mm')
+            print(
+                f'{container} first pour to 70 mm: {(first.final_m - 0.07) * 1e3:+.1f} mm; '
+                + _stop_line(procs)
+            )
             for target in TARGETS[container]:
                 s.reset_world()
                 rec = s.pour(target)
@@ -65,7 +74,9 @@ def test_pours_stop_on_target(container):
                 ) * 1e6
                 print(
                     f'{container} target {target * 1e3:.0f} mm: final {rec.final_m * 1e3:.1f} mm '
-                    f'({err * 1e3:+.1f} mm, {ml:+.1f} mL), {rec.final_state}'
+                    f'({err * 1e3:+.1f} mm, {ml:+.1f} mL), {rec.final_state}; readings - truth '
+                    f'over the last 1 s before the stop '
+                    f'{rec.perception_error_before_stop() * 1e3:+.1f} mm; ' + _stop_line(procs)
                 )
                 assert rec.final_state == 'DONE', rec.states
                 assert abs(err) <= TOLERANCE_M[container]

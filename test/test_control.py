@@ -4,6 +4,7 @@ from audio_pouring.core.control import PourConfig
 from audio_pouring.core.control import PourController
 from audio_pouring.core.control import PourError
 from audio_pouring.core.control import PourState
+from audio_pouring.core.control import StopLead
 from audio_pouring.core.control import validate_target
 import pytest
 
@@ -357,6 +358,19 @@ def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
     assert fixed.stop_lead_time == 0.1
 
 
+def test_a_slow_pour_moves_the_learned_stop_lead_less_than_a_fast_one():
+    # The same misheard level says a longer lead the slower the pour, and makes a
+    # smaller error in the next: least squares weighs each pour by its rate squared.
+    slow, fast = StopLead(0.4), StopLead(0.4)
+    slow.observe(0.003, 1.0)
+    fast.observe(0.015, 1.0)
+    assert 0.4 < slow.time < 0.5 < fast.time
+    assert slow.time - 0.4 < 0.25 * (fast.time - 0.4)
+    for _ in range(8):  # pours that agree bring it to what they say
+        slow.observe(0.01, 0.6)
+    assert slow.time == pytest.approx(0.6, abs=0.01)
+
+
 def _stopped_at_target(settles_at):
     """Return a pour stopped at its 50 mm target (no compensation), its level and the time."""
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
@@ -374,6 +388,19 @@ def test_the_settled_level_is_the_end_of_the_pours_own_readings():
     _, t = feed(c, t, t + 0.01, lambda t: 0.040)  # the stream's last frame, misread 8 mm off
     _, t = feed(c, t, t + 0.2, lambda t: None)  # the stream has fallen silent
     _, t = feed(c, t, t + 0.045, lambda t: 0.030)  # a drop rings, read 18 mm off
+    feed(c, t, t + 0.3, lambda t: None)
+    assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
+
+
+def test_drops_heard_between_silences_are_not_the_settled_level():
+    # A DDS pour's drops came less than HEARD_GAP_S apart, a few 'no reading' frames
+    # between them, read 15-20 mm off the level: heard as settling there, they taught a
+    # stop lead of 2 s, and the next pour, to 40 mm, stopped 12.5 mm short.
+    c, level, t = _stopped_at_target(0.048)
+    _, t = feed(c, t, t + 0.4, level)
+    for _ in range(6):
+        _, t = feed(c, t, t + 0.048, lambda t: None)
+        _, t = feed(c, t, t + 0.032, lambda t: 0.030)
     feed(c, t, t + 0.3, lambda t: None)
     assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
 

@@ -18,13 +18,13 @@ H_a lands on it; the paper just stops at the target and overshoots. Readings
 count at the time their sound was heard (their stamp), not when they came:
 age is how old the last one is at the tick, so a reading that comes late, or
 with others in a bunch from a pipeline that fell behind, neither stops the
-pour late nor skews the rate. The lead time
-learns from each finished pour: the level heard settling after the stop (the
-median of the last readings of the pour's own run, before it falls silent;
-drops that ring on after it are not the level) against the reading and rate
-at the stop says how long the container really kept filling, on this robot
-with this perception latency; an exponential average of that replaces the
-configured value (`adapt_stop_lead`).
+pour late nor skews the rate. The lead time learns from each finished pour:
+the level heard settling after the stop (the median of the last readings of
+the pour's own run, before its first 'no reading'; drops that ring on after
+it are not the level) against the reading and rate at the stop says how long
+the container really kept filling, on this robot with this perception
+latency; a fading average of what the pours say, each weighted by its rate
+squared (StopLead), replaces the configured value (`adapt_stop_lead`).
 
 The pour counts as heard once readings have come without a break for
 `lock_on_time`: a lone reading (a drop still falling from the last pour, a
@@ -56,15 +56,20 @@ UR5_JOINTS = (
 )
 
 
-LEAD_GAIN = 0.5  # weight of the newest pour in the learned stop lead time
+# The learned stop lead time forgets each pour by this factor at the next (so, at
+# equal rates, the newest pour weighs half), and the configured value counts as one
+# pour at PRIOR_RATE.
+LEAD_MEMORY = 0.5
+PRIOR_RATE = 0.01  # m/s: H_a's rate mid-pour in the simulated glass
 # s between readings that breaks a run of them (6 frames), before the pour is heard
 # and after the stop. A CI pour was aborted for "no reading" 1.1 s after its start:
 # a reading of the last pour's drops, in flight at the start, had counted as the
 # pour heard.
 HEARD_GAP_S = 0.1
 # The level heard settling after the stop: the median of the last this many readings
-# of the pour's own run. Its single last reading was 5-9 mm off in DDS runs whose
-# pours ended in drops, and taught a stop lead 0.15 s too long.
+# of the pour's own run, which ends at its first 'no reading' or break. Its single
+# last reading was 5-9 mm off in DDS runs whose pours ended in drops, and taught a
+# stop lead 0.15 s too long.
 SETTLE_READINGS = 5
 MAX_STOP_LEAD_S = 2.0  # an observation beyond this is a misreading, not a lead
 
@@ -135,8 +140,37 @@ class PourError(RuntimeError):
     """A request the controller cannot honour in its current state."""
 
 
+class StopLead:
+    """
+    The stop lead time, learned from finished pours.
+
+    A pour that stops at rate r and keeps filling by f says lead = f / r, but
+    that is a ratio of a settled level misheard by a millimetre or two to the
+    rate: at 2.7-4.9 mm/s (a target near the start of the pour) five DDS pours
+    said 0.0 to 0.83 s, at 17-19 mm/s five said 0.41 to 0.55 s. The final error the lead makes is
+    r x (the true lead - the lead), so the lead that minimises the squared
+    error in mm is the least-squares slope of f on r: a pour weighs by r^2,
+    and a slow pour's misheard level moves it little. Older pours fade by
+    LEAD_MEMORY each.
+    """
+
+    def __init__(self, lead_s: float):
+        self._rr = PRIOR_RATE**2
+        self._rf = PRIOR_RATE**2 * lead_s
+
+    @property
+    def time(self) -> float:
+        return self._rf / self._rr
+
+    def observe(self, rate: float, lead: float) -> None:
+        """Learn from a pour that stopped at rate (m/s, > 0) and said lead (s)."""
+        self._rr = LEAD_MEMORY * self._rr + rate**2
+        self._rf = LEAD_MEMORY * self._rf + rate**2 * lead
+
+
 class PourController:
-    def __init__(self, cfg: PourConfig):
+    def __init__(self, cfg: PourConfig, stop_lead: StopLead = None):
+        """stop_lead: the learned lead time to go on from (another controller's), if any."""
         self.cfg = cfg
         self.state = PourState.IDLE
         self.result = PourResult(PourState.IDLE)
@@ -155,14 +189,18 @@ class PourController:
         self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
         self.stale_readings = 0  # readings dropped for coming too late after their sound
         self._stale_lag = None  # s: how late the stale readings since the last fresh one came
-        self.stop_lead_time = cfg.stop_lead_time  # learned across pours
+        self.stop_lead = stop_lead or StopLead(cfg.stop_lead_time)  # learned across pours
 
     # --- inputs -----------------------------------------------------------
     def configure(self, cfg: PourConfig) -> None:
         """Take new parameters; a new target applies at once, even mid-pour."""
         if cfg.stop_lead_time != self.cfg.stop_lead_time:
-            self.stop_lead_time = cfg.stop_lead_time  # set by the user: start over from it
+            self.stop_lead = StopLead(cfg.stop_lead_time)  # set by the user: start over from it
         self.cfg = cfg
+
+    @property
+    def stop_lead_time(self) -> float:
+        return self.stop_lead.time if self.cfg.adapt_stop_lead else self.cfg.stop_lead_time
 
     @property
     def has_joints(self) -> bool:
@@ -193,7 +231,12 @@ class PourController:
         self._stale_lag = None
         if heard_at is None or heard_at > now:
             heard_at = now
+        settling = self.result.stop_time is not None and self.state != PourState.ABORTED
         if air_column is None:
+            # The stream has fallen silent: the readings that come after it are of drops,
+            # which a DDS pour read up to 19 mm off the level, and which came less than
+            # HEARD_GAP_S apart between their own silences.
+            self._run_over = self._run_over or (settling and bool(self._settling))
             return
         last = self._last_reading_at
         # (a gap that spans this controller's own stall is not a gap in the readings)
@@ -203,7 +246,7 @@ class PourController:
         )
         self._last_reading_at = heard_at
         self.result.last_reading = air_column
-        if self.result.stop_time is not None and self.state != PourState.ABORTED:
+        if settling:
             # a reading after a break is a drop or a clatter, not the settling level
             self._run_over = self._run_over or (broken and bool(self._settling))
             if not self._run_over:
@@ -391,7 +434,7 @@ class PourController:
         observed = (r.air_column_at_stop - r.last_reading_after_stop) / -r.rate_at_stop
         r.stop_lead_observed = float(np.clip(observed, 0.0, MAX_STOP_LEAD_S))
         if self.cfg.adapt_stop_lead:
-            self.stop_lead_time += LEAD_GAIN * (r.stop_lead_observed - self.stop_lead_time)
+            self.stop_lead.observe(-r.rate_at_stop, r.stop_lead_observed)
 
     def _tilt_goal(self):
         goal = list(self.cfg.start_pose)
