@@ -405,6 +405,17 @@ def test_drops_heard_between_silences_are_not_the_settled_level():
     assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
 
 
+def test_flickers_of_a_live_stream_do_not_end_its_settling():
+    # On the real recording the pour's stream flickered to 'no reading' in runs of 1-7
+    # frames, every 0.3 s: the level heard is where it settles, not where it flickered.
+    c, level, t = _stopped_at_target(0.044)
+    for _ in range(8):  # it keeps filling for 0.4 s, then settles at 44 mm
+        _, t = feed(c, t, t + 0.08, level)
+        _, t = feed(c, t, t + 0.032, lambda t: None)
+    feed(c, t, t + 0.4, lambda t: None)
+    assert c.result.last_reading_after_stop == pytest.approx(0.044, abs=1e-4)
+
+
 def test_a_stall_of_the_controller_itself_does_not_end_the_settling_run():
     c, level, t = _stopped_at_target(0.046)
     _, t = feed(c, t, t + 0.05, level)

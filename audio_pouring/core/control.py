@@ -19,9 +19,9 @@ count at the time their sound was heard (their stamp), not when they came:
 age is how old the last one is at the tick, so a reading that comes late, or
 with others in a bunch from a pipeline that fell behind, neither stops the
 pour late nor skews the rate. The lead time learns from each finished pour:
-the level heard settling after the stop (the median of the last readings of
-the pour's own run, before its first 'no reading'; drops that ring on after
-it are not the level) against the reading and rate at the stop says how long
+the level heard settling after the stop (the median of the last readings
+before the stream ended, settled_level; drops that ring on after it are not
+the level) against the reading and rate at the stop says how long
 the container really kept filling, on this robot with this perception
 latency; a fading average of what the pours say, each weighted by its rate
 squared (StopLead), replaces the configured value (`adapt_stop_lead`).
@@ -41,6 +41,7 @@ then only H_a <= target stops.
 from collections import deque
 from dataclasses import dataclass
 import enum
+import itertools
 import math
 from typing import Optional
 
@@ -67,10 +68,16 @@ PRIOR_RATE = 0.01  # m/s: H_a's rate mid-pour in the simulated glass
 # pour heard.
 HEARD_GAP_S = 0.1
 # The level heard settling after the stop: the median of the last this many readings
-# of the pour's own run, which ends at its first 'no reading' or break. Its single
-# last reading was 5-9 mm off in DDS runs whose pours ended in drops, and taught a
-# stop lead 0.15 s too long.
+# before the stream ended (settled_level). Its single last reading was 5-9 mm off in
+# DDS runs whose pours ended in drops, and taught a stop lead 0.15 s too long.
 SETTLE_READINGS = 5
+# The stream has ended at the first 'no reading' after the stop from which at least
+# half of this many frames are 'no reading'. On the real recording in ../shared/data
+# the pour's flickers (73 of its 500 frames, in runs of 1-7) left at most 5 of 16
+# frames without a reading until its last 2 s; the drops after 30 DDS pours' streams,
+# at least 10 of 16. Ending at the first 'no reading' would have cut the real pour
+# short every 0.3 s.
+STREAM_END_FRAMES = 16
 MAX_STOP_LEAD_S = 2.0  # an observation beyond this is a misreading, not a lead
 
 
@@ -181,8 +188,7 @@ class PourController:
         self._run_since = None  # the first reading of the current run, before it is heard
         self._counted_since = None  # the first reading of this pour past its lock-on
         self._last_reading_at = None
-        self._settling = deque(maxlen=SETTLE_READINGS)  # the last readings after the stop
-        self._run_over = False  # the pour's run of readings has ended since the stop
+        self._settling = SettledLevel()  # the level heard since the stop
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
         self._awake_since = None  # the first tick after the controller's own last stall
@@ -231,12 +237,14 @@ class PourController:
         self._stale_lag = None
         if heard_at is None or heard_at > now:
             heard_at = now
-        settling = self.result.stop_time is not None and self.state != PourState.ABORTED
+        settling = (
+            self.result.stop_time is not None
+            and self.state != PourState.ABORTED
+            and not self._settling.ended
+        )
         if air_column is None:
-            # The stream has fallen silent: the readings that come after it are of drops,
-            # which a DDS pour read up to 19 mm off the level, and which came less than
-            # HEARD_GAP_S apart between their own silences.
-            self._run_over = self._run_over or (settling and bool(self._settling))
+            if settling:
+                self._settle(None, False)
             return
         last = self._last_reading_at
         # (a gap that spans this controller's own stall is not a gap in the readings)
@@ -247,11 +255,7 @@ class PourController:
         self._last_reading_at = heard_at
         self.result.last_reading = air_column
         if settling:
-            # a reading after a break is a drop or a clatter, not the settling level
-            self._run_over = self._run_over or (broken and bool(self._settling))
-            if not self._run_over:
-                self._settling.append(air_column)
-                self.result.last_reading_after_stop = float(np.median(self._settling))
+            self._settle(air_column, broken)
         if self._heard_at is None:
             if broken:
                 self._run_since = heard_at
@@ -278,12 +282,16 @@ class PourController:
                 'no fresh air_column: is inference_node running and connected?' + self._lag_note()
             )
         self._readings.clear()
-        self._settling.clear()
-        self._run_over = False
+        self._settling = SettledLevel()
         self._heard_at = self._run_since = self._last_reading_at = self._counted_since = None
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = 'tilt'
+
+    def _settle(self, air_column, after_break) -> None:
+        self._settling.push(air_column, after_break)
+        if self._settling.level is not None:
+            self.result.last_reading_after_stop = self._settling.level
 
     def abort(self, now, reason: str) -> None:
         if (
@@ -445,6 +453,49 @@ class PourController:
         here = self._joints[1] if self._joints else goal
         dist = max(abs(a - b) for a, b in zip(goal, here))
         return Command('move', tuple(goal), max(dist / speed, 0.05))
+
+
+class SettledLevel:
+    """
+    The level heard settling after the stop, from the air_column messages since it.
+
+    The median of the last SETTLE_READINGS readings before the stream ended: at a
+    break (a reading after one is a drop or a clatter), or at the first 'no reading'
+    from which at least half of STREAM_END_FRAMES are 'no reading'. The drops that
+    ring on after a dribbling end came less than HEARD_GAP_S apart between their own
+    silences, and a DDS pour read them up to 19 mm off the level: heard as settling,
+    they taught a 2 s stop lead. A 'no reading' waits for the frames after it to be
+    judged, and the readings after it with it.
+    """
+
+    def __init__(self):
+        self._pending = deque()  # messages not judged yet: (reading or None, after a break)
+        self._heard = deque(maxlen=SETTLE_READINGS)
+        self.ended = False  # the stream has ended: the level is final
+
+    @property
+    def level(self) -> Optional[float]:
+        return float(np.median(self._heard)) if self._heard else None
+
+    def push(self, reading: Optional[float], after_break: bool) -> None:
+        if self.ended:
+            return
+        self._pending.append((reading, after_break))
+        while self._pending:
+            h, broken = self._pending[0]
+            if self._heard and broken:
+                self.ended = True
+                return
+            if h is None and self._heard:
+                ahead = itertools.islice(self._pending, STREAM_END_FRAMES)
+                if 2 * sum(x is None for x, _ in ahead) >= STREAM_END_FRAMES:
+                    self.ended = True
+                    return
+                if len(self._pending) < STREAM_END_FRAMES:
+                    return  # judged once the frames after it have come
+            elif h is not None:
+                self._heard.append(h)
+            self._pending.popleft()
 
 
 def validate_target(target_m, span_m, container_height_m=None) -> Optional[str]:
