@@ -394,7 +394,7 @@ def test_the_settled_level_is_the_end_of_the_pours_own_readings():
 
 def test_drops_heard_between_silences_are_not_the_settled_level():
     # A DDS pour's drops came less than HEARD_GAP_S apart, a few 'no reading' frames
-    # between them, read 15-20 mm off the level: heard as settling there, they taught a
+    # between them, read 12-19 mm off the level: heard as settling there, they taught a
     # stop lead of 2 s, and the next pour, to 40 mm, stopped 12.5 mm short.
     c, level, t = _stopped_at_target(0.048)
     _, t = feed(c, t, t + 0.4, level)
