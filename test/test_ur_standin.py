@@ -251,18 +251,21 @@ def test_close_frees_ports(connect):
         rtde_version_handshake('127.0.0.16')
 
 
+def _first_message(link, got, kind, timeout):
+    """Receive from the link into got until a message of this kind has come; return it."""
+    wait_for(lambda: got.extend(link.receive()) or any(m[0] == kind for m in got), timeout, kind)
+    return next(m for m in got if m[0] == kind)
+
+
 def test_a_command_ur_rtde_refuses_comes_up_the_link_with_its_reason():
     # (a speed above 3.14 rad/s: ur_rtde's moveJ raises ValueError)
     standin = URStandInProcess('127.0.0.17').start()
     link = URLink('127.0.0.17')
     try:
         got = []
-        wait_for(lambda: got.extend(link.receive()) or ('connected', '127.0.0.17') in got, 30,
-                 'connected')
+        assert _first_message(link, got, 'connected', 30) == ('connected', '127.0.0.17')
         link.send('move', UR5_HOME, 3.5, 1.0, 0.5, 4.0)
-        wait_for(lambda: got.extend(link.receive()) or any(m[0] == 'error' for m in got), 10,
-                 'the error')
-        reason = next(m[1] for m in got if m[0] == 'error')
+        reason = _first_message(link, got, 'error', 10)[1]
         print(reason)
         assert 'ValueError' in reason and '3.14' in reason
         wait_for(lambda: not link.alive, 10, 'the child to end')
@@ -276,13 +279,10 @@ def test_a_move_that_hears_nothing_is_stopped_by_the_deadman_which_says_how_long
     link = URLink('127.0.0.18')
     try:
         got = []
-        wait_for(lambda: got.extend(link.receive()) or ('connected', '127.0.0.18') in got, 30,
-                 'connected')
+        assert _first_message(link, got, 'connected', 30) == ('connected', '127.0.0.18')
         goal = tuple(q + 0.5 for q in UR5_HOME)
         link.send('move', goal, 0.2, 1.0, 0.3, 4.0)  # deadman_timeout 0.3 s, then no beat
-        wait_for(lambda: got.extend(link.receive()) or any(m[0] == 'deadman' for m in got), 10,
-                 'the deadman')
-        silent = next(m[1] for m in got if m[0] == 'deadman')
+        silent = _first_message(link, got, 'deadman', 10)[1]
         print(f'the deadman stopped the move after {silent * 1e3:.0f} ms without a command')
         assert silent > 0.3
         log = [cmd for _, cmd, _ in standin.commands]

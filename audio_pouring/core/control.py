@@ -237,11 +237,7 @@ class PourController:
         self._stale_lag = None
         if heard_at is None or heard_at > now:
             heard_at = now
-        settling = (
-            self.result.stop_time is not None
-            and self.state != PourState.ABORTED
-            and not self._settling.ended
-        )
+        settling = self.result.stop_time is not None and self.state != PourState.ABORTED
         if air_column is None:
             if settling:
                 self._settle(None, False)
