@@ -128,37 +128,45 @@ CLOSED_LOOP_CONTAINERS = ('glass', 'tapered_cup', 'mug', 'wide_jar', 'tall_vase'
 CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40 .. 100 mm
 
 
+# s: the median lead of this bench's uncompensated pours without the approach (4aab406),
+# as the approach's own is PourConfig's stop_lead_time
+NO_APPROACH_LEAD_S = 0.365
+
+
 def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     from .closed_loop import simulate_pour
     from .core.control import PourConfig
     from .core.control import StopLead
 
-    rows = {'compensated': [], 'uncompensated': [], 'learned_lead': []}
+    rows = {'compensated': [], 'uncompensated': [], 'learned_lead': [], 'no_approach': []}
+    no_approach = PourConfig(approach_time=0.0, stop_lead_time=NO_APPROACH_LEAD_S)
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]
-        lead = StopLead(PourConfig().stop_lead_time)
+        # learned_lead: as pour_controller_node pours again and again into one
+        # container, each pour starts from the lead time its earlier pours taught
+        leads = {'learned_lead': StopLead(PourConfig().stop_lead_time)}
         for j, target in enumerate(targets):
             if target >= c.height - 0.01 or c.volume_for_air_column(target) > 400e-6:
                 continue  # the source holds 450 mL; keep every pour reachable
             for mode in rows:
-                # learned_lead: as pour_controller_node pours again and again into one
-                # container, each pour starts from the lead time its earlier pours taught
-                learned = mode == 'learned_lead'
-                lead_before = lead.time
+                lead = leads.get(mode)
+                lead_before = lead and lead.time
                 o = simulate_pour(
                     model,
                     c,
                     target,
                     compensation=mode != 'uncompensated',
-                    stop_lead=lead if learned else None,
+                    pour_cfg=no_approach if mode == 'no_approach' else None,
+                    stop_lead=lead,
                     seed=1000 + j,
                 )
                 rows[mode].append(o)
                 log(
                     f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: '
                     f'final {o.final_m * 1e3:6.1f} mm '
-                    f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}'
-                    + (f', lead {lead_before:.3f} -> {o.stop_lead_after:.3f} s' if learned else '')
+                    f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}, '
+                    f'stop at {o.stop_time_s:.1f} s'
+                    + (f', lead {lead_before:.3f} -> {o.stop_lead_after:.3f} s' if lead else '')
                 )
 
     def summary(outs):
@@ -174,6 +182,7 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
             'mean_ml': float(v.mean()),
             'max_ml': float(v.max()),
             'done': sum(o.state == 'DONE' for o in outs),
+            'mean_stop_time_s': float(np.mean([o.stop_time_s for o in outs])),
             'spilled': sum(o.spilled_m3 > 0 for o in outs),
             'flow_at_stop_ml_s': {
                 'p50': float(np.median(flows)),
@@ -200,6 +209,7 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     ]
     res['measured_stop_lead_time_s'] = float(np.median(leads)) if leads else None
     res['configured_stop_lead_time_s'] = PourConfig().stop_lead_time
+    res['no_approach_stop_lead_time_s'] = NO_APPROACH_LEAD_S
     return res
 
 

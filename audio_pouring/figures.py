@@ -128,16 +128,19 @@ def markdown() -> str:
             '### Closed loop (lockstep simulation, `closed_loop.py`)',
             '',
             'Targets 40-100 mm in 5 containers (wide_jar and tall_vase outside the training '
-            'geometry), the same pours with and without stop compensation. Each '
-            'compensated pour starts from the default lead time, or, in the second row, '
-            'from the lead the earlier pours into that container taught the controller '
-            '(targets in rising order), as pour_controller_node learns it from pour to pour.',
+            'geometry), the same pours with and without stop compensation, and without '
+            'the approach (the tilt slowing near the stop). Each compensated pour starts '
+            'from the default lead time, or, where the row says so, from the lead the '
+            'earlier pours into that container taught the controller (targets in rising '
+            'order), as pour_controller_node learns it from pour to pour.',
             '',
-            '| | pours | mean error | max error | mean error | max error | DONE | spilled |',
-            '|---|---|---|---|---|---|---|---|',
+            '| | pours | mean error | max error | mean error | max error | DONE | spilled '
+            '| mean time to the stop |',
+            '|---|---|---|---|---|---|---|---|---|',
         ]
         labels = {
             'compensated': 'compensated',
+            'no_approach': 'compensated, without the approach (its own measured lead)',
             'learned_lead': "compensated, lead learned from the container's earlier pours",
             'uncompensated': 'uncompensated',
         }
@@ -148,13 +151,14 @@ def markdown() -> str:
             out.append(
                 f'| {label} | {c["n"]} | {_f(c["mean_mm"])} mm | {_f(c["max_mm"])} mm | '
                 f'{_f(c["mean_ml"], ".1f")} mL | {_f(c["max_ml"], ".1f")} mL | {c["done"]} | '
-                f'{c["spilled"]} |'
+                f'{c["spilled"]} | {_f(c.get("mean_stop_time_s"), ".1f")} s |'
             )
         out += [
             '',
             f'Stop lead time measured from the uncompensated pours: '
             f'{_f(cl["measured_stop_lead_time_s"], ".3f")} s (configured: '
-            f'{_f(cl["configured_stop_lead_time_s"], ".3f")} s). The paper\'s Table I: '
+            f'{_f(cl["configured_stop_lead_time_s"], ".3f")} s; without the approach: '
+            f'{_f(cl.get("no_approach_stop_lead_time_s"), ".3f")} s). The paper\'s Table I: '
             '6-14 mL.',
             '',
         ]

@@ -128,6 +128,19 @@ CONTROLLER = (
         (0.05, 3.0),
     ),
     Param('tilt_speed', _POUR.tilt_speed, 'tilt speed while pouring (rad/s)', (0.005, 1.0)),
+    Param(
+        'approach_time',
+        _POUR.approach_time,
+        'slow the tilt to approach_speed for the rest of the pour once the stop is due '
+        'this soon at the measured H_a rate (s); 0: never',
+        (0.0, 30.0),
+    ),
+    Param(
+        'approach_speed',
+        _POUR.approach_speed,
+        'tilt speed once the stop is near (rad/s)',
+        (0.001, 1.0),
+    ),
     Param('return_speed', _POUR.return_speed, 'speed back to the start pose (rad/s)', (0.05, 3.0)),
     Param(
         'perception_timeout',

@@ -12,6 +12,8 @@ pour_controller_node:
     tilt_joint: 5
     max_tilt: 1.0
     tilt_speed: 0.05
+    approach_time: 3.5
+    approach_speed: 0.03
     return_speed: 1.0
     perception_timeout: 0.5
     joint_state_timeout: 0.2
@@ -19,7 +21,7 @@ pour_controller_node:
     hear_timeout: 10.0
     no_reading_timeout: 1.0
     stop_compensation: true
-    stop_lead_time: 0.38
+    stop_lead_time: 0.26
     adapt_stop_lead: true
     rate_window: 1.5
     lock_on_time: 0.5

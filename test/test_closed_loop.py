@@ -23,18 +23,15 @@ import pytest
 # glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
 # 240 mm tall) is outside it.
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
-# The acceptance bar is 3 mm (issue 3). With the controller's settling level taken
-# from the pour's own run of readings (and a lone reading no longer the pour heard),
-# 30 of 30 scored pours of this test landed within it on this machine, with drops
-# at each pour's end: worst 2.9 mm, five runs, two of them beside a busy loop. Beside
-# two busy loops (both cores taken) the tall vase missed by -3.7 and +5.8 mm: it
-# fills at ~30 mm/s near 40 mm, so 0.1 s of extra latency is 3 mm there. Before
-# that fix, with drops, this test gave up to +6.1 mm on a quiet machine; CI runs, -7.0 mm
-# (glass) and -6.6 mm (tall vase). The tolerances leave room for a loaded CI host
-# and still fail a regression: the 0.5 s rate window missed by 10.5 mm in one CI
-# run, a stop before the rate window spanned by 19.4 mm, and the vase by -9 to
-# -16 mm with the 0.5 s window.
-TOLERANCE_M = {'glass': 0.008, 'tall_vase': 0.010}
+# The acceptance bar is 3 mm (issue 3). With the approach (the tilt slowing near the
+# stop), 25 DDS pours into the glass, 40-100 mm, quiet and loaded hosts: all within
+# 2.3 mm. 37 into the tall vase: all within 2.9 mm, but its 100 mm pours land 0.6 to
+# 2.9 mm short (mean 1.9 mm, 10 pours): PouringNet reads this vase, outside its
+# training geometry, 1-2 mm low there. 3 mm would fail about one run in ten on that
+# alone, so the vase's bar is 4 mm. Before the approach the vase missed by up to
+# -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop, now 19-32); a CI run
+# once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s lead).
+TOLERANCE_M = {'glass': 0.003, 'tall_vase': 0.004}
 # Each pour's stream ends in drops, as a real pour's does (the lip drains): they
 # ring the air column while the arm returns, and must read as no pour, neither
 # as liquid nor into the stop lead the controller learns. In lockstep (glass,

@@ -106,6 +106,39 @@ def test_a_pour_stops_when_its_sound_says_though_the_readings_come_late_in_bunch
         assert late.state == PourState.POURING and late.result.stop_time is None
 
 
+def _tilt_speed(cmd):
+    """Return the speed a move command tilts at (rad/s), the joints held at HOME."""
+    assert cmd.kind == 'move'
+    return CFG.max_tilt / cmd.duration
+
+
+def test_the_tilt_slows_once_the_stop_is_near_and_stays_slow():
+    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 2.0})
+    c = started(cfg)
+    level = lambda t: 0.12 - 0.01 * t  # noqa: E731
+    # the stop is due at 0.05 + 0.01 * 0.3 m, t = 6.7 s: the approach from 4.7 s
+    cmd, t = feed(c, 0.0, 4.6, level)
+    assert _tilt_speed(cmd) == pytest.approx(cfg.tilt_speed)
+    assert c.result.slowed_at is None
+    cmd, t = feed(c, t, 4.8, level)
+    assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed)
+    assert c.result.slowed_at == pytest.approx(4.7, abs=0.02)
+    assert c.result.air_column_at_slowing == pytest.approx(0.073, abs=0.0003)
+    # a flow that stalls (the source running low) keeps the slow tilt, and does not
+    # speed the tilt up again to pour out the rest in a gush
+    cmd, t = feed(c, t, 8.0, lambda t: 0.072)
+    assert c.state == PourState.POURING
+    assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed)
+
+
+def test_no_approach_keeps_the_tilt_speed_to_the_stop():
+    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 0.0})
+    c = started(cfg)
+    cmd, t = feed(c, 0.0, 6.6, lambda t: 0.12 - 0.01 * t)
+    assert c.state == PourState.POURING and c.result.slowed_at is None
+    assert _tilt_speed(cmd) == pytest.approx(cfg.tilt_speed)
+
+
 def test_a_new_target_applies_mid_pour():
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
     _, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)

@@ -26,6 +26,19 @@ the container really kept filling, on this robot with this perception
 latency; a fading average of what the pours say, each weighted by its rate
 squared (StopLead), replaces the configured value (`adapt_stop_lead`).
 
+Approach: the error a late or early stop makes is the rate times its
+lateness, and the rate is highest at the stop, since the flow grows with the
+tilt (its quasi-steady value, for the simulated source, as sec^2 of the tilt
+times the tilt speed). So once the stop is predicted within `approach_time` at
+the measured rate, the tilt slows to `approach_speed` for the rest of the pour:
+the flow falls to about that share before the stop, and a flow no longer
+rising is also one that the 1.5 s rate window and the network's reading follow
+without the lag they have on a rising flow. 12 DDS pours into the tall vase
+(targets 40-100 mm, a quiet host): rate at the stop 33-48 mm/s, the
+controller's 13-21 % under the true one, the last reading -0.9 to +3.2 mm off
+the level; 9 with the approach (a host with both cores busy): 19-29 mm/s,
+2-14 %, -1.4 to +0.3 mm.
+
 The pour counts as heard once readings have come without a break for
 `lock_on_time`: a lone reading (a drop still falling from the last pour, a
 clatter) neither starts the `no_reading_timeout` clock nor stops the pour.
@@ -98,6 +111,14 @@ class PourConfig:
     tilt_joint: int = 5  # index into UR5_JOINTS
     max_tilt: float = 1.0  # rad beyond the start pose
     tilt_speed: float = 0.05  # rad/s
+    # s: the tilt slows to approach_speed once the stop is predicted this soon at the
+    # measured rate (approach, in the module's docstring); 0: never. The lockstep
+    # bench's 35 pours, each with its measured lead: mean / max error 1.14 / 3.17 ->
+    # 0.81 / 2.16 mm, 0.9 s longer to the stop; the same pours with other seeds (lead
+    # 0.38 s without): 1.00 / 2.93 -> 0.90 / 2.65 mm. At 0.02 rad/s: 1.44 / 3.66 mm
+    # (the network reads a flow that falls for long ahead of the level).
+    approach_time: float = 3.5
+    approach_speed: float = 0.03  # rad/s
     return_speed: float = 1.0  # rad/s
     perception_timeout: float = 0.5  # s without a fresh air_column message
     joint_state_timeout: float = 0.2  # s without joint_states
@@ -108,14 +129,16 @@ class PourConfig:
     hear_timeout: float = 10.0
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
-    stop_lead_time: float = 0.38  # s of filling after the stop command (bench-measured)
+    # s of filling after the stop command: the median of the bench's uncompensated
+    # pours (0.365 s without the approach)
+    stop_lead_time: float = 0.26
     adapt_stop_lead: bool = True  # learn stop_lead_time from each pour that ends DONE
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
     # s of readings for the H_a rate. The model's error wobbles slowly (bias, not frame
     # noise), so a 0.5 s slope was off by up to half the rate; 1.5 s averages the wobble
     # out, and the lag it adds to a rising flow is the same from pour to pour, so the
-    # stop lead absorbs it (0.30 -> 0.38 s). Lockstep bench, same 35 pours: mean error
-    # 1.31 -> 1.21 mm, within 3 mm 89 -> 97 %.
+    # stop lead absorbs it (0.30 -> 0.38 s). Lockstep bench, same 35 pours, before the
+    # approach: mean error 1.31 -> 1.21 mm, within 3 mm 89 -> 97 %.
     rate_window: float = 1.5
     settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
     position_tolerance: float = 0.005  # rad: the arm is back at the start pose
@@ -135,6 +158,8 @@ class PourResult:
     state: PourState
     reason: str = ''
     start_time: Optional[float] = None
+    slowed_at: Optional[float] = None  # when the tilt slowed to approach_speed
+    air_column_at_slowing: Optional[float] = None  # the level then, as carried to it
     stop_time: Optional[float] = None
     air_column_at_stop: Optional[float] = None  # the last reading, carried on to the stop
     rate_at_stop: Optional[float] = None  # m/s (negative while filling)
@@ -333,6 +358,18 @@ class PourController:
                 return True
         return False
 
+    def _stop_is_near(self, now) -> bool:
+        """Whether the stop is due within approach_time at the measured rate."""
+        if not self._readings or self.cfg.approach_time <= 0:
+            return False
+        h, r = self._level_now(now)
+        if r is None or r >= 0:
+            return False
+        to_go = (h - self.cfg.target_air_column) / -r
+        if self.cfg.stop_compensation:
+            to_go -= self.stop_lead_time
+        return to_go < self.cfg.approach_time
+
     def _silent_for(self, now, last) -> float:
         # Ages count from when this controller woke up at the latest: after a stall
         # of its own, the messages of the stall wait unread in its queue, and the
@@ -404,7 +441,11 @@ class PourController:
             self.result.air_column_at_stop, self.result.rate_at_stop = self._level_now(now)
             self._phase = 'stop'
         if self._phase == 'tilt':
-            return self._move_toward(self._tilt_goal(), cfg.tilt_speed)
+            if self.result.slowed_at is None and self._stop_is_near(now):
+                self.result.slowed_at = now
+                self.result.air_column_at_slowing = self._level_now(now)[0]
+            speed = cfg.tilt_speed if self.result.slowed_at is None else cfg.approach_speed
+            return self._move_toward(self._tilt_goal(), speed)
         # After the stop, the arm moves only on joint_states heard now: on old ones it
         # would be steered by where it was, and the commands would feed its deadman.
         fresh = self._joints_fresh(now)

@@ -223,9 +223,15 @@ class PourControllerNode(Node):
             if self.ctl.state == PourState.DONE and r.last_reading_after_stop is not None:
                 self.get_logger().info(f'done: heard settling at {self.level_text(r)}')
             if self.ctl.state == PourState.DONE and r.stop_lead_observed is not None:
+                slowed = (
+                    ''
+                    if r.slowed_at is None
+                    else f', {r.stop_time - r.slowed_at:.1f} s after slowing at '
+                    f'{r.air_column_at_slowing * 1e3:.1f} mm'
+                )
                 self.get_logger().info(
                     f'stopped at {r.air_column_at_stop * 1e3:.1f} mm '
-                    f'({r.rate_at_stop * 1e3:+.1f} mm/s), heard settling at '
+                    f'({r.rate_at_stop * 1e3:+.1f} mm/s){slowed}, heard settling at '
                     f'{r.last_reading_after_stop * 1e3:.1f} mm: '
                     f'lead {r.stop_lead_observed:.3f} s, '
                     f'stop_lead_time now {self.ctl.stop_lead_time:.3f} s'
