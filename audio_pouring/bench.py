@@ -142,22 +142,22 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     no_approach = PourConfig(approach_time=0.0, stop_lead_time=NO_APPROACH_LEAD_S)
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]
-        # learned_lead: as pour_controller_node pours again and again into one
-        # container, each pour starts from the lead time its earlier pours taught
-        leads = {'learned_lead': StopLead(PourConfig().stop_lead_time)}
+        lead = StopLead(PourConfig().stop_lead_time)
         for j, target in enumerate(targets):
             if target >= c.height - 0.01 or c.volume_for_air_column(target) > 400e-6:
                 continue  # the source holds 450 mL; keep every pour reachable
             for mode in rows:
-                lead = leads.get(mode)
-                lead_before = lead and lead.time
+                # learned_lead: as pour_controller_node pours again and again into one
+                # container, each pour starts from the lead time its earlier pours taught
+                learned = mode == 'learned_lead'
+                lead_before = lead.time
                 o = simulate_pour(
                     model,
                     c,
                     target,
                     compensation=mode != 'uncompensated',
                     pour_cfg=no_approach if mode == 'no_approach' else None,
-                    stop_lead=lead,
+                    stop_lead=lead if learned else None,
                     seed=1000 + j,
                 )
                 rows[mode].append(o)
@@ -166,7 +166,7 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
                     f'final {o.final_m * 1e3:6.1f} mm '
                     f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}, '
                     f'stop at {o.stop_time_s:.1f} s'
-                    + (f', lead {lead_before:.3f} -> {o.stop_lead_after:.3f} s' if lead else '')
+                    + (f', lead {lead_before:.3f} -> {o.stop_lead_after:.3f} s' if learned else '')
                 )
 
     def summary(outs):

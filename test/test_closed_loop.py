@@ -24,9 +24,9 @@ import pytest
 # 240 mm tall) is outside it.
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
 # The acceptance bar is 3 mm (issue 3). With the approach (the tilt slowing near the
-# stop), 25 DDS pours into the glass, 40-100 mm, quiet and loaded hosts: all within
-# 2.3 mm. 37 into the tall vase: all within 2.9 mm, but its 100 mm pours land 0.6 to
-# 2.9 mm short (mean 1.9 mm, 10 pours): PouringNet reads this vase, outside its
+# stop), 26 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
+# 2.3 mm. 35 into the tall vase: all within 2.9 mm, but its 100 mm pours land 0.6 to
+# 2.9 mm short (mean 1.9 mm, 11 pours): PouringNet reads this vase, outside its
 # training geometry, 1-2 mm low there. 3 mm would fail about one run in ten on that
 # alone, so the vase's bar is 4 mm. Before the approach the vase missed by up to
 # -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop, now 19-32); a CI run
