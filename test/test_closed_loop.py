@@ -24,13 +24,15 @@ import pytest
 # 240 mm tall) is outside it.
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
 # The acceptance bar is 3 mm (issue 3). With the approach (the tilt slowing near the
-# stop), 26 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
+# stop), 35 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
 # 2.3 mm. 35 into the tall vase: all within 2.9 mm, but its 100 mm pours land 0.6 to
-# 2.9 mm short (mean 1.9 mm, 11 pours): PouringNet reads this vase, outside its
-# training geometry, 1-2 mm low there. 3 mm would fail about one run in ten on that
-# alone, so the vase's bar is 4 mm. Before the approach the vase missed by up to
-# -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop, now 19-32); a CI run
-# once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s lead).
+# 2.9 mm short (mean 1.9 mm, 11 pours), the readings 1-2 mm under the truth; in
+# lockstep, other sounds of the same vase (PouringScene seeds 0-2) missed by up to
+# 4.5 mm, the reading 3.6 mm off at the stop. How PouringNet hears this mouth, outside
+# its training geometry, varies by that much, so the vase's bar is 4 mm. Before the
+# approach the vase missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at
+# the stop, now 19-32); a CI run once missed with the glass by +10.7 mm (drops heard as
+# the level taught a 2 s lead).
 TOLERANCE_M = {'glass': 0.003, 'tall_vase': 0.004}
 # Each pour's stream ends in drops, as a real pour's does (the lip drains): they
 # ring the air column while the arm returns, and must read as no pour, neither
