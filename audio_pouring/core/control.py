@@ -207,6 +207,7 @@ class PourController:
         self.state = PourState.IDLE
         self.result = PourResult(PourState.IDLE)
         self._readings = deque()
+        self._rate = None  # (rate(),) of the readings as they are; None: not computed yet
         self._joints = None  # (time, positions, velocities)
         self._last_message = None
         self._heard_at = None  # when the run of readings that made the pour heard began
@@ -228,6 +229,7 @@ class PourController:
         if cfg.stop_lead_time != self.cfg.stop_lead_time:
             self.stop_lead = StopLead(cfg.stop_lead_time)  # set by the user: start over from it
         self.cfg = cfg
+        self._rate = None  # (rate_window may have changed)
 
     @property
     def stop_lead_time(self) -> float:
@@ -288,6 +290,7 @@ class PourController:
         self._readings.append((heard_at, air_column))
         while self._readings and self._readings[0][0] < heard_at - self.cfg.rate_window:
             self._readings.popleft()
+        self._rate = None
 
     def start(self, now) -> None:
         if self.state in (PourState.POURING, PourState.STOPPING, PourState.RETURNING):
@@ -303,6 +306,7 @@ class PourController:
                 'no fresh air_column: is inference_node running and connected?' + self._lag_note()
             )
         self._readings.clear()
+        self._rate = None
         self._settling = SettledLevel()
         self._heard_at = self._run_since = self._last_reading_at = self._counted_since = None
         self.result = PourResult(PourState.POURING, start_time=now)
@@ -331,6 +335,12 @@ class PourController:
     # --- the loop ---------------------------------------------------------
     def rate(self) -> Optional[float]:
         """dH_a/dt (m/s) over the rate window, or None before the readings span it."""
+        # once per reading: the stop, the approach and the result ask for it every tick
+        if self._rate is None:
+            self._rate = (self._fit_rate(),)
+        return self._rate[0]
+
+    def _fit_rate(self) -> Optional[float]:
         if len(self._readings) < 5 or self._readings[-1][0] - self._counted_since < (
             self.cfg.rate_window
         ):
