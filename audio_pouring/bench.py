@@ -124,13 +124,15 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
 
 
 # wide_jar and tall_vase are outside the model's training geometry
-CLOSED_LOOP_CONTAINERS = ('glass', 'tapered_cup', 'mug', 'wide_jar', 'tall_vase')
+CLOSED_LOOP_CONTAINERS = ('glass', 'tapered_cup', 'mug', 'tall_glass', 'wide_jar', 'tall_vase')
 CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40 .. 100 mm
 
 
-# s: the median lead of this bench's uncompensated pours without the approach (4aab406),
-# as the approach's own is PourConfig's stop_lead_time
+# s: the median lead of this bench's uncompensated pours without the approach (4aab406)
+# and with it at a fixed speed (e62bf69), as the approach's own is PourConfig's
+# stop_lead_time
 NO_APPROACH_LEAD_S = 0.365
+FIXED_APPROACH_LEAD_S = 0.26
 
 
 def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
@@ -138,8 +140,17 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     from .core.control import PourConfig
     from .core.control import StopLead
 
-    rows = {'compensated': [], 'uncompensated': [], 'learned_lead': [], 'no_approach': []}
-    no_approach = PourConfig(approach_time=0.0, stop_lead_time=NO_APPROACH_LEAD_S)
+    rows = {
+        'compensated': [],
+        'uncompensated': [],
+        'learned_lead': [],
+        'no_approach': [],
+        'fixed_approach': [],
+    }
+    configs = {
+        'no_approach': PourConfig(approach_time=0.0, stop_lead_time=NO_APPROACH_LEAD_S),
+        'fixed_approach': PourConfig(approach_rate=0.0, stop_lead_time=FIXED_APPROACH_LEAD_S),
+    }
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]
         lead = StopLead(PourConfig().stop_lead_time)
@@ -156,13 +167,13 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
                     c,
                     target,
                     compensation=mode != 'uncompensated',
-                    pour_cfg=no_approach if mode == 'no_approach' else None,
+                    pour_cfg=configs.get(mode),
                     stop_lead=lead if learned else None,
                     seed=1000 + j,
                 )
                 rows[mode].append(o)
                 log(
-                    f'{mode:13s} {name:10s} target {target * 1e3:5.1f} mm: '
+                    f'{mode:14s} {name:10s} target {target * 1e3:5.1f} mm: '
                     f'final {o.final_m * 1e3:6.1f} mm '
                     f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}, '
                     f'stop at {o.stop_time_s:.1f} s'
@@ -207,9 +218,11 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
         for o in rows['uncompensated']
         if o.rate_at_stop and o.rate_at_stop < 0
     ]
+    res['containers'] = list(CLOSED_LOOP_CONTAINERS)
     res['measured_stop_lead_time_s'] = float(np.median(leads)) if leads else None
     res['configured_stop_lead_time_s'] = PourConfig().stop_lead_time
     res['no_approach_stop_lead_time_s'] = NO_APPROACH_LEAD_S
+    res['fixed_approach_stop_lead_time_s'] = FIXED_APPROACH_LEAD_S
     return res
 
 

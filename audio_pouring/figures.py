@@ -127,9 +127,11 @@ def markdown() -> str:
         out += [
             '### Closed loop (lockstep simulation, `closed_loop.py`)',
             '',
-            'Targets 40-100 mm in 5 containers (wide_jar and tall_vase outside the training '
-            'geometry), the same pours with and without stop compensation, and without '
-            'the approach (the tilt slowing near the stop). Each compensated pour starts '
+            f'Targets 40-100 mm in {len(cl.get("containers", ()))} containers '
+            f'({", ".join(cl.get("containers", ()))}; wide_jar and tall_vase outside the '
+            'training geometry), the same pours with and without stop compensation, without '
+            'the approach (the tilt slowing near the stop), and with the approach at its '
+            'fixed speed (`approach_rate: 0`). Each compensated pour starts '
             'from the default lead time, or, where the row says so, from the lead the '
             'earlier pours into that container taught the controller (targets in rising '
             'order), as pour_controller_node learns it from pour to pour.',
@@ -141,6 +143,7 @@ def markdown() -> str:
         labels = {
             'compensated': 'compensated',
             'no_approach': 'compensated, without the approach (its own measured lead)',
+            'fixed_approach': 'compensated, the approach at a fixed speed (its own measured lead)',
             'learned_lead': "compensated, lead learned from the container's earlier pours",
             'uncompensated': 'uncompensated',
         }
@@ -158,7 +161,9 @@ def markdown() -> str:
             f'Stop lead time measured from the uncompensated pours: '
             f'{_f(cl["measured_stop_lead_time_s"], ".3f")} s (configured: '
             f'{_f(cl["configured_stop_lead_time_s"], ".3f")} s; without the approach: '
-            f'{_f(cl.get("no_approach_stop_lead_time_s"), ".3f")} s). The paper\'s Table I: '
+            f'{_f(cl.get("no_approach_stop_lead_time_s"), ".3f")} s; the approach at a fixed '
+            f'speed: {_f(cl.get("fixed_approach_stop_lead_time_s"), ".3f")} s). The paper\'s '
+            'Table I: '
             '6-14 mL.',
             '',
         ]

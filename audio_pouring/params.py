@@ -141,6 +141,13 @@ CONTROLLER = (
         'tilt speed once the stop is near (rad/s)',
         (0.001, 1.0),
     ),
+    Param(
+        'approach_rate',
+        _POUR.approach_rate,
+        'once the stop is near, slow the tilt further while H_a falls faster than this, by '
+        'this over the fall rate, to a tenth of approach_speed at the least (m/s); 0: never',
+        (0.0, 1.0),
+    ),
     Param('return_speed', _POUR.return_speed, 'speed back to the start pose (rad/s)', (0.05, 3.0)),
     Param(
         'perception_timeout',

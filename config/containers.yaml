@@ -12,6 +12,8 @@ containers:
     profile: [[0.0, 0.024], [0.110, 0.036]]
   mug:
     profile: [[0.0, 0.039], [0.045, 0.041], [0.095, 0.040]]
+  tall_glass:       # a tall, narrow glass: inside the training geometry, it fills fast
+    profile: [[0.0, 0.024], [0.240, 0.024]]
   wide_jar:         # unseen: mouth radius 50 mm
     profile: [[0.0, 0.050], [0.130, 0.050]]
   tall_vase:        # unseen: mouth radius 18 mm, 240 mm tall

@@ -25,14 +25,17 @@ import pytest
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
 # The acceptance bar is 3 mm (issue 3). With the approach (the tilt slowing near the
 # stop), 35 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
-# 2.3 mm. 35 into the tall vase: all within 2.9 mm, but its 100 mm pours land 0.6 to
-# 2.9 mm short (mean 1.9 mm, 11 pours), the readings 1-2 mm under the truth; in
-# lockstep, other sounds of the same vase (PouringScene seeds 0-2) missed by up to
-# 4.5 mm, the reading 3.6 mm off at the stop. How PouringNet hears this mouth, outside
-# its training geometry, varies by that much, so the vase's bar is 4 mm. Before the
-# approach the vase missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at
-# the stop, now 19-32); a CI run once missed with the glass by +10.7 mm (drops heard as
-# the level taught a 2 s lead).
+# 2.3 mm; with its rate cap (approach_rate), 8 more beside a busy core: within 1.9 mm.
+# The tall vase with the rate cap, 35 pours (15 quiet, 20 beside a busy core): all but
+# one within 3.0 mm, one 40 mm pour +3.4 mm beside the busy core; its 100 mm pours land
+# short, mean +1.2 mm (11 pours), the readings 1.5 mm ahead of the truth over the last
+# second (both of two runs' prints). In lockstep, other sounds of the same vase
+# (PouringScene seeds 0-7, 40/70/100 mm) missed by up to 2.5 mm, the reading 2.8 mm
+# ahead at the stop (before the cap: 4.5 mm, 3.6 mm behind). How PouringNet hears this
+# mouth, outside its training geometry, varies by that much, so the vase's bar is 4 mm.
+# Before the approach the vase missed by up to -5.3 mm on a quiet host (it filled at
+# 33-48 mm/s at the stop, now 18-24); a CI run once missed with the glass by +10.7 mm
+# (drops heard as the level taught a 2 s lead).
 TOLERANCE_M = {'glass': 0.003, 'tall_vase': 0.004}
 # Each pour's stream ends in drops, as a real pour's does (the lip drains): they
 # ring the air column while the arm returns, and must read as no pour, neither

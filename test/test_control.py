@@ -131,6 +131,35 @@ def test_the_tilt_slows_once_the_stop_is_near_and_stays_slow():
     assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed)
 
 
+@pytest.mark.parametrize(
+    'approach_rate, fast_rate, share', [(0.015, 0.04, 0.375), (0.015, 0.3, 0.1), (0.0, 0.04, 1.0)]
+)
+def test_the_approach_tilts_slower_still_while_the_level_falls_faster_than_approach_rate(
+    approach_rate, fast_rate, share
+):
+    cfg = PourConfig(
+        **{
+            **CFG.__dict__,
+            'target_air_column': 0.02,
+            'stop_lead_time': 0.3,
+            'approach_time': 30.0,  # the approach from the first rate, at 2 s
+            'approach_rate': approach_rate,
+        }
+    )
+    c = started(cfg)
+
+    def level(t):  # 10 mm/s, but fast_rate from 2.0 s to 2.5 s
+        return 0.25 - 0.01 * t - (fast_rate - 0.01) * min(max(t - 2.0, 0.0), 0.5)
+
+    cmd, t = feed(c, 0.0, 2.5, level)
+    assert c.result.slowed_at is not None
+    assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed * share, rel=0.02)
+    # once the last 0.5 s of readings fall at 10 mm/s, the approach's own speed again
+    cmd, t = feed(c, t, 3.1, level)
+    assert c.state == PourState.POURING
+    assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed)
+
+
 def test_no_approach_keeps_the_tilt_speed_to_the_stop():
     cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 0.0})
     c = started(cfg)

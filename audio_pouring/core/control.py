@@ -39,6 +39,19 @@ controller's 13-21 % under the true one, the last reading -0.9 to +3.2 mm off
 the level; 9 with the approach (a host with both cores busy): 19-29 mm/s,
 2-14 %, -1.4 to +0.3 mm.
 
+Even at approach_speed the flow keeps rising as the tilt steepens, and a narrow
+container turns it into a fast level: tall_glass (240 mm tall, radius 24 mm,
+inside the training geometry) filled to 40 mm at 50 mm/s at the stop, the
+network's reading 60-140 ms behind the level, and 24 lockstep pours into it
+(seeds 0-7, 40/70/100 mm) missed by up to 6.3 mm (mean 2.5). So while H_a falls
+faster than `approach_rate`, the approach's tilt slows further, by
+approach_rate / |rate| (never below a tenth of approach_speed), the rate taken
+over the last APPROACH_RATE_WINDOW_S: with the 1.5 s rate the slowing came so
+late that the tilt sped up again on a flow already rising (the same pours, lead
+0.26 s: mean / max 1.03 / 5.1 mm; with 0.5 s, 0.72 / 2.1; with the lead measured
+for it, 0.22 s: 1.05 / 4.6, one pour read 3.8 mm high at the stop). The bench's 9
+tall_glass pours: mean / max error 2.15 / 4.1 -> 1.25 / 2.5 mm.
+
 The pour counts as heard once readings have come without a break for
 `lock_on_time`: a lone reading (a drop still falling from the last pour, a
 clatter) neither starts the `no_reading_timeout` clock nor stops the pour.
@@ -92,6 +105,7 @@ SETTLE_READINGS = 5
 # short every 0.3 s.
 STREAM_END_FRAMES = 16
 MAX_STOP_LEAD_S = 2.0  # an observation beyond this is a misreading, not a lead
+APPROACH_RATE_WINDOW_S = 0.5  # s of readings for the rate that steers the approach's tilt
 
 
 class PourState(str, enum.Enum):
@@ -113,12 +127,16 @@ class PourConfig:
     tilt_speed: float = 0.05  # rad/s
     # s: the tilt slows to approach_speed once the stop is predicted this soon at the
     # measured rate (approach, in the module's docstring); 0: never. The lockstep
-    # bench's 35 pours, each with its measured lead: mean / max error 1.14 / 3.17 ->
+    # bench's 35 pours then (e62bf69), each with its measured lead: mean / max error 1.14 / 3.17 ->
     # 0.81 / 2.16 mm, 0.9 s longer to the stop; the same pours with other seeds (lead
     # 0.38 s without): 1.00 / 2.93 -> 0.90 / 2.65 mm. At 0.02 rad/s: 1.44 / 3.66 mm
     # (the network reads a flow that falls for long ahead of the level).
     approach_time: float = 3.5
     approach_speed: float = 0.03  # rad/s
+    # m/s: while H_a falls faster than this, the approach's tilt slows further (approach,
+    # in the module's docstring); 0: never. The bench's 44 pours, each with its measured
+    # lead: mean / max error 1.08 / 4.10 -> 1.00 / 3.04 mm
+    approach_rate: float = 0.015
     return_speed: float = 1.0  # rad/s
     perception_timeout: float = 0.5  # s without a fresh air_column message
     joint_state_timeout: float = 0.2  # s without joint_states
@@ -130,8 +148,8 @@ class PourConfig:
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
     # s of filling after the stop command: the median of the bench's uncompensated
-    # pours (0.365 s without the approach)
-    stop_lead_time: float = 0.26
+    # pours (0.365 s without the approach, 0.26 with it at a fixed speed)
+    stop_lead_time: float = 0.22
     adapt_stop_lead: bool = True  # learn stop_lead_time from each pour that ends DONE
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
     # s of readings for the H_a rate. The model's error wobbles slowly (bias, not frame
@@ -345,10 +363,19 @@ class PourController:
             self.cfg.rate_window
         ):
             return None
-        t, h = np.array(self._readings).T
-        t = t - t.mean()
-        denom = float(np.dot(t, t))
-        return float(np.dot(t, h - h.mean()) / denom) if denom > 0 else None
+        return _slope(self._readings)
+
+    def _approach_speed(self) -> float:
+        """Return the approach's tilt speed: slower while H_a falls faster than approach_rate."""
+        speed = self.cfg.approach_speed
+        if self.cfg.approach_rate <= 0:
+            return speed
+        since = self._readings[-1][0] - APPROACH_RATE_WINDOW_S
+        recent = [x for x in self._readings if x[0] >= since]
+        r = _slope(recent) if len(recent) >= 5 else None
+        if r is None or -r <= self.cfg.approach_rate:
+            return speed
+        return speed * max(self.cfg.approach_rate / -r, 0.1)
 
     def _level_now(self, now):
         """(H_a now, rate): the last reading carried on to now at the rate, if any."""
@@ -454,7 +481,7 @@ class PourController:
             if self.result.slowed_at is None and self._stop_is_near(now):
                 self.result.slowed_at = now
                 self.result.air_column_at_slowing = self._level_now(now)[0]
-            speed = cfg.tilt_speed if self.result.slowed_at is None else cfg.approach_speed
+            speed = cfg.tilt_speed if self.result.slowed_at is None else self._approach_speed()
             return self._move_toward(self._tilt_goal(), speed)
         # After the stop, the arm moves only on joint_states heard now: on old ones it
         # would be steered by where it was, and the commands would feed its deadman.
@@ -543,6 +570,14 @@ class SettledLevel:
             elif h is not None:
                 self._heard.append(h)
             self._pending.popleft()
+
+
+def _slope(readings) -> Optional[float]:
+    """Least-squares dH/dt of (time, H) pairs; None if they all share one time."""
+    t, h = np.array(readings).T
+    t = t - t.mean()
+    denom = float(np.dot(t, t))
+    return float(np.dot(t, h - h.mean()) / denom) if denom > 0 else None
 
 
 def validate_target(target_m, span_m, container_height_m=None) -> Optional[str]:
