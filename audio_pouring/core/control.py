@@ -127,15 +127,16 @@ class PourConfig:
     tilt_speed: float = 0.05  # rad/s
     # s: the tilt slows to approach_speed once the stop is predicted this soon at the
     # measured rate (approach, in the module's docstring); 0: never. The lockstep
-    # bench's 35 pours then (e62bf69), each with its measured lead: mean / max error 1.14 / 3.17 ->
-    # 0.81 / 2.16 mm, 0.9 s longer to the stop; the same pours with other seeds (lead
-    # 0.38 s without): 1.00 / 2.93 -> 0.90 / 2.65 mm. At 0.02 rad/s: 1.44 / 3.66 mm
-    # (the network reads a flow that falls for long ahead of the level).
+    # bench's 35 pours then (e62bf69), each with its measured lead: mean / max error
+    # 1.14 / 3.17 -> 0.81 / 2.16 mm, 0.9 s longer to the stop; the same pours with other
+    # seeds (lead 0.38 s without): 1.00 / 2.93 -> 0.90 / 2.65 mm. At 0.02 rad/s: 1.44 /
+    # 3.66 mm (the network reads a flow that falls for long ahead of the level).
     approach_time: float = 3.5
     approach_speed: float = 0.03  # rad/s
     # m/s: while H_a falls faster than this, the approach's tilt slows further (approach,
     # in the module's docstring); 0: never. The bench's 44 pours, each with its measured
-    # lead: mean / max error 1.08 / 4.10 -> 1.00 / 3.04 mm
+    # lead: mean / max error 1.08 / 4.10 -> 1.00 / 3.04 mm; the same pours with other
+    # seeds (2000+): 1.13 / 5.28 -> 1.05 / 3.86 mm, the worst of them into tall_glass
     approach_rate: float = 0.015
     return_speed: float = 1.0  # rad/s
     perception_timeout: float = 0.5  # s without a fresh air_column message
