@@ -291,6 +291,17 @@ def test_abort_tilts_back_and_ends_at_rest():
     assert c.state == PourState.POURING
 
 
+def test_a_fault_after_an_abort_keeps_the_first_reason():
+    c = started()
+    _, t = feed(c, 0.0, 0.5, lambda t: 0.09)
+    c.abort(t, 'abort requested')
+    # joint_states lost on the way back: a second fault, ticked again and again
+    feed(c, t, t + 0.5, lambda t: None, joints=False)
+    assert c.state == PourState.ABORTED
+    assert c.result.reason.startswith('abort requested; then arm fault: no joint_states')
+    assert c.result.reason.count('arm fault') == 1
+
+
 def test_done_after_return():
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
     feed(c, 0.0, 3.5, lambda t: 0.08 - 0.01 * t)

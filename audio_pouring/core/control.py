@@ -343,6 +343,12 @@ class PourController:
             and self._phase == 'rest'
         ):
             return
+        if self.state == PourState.ABORTED:
+            # the first reason is the cause: a fault on the way back (joint_states
+            # lost while returning) is added to it once, never put in its place
+            if reason not in self.result.reason:
+                self.result.reason += f'; then {reason}'
+            return
         self.state = PourState.ABORTED
         self.result.state = PourState.ABORTED
         self.result.reason = reason
