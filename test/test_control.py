@@ -300,6 +300,9 @@ def test_a_fault_after_an_abort_keeps_the_first_reason():
     assert c.state == PourState.ABORTED
     assert c.result.reason.startswith('abort requested; then arm fault: no joint_states')
     assert c.result.reason.count('arm fault') == 1
+    c.on_arm_state('CONNECTING: 192.168.1.10')
+    c.tick(t + 0.6)
+    assert c.result.reason == 'abort requested; then arm fault: CONNECTING: 192.168.1.10'
 
 
 def test_done_after_return():

@@ -344,10 +344,12 @@ class PourController:
         ):
             return
         if self.state == PourState.ABORTED:
-            # the first reason is the cause: a fault on the way back (joint_states
-            # lost while returning) is added to it once, never put in its place
-            if reason not in self.result.reason:
-                self.result.reason += f'; then {reason}'
+            # The first reason is the cause: a fault on the way back (joint_states lost
+            # while returning) follows it, never takes its place; only the latest such
+            # fault is kept, as an arm that keeps reconnecting reports ever new errors.
+            cause = self.result.reason.partition('; then ')[0]
+            if reason != cause:
+                self.result.reason = f'{cause}; then {reason}'
             return
         self.state = PourState.ABORTED
         self.result.state = PourState.ABORTED
