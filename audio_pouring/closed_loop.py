@@ -112,6 +112,7 @@ def simulate_pour(
             done_at = done_at or t
             if t - done_at > SETTLE_S and world.flow_in == 0.0:
                 break
+    ctl.conclude()  # (its stream has ended by now, unless it rang on to max_s)
     r = ctl.result
     final = world.air_column
     read_err = None

@@ -11,6 +11,7 @@ from typing import Any, Optional
 
 from .arm.sim_arm import ArmLimits
 from .core.control import HEARD_GAP_S
+from .core.control import MAX_STOP_LEAD_S
 from .core.control import PourConfig
 from .core.control import UR5_JOINTS
 from .core.spikes import SPIKE_THRESHOLD_MM
@@ -138,7 +139,7 @@ CONTROLLER = (
     Param(
         'approach_speed',
         _POUR.approach_speed,
-        'tilt speed once the stop is near (rad/s)',
+        'tilt speed once the stop is near, never above tilt_speed (rad/s)',
         (0.001, 1.0),
     ),
     Param(
@@ -195,8 +196,9 @@ CONTROLLER = (
         'adapt_stop_lead',
         _POUR.adapt_stop_lead,
         'learn stop_lead_time from each pour that ends DONE (the level heard after the '
-        'stop against the reading and rate at the stop, weighed by that rate squared); '
-        'setting stop_lead_time restarts it',
+        'stop, once its stream has ended, against the reading and rate at the stop, weighed '
+        f'by that rate squared; a lead beyond 0-{MAX_STOP_LEAD_S:g} s is a misheard level, '
+        'not learned); setting stop_lead_time, even to its value, restarts it',
     ),
     Param('rate_window', _POUR.rate_window, 'readings used for the H_a rate (s)', (0.05, 5.0)),
     Param(

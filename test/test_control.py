@@ -1,9 +1,12 @@
 """The pour state machine, without ROS: a table of situations and outcomes."""
 
+import math
+
 from audio_pouring.core.control import PourConfig
 from audio_pouring.core.control import PourController
 from audio_pouring.core.control import PourError
 from audio_pouring.core.control import PourState
+from audio_pouring.core.control import STALL_SHARE
 from audio_pouring.core.control import StopLead
 from audio_pouring.core.control import validate_target
 import pytest
@@ -160,6 +163,18 @@ def test_the_approach_tilts_slower_still_while_the_level_falls_faster_than_appro
     assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed)
 
 
+def test_the_approach_never_tilts_faster_than_the_pour():
+    # a user who slows the pour with tilt_speed must not see it speed up near the stop
+    cfg = PourConfig(
+        **{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 2.0, 'tilt_speed': 0.02}
+    )
+    assert cfg.approach_speed > cfg.tilt_speed
+    c = started(cfg)
+    cmd, t = feed(c, 0.0, 4.8, lambda t: 0.12 - 0.01 * t)
+    assert c.result.slowed_at is not None
+    assert _tilt_speed(cmd) == pytest.approx(cfg.tilt_speed)
+
+
 def test_no_approach_keeps_the_tilt_speed_to_the_stop():
     cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 0.0})
     c = started(cfg)
@@ -260,14 +275,44 @@ def test_a_controller_that_was_itself_asleep_reads_its_queue_before_judging():
     assert c.state == PourState.POURING
     _, t = feed(c, t + 0.003, t + 0.5, lambda t: 0.09)
     assert c.state == PourState.POURING
-    # Data that is really missing is caught one timeout after waking up.
+    # Data that is really missing is caught within one timeout of waking up: the
+    # stall excuses only what it took beyond STALL_SHARE of the timeout.
     t += 0.3
     c.tick(t)
-    feed(c, t, t + CFG.joint_state_timeout - 0.02, lambda t: 0.09, joints=False)
+    grace = (1 - STALL_SHARE) * CFG.joint_state_timeout
+    feed(c, t, t + grace - 0.02, lambda t: 0.09, joints=False)
     assert c.state == PourState.POURING
-    feed(c, t + CFG.joint_state_timeout - 0.02, t + CFG.joint_state_timeout + 0.02,
-         lambda t: 0.09, joints=False)
+    feed(c, t + grace - 0.02, t + CFG.joint_state_timeout, lambda t: 0.09, joints=False)
     assert c.state == PourState.ABORTED and 'arm fault' in c.result.reason
+
+
+@pytest.mark.parametrize('tick_s', [0.5 * CFG.joint_state_timeout, CFG.joint_state_timeout])
+def test_a_controller_that_ticks_slowly_all_along_still_sees_its_inputs_stop(tick_s):
+    # Every gap between its ticks is as long as a stall: were each excused whole, no
+    # timeout would ever fire and the arm would tilt on without data to the end.
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09, dt=tick_s)
+    assert c.state == PourState.POURING
+    cmds = []
+    for k in range(8):  # the inputs stop; the ticks go on, each a little late
+        t += tick_s * (1.02 if k % 2 else 0.98)
+        cmds.append(c.tick(t))
+    assert c.state == PourState.ABORTED and 'no joint_states' in c.result.reason
+    assert cmds[-1].kind == 'stop'
+
+
+def test_a_clock_that_goes_back_aborts_the_pour_and_holds_the_arm_until_heard_again():
+    # A sim time or bag restart: every input's time is then in the future, and the
+    # timeouts would wait for the clock to catch up while the arm tilted on.
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
+    t -= 20.0
+    assert c.tick(t).kind == 'stop'
+    assert c.state == PourState.ABORTED and 'the clock went back' in c.result.reason
+    assert {c.tick(t + 0.01 * k).kind for k in range(1, 30)} == {'stop'}
+    c.on_joints(t + 0.3, HOME[:5] + (HOME[5] + 0.3,), [0.0] * 6)  # heard again
+    cmd = c.tick(t + 0.3)
+    assert cmd.kind == 'move' and cmd.positions == HOME
 
 
 def test_abort_tilts_back_and_ends_at_rest():
@@ -501,6 +546,101 @@ def test_a_stall_of_the_controller_itself_does_not_end_the_settling_run():
     _, t = feed(c, t, t + 0.3, level)
     feed(c, t, t + 0.3, lambda t: None)
     assert c.result.last_reading_after_stop == pytest.approx(0.046, abs=1e-4)
+
+
+def test_the_lead_is_learned_once_the_stream_has_ended_not_when_the_arm_is_back():
+    # The arm can be back before the stream's last readings have come (in lockstep,
+    # 0.4-0.7 s after the stop): learned then, the lead came from mid-fill.
+    c, level, t = _stopped_at_target(0.048)
+    c.on_joints(t, HOME, [0.0] * 6)  # a fast arm: still, and home, at once
+    c.tick(t)
+    c.tick(t + 0.01)
+    assert c.state == PourState.DONE
+    assert not c.result.settled and c.result.stop_lead_observed is None
+    _, t = feed(c, t + 0.01, t + 0.4, level)  # it keeps filling to 48 mm
+    assert not c.result.settled
+    lead_before = c.stop_lead_time
+    feed(c, t, t + 0.3, lambda t: None)  # the stream has ended
+    r = c.result
+    assert r.settled and r.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
+    assert r.stop_lead_observed == pytest.approx(
+        (r.air_column_at_stop - 0.048) / -r.rate_at_stop, abs=1e-6
+    )
+    assert r.stop_lead_observed > 0.15
+    assert c.stop_lead_time == pytest.approx(_learned(lead_before, r))
+
+
+def _learned(lead_before, r):
+    """Return the stop lead that a pour's result teaches StopLead(lead_before)."""
+    lead = StopLead(lead_before)
+    lead.observe(-r.rate_at_stop, r.stop_lead_observed)
+    return lead.time
+
+
+def test_a_pour_whose_stream_never_ended_is_learned_from_at_the_next_start():
+    c, level, t = _stopped_at_target(0.048)
+    c.on_joints(t, HOME, [0.0] * 6)
+    c.tick(t)
+    c.tick(t + 0.01)
+    _, t = feed(c, t + 0.01, t + 0.5, level)  # readings go on: a noisy room
+    done, lead_before = c.result, c.stop_lead_time
+    assert not done.settled
+    c.on_joints(t, HOME, [0.0] * 6)
+    c.start(t)
+    assert done.settled and done.stop_lead_observed > 0.15
+    assert c.stop_lead_time == pytest.approx(_learned(lead_before, done))
+
+
+@pytest.mark.parametrize('misheard', [0.023, 0.058])
+def test_a_lead_beyond_what_a_pour_can_take_is_reported_not_learned(misheard):
+    # settling heard 27 mm below the level at the stop says a 2.7 s lead; 8 mm above
+    # it, a negative one: misreadings, which would stop the next pours far off
+    c, level, t = _stopped_at_target(0.048)
+    lead_before = c.stop_lead_time
+    _, t = feed(c, t, t + 0.2, lambda t: misheard)
+    c.on_joints(t, HOME, [0.0] * 6)
+    c.tick(t)
+    feed(c, t, t + 0.3, lambda t: None, joints=False)
+    assert c.state == PourState.DONE and c.result.settled
+    assert not 0.0 <= c.result.stop_lead_observed <= 2.0
+    assert c.stop_lead_time == lead_before
+
+
+def test_where_the_arm_goes_cannot_change_while_it_moves():
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
+    for change in ({'max_tilt': 0.5}, {'tilt_joint': 1}, {'start_pose': (0.0,) * 6}):
+        with pytest.raises(PourError, match=next(iter(change))):
+            c.configure(PourConfig(**{**c.cfg.__dict__, **change}))
+        assert c.refusal(PourConfig(**{**c.cfg.__dict__, **change}))
+    assert c.cfg.max_tilt == CFG.max_tilt and c.cfg.tilt_joint == CFG.tilt_joint
+    c.configure(PourConfig(**{**c.cfg.__dict__, 'target_air_column': 0.06}))  # this may
+    c.abort(t, 'abort requested')
+    for k in range(3):  # it stops, and is back home
+        c.on_joints(t + 0.016 * k, HOME, [0.0] * 6)
+        c.tick(t + 0.016 * k)
+    c.configure(PourConfig(**{**c.cfg.__dict__, 'max_tilt': 0.5}))  # at rest, it may
+    assert c.cfg.max_tilt == 0.5
+
+
+def test_setting_the_stop_lead_time_to_its_own_value_restarts_the_learning():
+    c = PourController(CFG)
+    c.stop_lead.observe(0.02, 0.6)
+    assert c.stop_lead_time > CFG.stop_lead_time + 0.2
+    c.configure(CFG)  # another parameter set: the learning stays
+    assert c.stop_lead_time > CFG.stop_lead_time + 0.2
+    c.configure(CFG, lead_set=True)
+    assert c.stop_lead_time == pytest.approx(CFG.stop_lead_time)
+
+
+def test_non_finite_joint_states_are_counted_and_not_taken():
+    c = started()
+    _, t = feed(c, 0.0, 0.5, lambda t: 0.09)
+    for bad in ((HOME[:5] + (float('nan'),), [0.0] * 6), (HOME, [float('inf')] + [0.0] * 5)):
+        c.on_joints(t, *bad)
+    assert c.bad_joint_states == 2
+    cmd = c.tick(t)
+    assert cmd.kind == 'move' and all(map(math.isfinite, cmd.positions + (cmd.duration,)))
 
 
 def test_a_target_volume_becomes_an_air_column_through_the_container():

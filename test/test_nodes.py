@@ -152,3 +152,68 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     assert node.set_parameters([Parameter('spike_threshold', value=0.0)])[0].successful
     assert node.readout.spikes.threshold_mm == 0.0
     node.destroy_node()
+
+
+UR5 = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+       'wrist_2_joint', 'wrist_3_joint')
+
+
+def _controller(tiny_model):
+    from audio_pouring.nodes.pour_controller_node import PourControllerNode
+
+    return PourControllerNode(parameter_overrides=[Parameter('model_path', value=str(tiny_model))])
+
+
+def test_pour_controller_node_reads_joint_states_by_name_and_drops_malformed_ones(
+    graph, tiny_model
+):
+    from sensor_msgs.msg import JointState
+
+    node = _controller(tiny_model)
+    home = node.ctl.cfg.start_pose
+    # another driver's order: each joint is taken by its name
+    node.on_joint_states(JointState(name=UR5[::-1], position=home[::-1]))
+    assert node.ctl.positions == home
+    tilted = home[:5] + (home[5] + 0.3,)
+    node.on_joint_states(JointState(name=UR5, position=tilted))
+    assert node.ctl.positions == tilted
+    for bad in (
+        JointState(name=UR5, velocity=[0.0] * 6),  # no positions: allowed by the message
+        JointState(name=UR5[:5], position=home[:5]),  # a joint missing
+        JointState(name=UR5, position=home[:5] + (math.nan,)),
+    ):
+        node.on_joint_states(bad)  # (must not raise: it would kill the node mid-pour)
+    assert node.ctl.positions == tilted
+    assert node.bad_joint_states + node.ctl.bad_joint_states == 3
+    assert node.diagnostics()[2]['bad_joint_states'] == 3
+    node.destroy_node()
+
+
+def test_pour_controller_node_keeps_the_tilt_geometry_while_the_arm_moves(graph, tiny_model):
+    node = _controller(tiny_model)
+    t = node.now()
+    node.ctl.on_joints(t, node.ctl.cfg.start_pose, [0.0] * 6)
+    node.ctl.on_air_column(t, None)
+    node.ctl.start(t)  # (the start service also needs inference's reset service)
+    for name, value in (
+        ('max_tilt', 0.5),
+        ('tilt_joint', 1),
+        ('start_pose', [0.0] * 6),
+    ):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name in result.reason
+        assert node.get_parameter(name).value != value
+    assert node.ctl.cfg.max_tilt == 1.0 and node.ctl.cfg.tilt_joint == 5
+    assert node.set_parameters([Parameter('target_air_column', value=0.06)])[0].successful
+    assert node.ctl.cfg.target_air_column == 0.06
+    node.destroy_node()
+
+
+def test_setting_stop_lead_time_to_its_value_restarts_what_was_learned(graph, tiny_model):
+    node = _controller(tiny_model)
+    configured = node.get_parameter('stop_lead_time').value
+    node.ctl.stop_lead.observe(0.02, 0.6)  # as pours that said 0.6 s would teach it
+    assert node.ctl.stop_lead_time > configured + 0.2
+    assert node.set_parameters([Parameter('stop_lead_time', value=configured)])[0].successful
+    assert node.ctl.stop_lead_time == pytest.approx(configured)
+    node.destroy_node()

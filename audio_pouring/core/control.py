@@ -18,13 +18,15 @@ H_a lands on it; the paper just stops at the target and overshoots. Readings
 count at the time their sound was heard (their stamp), not when they came:
 age is how old the last one is at the tick, so a reading that comes late, or
 with others in a bunch from a pipeline that fell behind, neither stops the
-pour late nor skews the rate. The lead time learns from each finished pour:
-the level heard settling after the stop (the median of the last readings
-before the stream ended, settled_level; drops that ring on after it are not
-the level) against the reading and rate at the stop says how long
-the container really kept filling, on this robot with this perception
-latency; a fading average of what the pours say, each weighted by its rate
-squared (StopLead), replaces the configured value (`adapt_stop_lead`).
+pour late nor skews the rate. The lead time learns from each finished pour,
+once its stream has ended (the arm can be back before): the level heard settling
+after the stop (the median of the last readings before the stream ended,
+SettledLevel; drops that ring on after it are not the level) against the reading
+and rate at the stop says how long the container really kept filling, on this
+robot with this perception latency; a fading average of what the pours say, each
+weighted by its rate squared (StopLead), replaces the configured value
+(`adapt_stop_lead`). A pour that says more than MAX_STOP_LEAD_S, or less than
+nothing, misheard its level: it is reported and not learned.
 
 Approach: the error a late or early stop makes is the rate times its
 lateness, and the rate is highest at the stop, since the flow grows with the
@@ -88,13 +90,16 @@ UR5_JOINTS = (
 # pour at PRIOR_RATE.
 LEAD_MEMORY = 0.5
 PRIOR_RATE = 0.01  # m/s: H_a's rate mid-pour in the simulated glass
+# A gap between ticks longer than this share of the shorter of joint_state_timeout and
+# perception_timeout is the controller's own stall, not its inputs' silence.
+STALL_SHARE = 0.5
 # s between readings that breaks a run of them (6 frames), before the pour is heard
 # and after the stop. A CI pour was aborted for "no reading" 1.1 s after its start:
 # a reading of the last pour's drops, in flight at the start, had counted as the
 # pour heard.
 HEARD_GAP_S = 0.1
 # The level heard settling after the stop: the median of the last this many readings
-# before the stream ended (settled_level). Its single last reading was 5-9 mm off in
+# before the stream ended (SettledLevel). Its single last reading was 5-9 mm off in
 # DDS runs whose pours ended in drops, and taught a stop lead 0.15 s too long.
 SETTLE_READINGS = 5
 # The stream has ended at the first 'no reading' after the stop from which at least
@@ -104,7 +109,9 @@ SETTLE_READINGS = 5
 # at least 10 of 16. Ending at the first 'no reading' would have cut the real pour
 # short every 0.3 s.
 STREAM_END_FRAMES = 16
-MAX_STOP_LEAD_S = 2.0  # an observation beyond this is a misreading, not a lead
+MAX_STOP_LEAD_S = 2.0  # s: an observation beyond this is a misreading, not a lead
+# what moves the arm: while it pours or returns, these stay as they were at the start
+MOTION_FIELDS = ('start_pose', 'tilt_joint', 'max_tilt')
 APPROACH_RATE_WINDOW_S = 0.5  # s of readings for the rate that steers the approach's tilt
 
 
@@ -185,6 +192,7 @@ class PourResult:
     last_reading: Optional[float] = None
     last_reading_after_stop: Optional[float] = None  # the settled level, as heard
     stop_lead_observed: Optional[float] = None  # s: what this pour says the lead is
+    settled: bool = False  # the settled level is final, and the lead learned from it
 
 
 class PourError(RuntimeError):
@@ -237,18 +245,40 @@ class PourController:
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
         self._awake_since = None  # the first tick after the controller's own last stall
+        # (tick, s): the controller's own last stalls, each with how much longer than
+        # STALL_SHARE of the shorter input timeout it was
+        self._stalls = deque(maxlen=8)
         self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
         self.stale_readings = 0  # readings dropped for coming too late after their sound
+        self.bad_joint_states = 0  # joint_states dropped for non-finite values
         self._stale_lag = None  # s: how late the stale readings since the last fresh one came
         self.stop_lead = stop_lead or StopLead(cfg.stop_lead_time)  # learned across pours
 
     # --- inputs -----------------------------------------------------------
-    def configure(self, cfg: PourConfig) -> None:
-        """Take new parameters; a new target applies at once, even mid-pour."""
-        if cfg.stop_lead_time != self.cfg.stop_lead_time:
-            self.stop_lead = StopLead(cfg.stop_lead_time)  # set by the user: start over from it
+    def configure(self, cfg: PourConfig, lead_set=False) -> None:
+        """
+        Take new parameters; a new target applies at once, even mid-pour.
+
+        lead_set: the user set stop_lead_time (perhaps to the value it has): the
+        learned lead starts over from it.
+        """
+        reason = self.refusal(cfg)
+        if reason:
+            raise PourError(reason)
+        if lead_set or cfg.stop_lead_time != self.cfg.stop_lead_time:
+            self.stop_lead = StopLead(cfg.stop_lead_time)
         self.cfg = cfg
         self._rate = None  # (rate_window may have changed)
+
+    def refusal(self, cfg: PourConfig) -> Optional[str]:
+        """Say why cfg cannot apply now, if it cannot: where the arm goes stays while it moves."""
+        changed = [f for f in MOTION_FIELDS if getattr(cfg, f) != getattr(self.cfg, f)]
+        if changed and self._phase != 'rest':
+            return (
+                f'{", ".join(changed)} cannot change while the arm moves '
+                f'({self.state.value}): it would swing the source elsewhere mid-motion'
+            )
+        return None
 
     @property
     def stop_lead_time(self) -> float:
@@ -258,8 +288,18 @@ class PourController:
     def has_joints(self) -> bool:
         return self._joints is not None
 
+    @property
+    def positions(self) -> Optional[tuple]:
+        """The arm's joint positions as last heard, UR5 order; None: not heard."""
+        return self._joints[1] if self._joints else None
+
     def on_joints(self, now, positions, velocities) -> None:
-        self._joints = (now, tuple(positions), tuple(velocities))
+        """Take the arm's joint positions and velocities: non-finite ones are counted, not kept."""
+        positions, velocities = tuple(positions), tuple(velocities)
+        if not all(map(math.isfinite, positions + velocities)):
+            self.bad_joint_states += 1
+            return
+        self._joints = (now, positions, velocities)
 
     def on_arm_state(self, fault: Optional[str]) -> None:
         """Take the arm's own report: None when it is ready, else why it cannot move."""
@@ -324,6 +364,7 @@ class PourController:
             raise PourError(
                 'no fresh air_column: is inference_node running and connected?' + self._lag_note()
             )
+        self.conclude()  # the last pour, with what was heard of its settling
         self._readings.clear()
         self._rate = None
         self._settling = SettledLevel()
@@ -333,9 +374,12 @@ class PourController:
         self._phase = 'tilt'
 
     def _settle(self, air_column, after_break) -> None:
+        if self.result.settled:
+            return
         self._settling.push(air_column, after_break)
         if self._settling.level is not None:
             self.result.last_reading_after_stop = self._settling.level
+        self._conclude_if_settled()
 
     def abort(self, now, reason: str) -> None:
         if (
@@ -376,7 +420,7 @@ class PourController:
 
     def _approach_speed(self) -> float:
         """Return the approach's tilt speed: slower while H_a falls faster than approach_rate."""
-        speed = self.cfg.approach_speed
+        speed = min(self.cfg.approach_speed, self.cfg.tilt_speed)  # it never speeds the tilt up
         if self.cfg.approach_rate <= 0:
             return speed
         since = self._readings[-1][0] - APPROACH_RATE_WINDOW_S
@@ -417,10 +461,14 @@ class PourController:
         return to_go < self.cfg.approach_time
 
     def _silent_for(self, now, last) -> float:
-        # Ages count from when this controller woke up at the latest: after a stall
-        # of its own, the messages of the stall wait unread in its queue, and the
-        # executor drains them over several callbacks (each of which ticks).
-        return now - max(self._awake_since, -math.inf if last is None else last)
+        # The controller's own stalls since the input was last heard do not count: the
+        # messages of a stall wait unread in its queue, and the executor drains them
+        # over several callbacks (each of which ticks). Only what a stall took beyond
+        # STALL_SHARE of the timeout is excused, so that a controller ticking that
+        # slowly all along still sees its inputs fall silent.
+        if last is None:
+            return math.inf
+        return now - last - sum(s for at, s in self._stalls if at > last)
 
     def _joints_fresh(self, now) -> bool:
         return (
@@ -467,10 +515,13 @@ class PourController:
     def tick(self, now) -> Optional[Command]:
         """Advance the state machine; the command to send now (None: nothing)."""
         cfg = self.cfg
-        if self._last_tick is None or now - self._last_tick > 0.5 * min(
-            cfg.joint_state_timeout, cfg.perception_timeout
-        ):
+        stall = STALL_SHARE * min(cfg.joint_state_timeout, cfg.perception_timeout)
+        if self._last_tick is not None and now < self._last_tick:
+            self._clock_went_back(now, self._last_tick - now)
+        elif self._last_tick is None or now - self._last_tick > stall:
             self._awake_since = now
+            if self._last_tick is not None:
+                self._stalls.append((now, now - self._last_tick - stall))
         self._last_tick = now
         fault = self._fault(now) if self._phase != 'rest' else None
         if fault:
@@ -513,19 +564,40 @@ class PourController:
                 self._phase = 'rest'
                 if self.state == PourState.RETURNING:
                     self.state = self.result.state = PourState.DONE
-                    self._learn_stop_lead()
+                    self._conclude_if_settled()
                 return Command('stop')
             return self._move_toward(cfg.start_pose, cfg.return_speed)
         return None
 
-    def _learn_stop_lead(self):
+    def _clock_went_back(self, now, by) -> None:
+        # Every time heard is now in the future: none can say how old an input is. So
+        # they are forgotten (the arm is held until it is heard again), and a pour on
+        # the move aborts.
+        self._joints = self._last_message = self._awake_since = None
+        self._stalls.clear()
+        self.abort(now, f'the clock went back {by:.3f} s (a sim time or bag restart?)')
+
+    def _conclude_if_settled(self) -> None:
+        if self.state == PourState.DONE and self._settling.ended and not self.result.settled:
+            self.conclude()
+
+    def conclude(self) -> None:
+        """
+        Take the level heard settling as final and learn the stop lead from it.
+
+        Called once a DONE pour's stream has ended (the arm can be back before it has),
+        at the next start, or by a caller that stops listening.
+        """
         r = self.result
+        if r.state != PourState.DONE or r.settled:
+            return
+        r.settled = True
         if r.rate_at_stop is None or r.rate_at_stop >= 0 or r.last_reading_after_stop is None:
             return
         observed = (r.air_column_at_stop - r.last_reading_after_stop) / -r.rate_at_stop
-        r.stop_lead_observed = float(np.clip(observed, 0.0, MAX_STOP_LEAD_S))
-        if self.cfg.adapt_stop_lead:
-            self.stop_lead.observe(-r.rate_at_stop, r.stop_lead_observed)
+        r.stop_lead_observed = float(observed)
+        if self.cfg.adapt_stop_lead and plausible_lead(observed):
+            self.stop_lead.observe(-r.rate_at_stop, observed)
 
     def _tilt_goal(self):
         goal = list(self.cfg.start_pose)
@@ -579,6 +651,12 @@ class SettledLevel:
             elif h is not None:
                 self._heard.append(h)
             self._pending.popleft()
+
+
+def plausible_lead(observed: float) -> bool:
+    """Whether a pour's observed stop lead (s) can be one, not a misheard level."""
+    # (a negative one: the level heard settling above the level at the stop)
+    return 0.0 <= observed <= MAX_STOP_LEAD_S
 
 
 def _slope(readings) -> Optional[float]:

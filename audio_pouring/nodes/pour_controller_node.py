@@ -34,6 +34,8 @@ from ..config_paths import default_containers_file
 from ..config_paths import default_model_path
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
+from ..core.control import MAX_STOP_LEAD_S
+from ..core.control import plausible_lead
 from ..core.control import PourConfig
 from ..core.control import PourController
 from ..core.control import PourError
@@ -65,7 +67,9 @@ class PourControllerNode(Node):
             raise ValueError(reason)  # at start-up a bad value is fatal and says why
         self.ctl = PourController(self.pour_config(self.p))
         on_set(self, self.validate_update, self.apply_update)
-        self.joint_index = None
+        self.joint_index = None  # (joint_states' names, where joint_names are in them)
+        self.bad_joint_states = 0  # without a position for each name, or without our joints
+        self.reported = None  # the last pour result whose settling was logged
         self.traj_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', RELIABLE_QOS)
         self.state_pub = self.create_publisher(String, 'pour_state', LATCHED_QOS)
         self.create_subscription(Range, 'air_column', self.on_air_column, RELIABLE_QOS)
@@ -96,7 +100,8 @@ class PourControllerNode(Node):
         return None
 
     def validate_update(self, changes):
-        return self.validate({**self.p, **changes})
+        values = {**self.p, **changes}
+        return self.validate(values) or self.ctl.refusal(self.pour_config(values))
 
     def target(self, values):
         name = values['container']
@@ -109,7 +114,7 @@ class PourControllerNode(Node):
 
     def apply_update(self, changes):
         self.p.update(changes)
-        self.ctl.configure(self.pour_config(self.p))
+        self.ctl.configure(self.pour_config(self.p), lead_set='stop_lead_time' in changes)
         if {'target_air_column', 'target_volume'} & set(changes):
             via = (
                 f' (target_volume {self.p["target_volume"]:.1f} mL)'
@@ -129,22 +134,32 @@ class PourControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_joint_states(self, msg):
-        if self.joint_index is None or len(msg.name) != len(self.joint_index):
+        # Indexed by name, each message: another driver may order them otherwise.
+        names = tuple(msg.name)
+        if self.joint_index is None or self.joint_index[0] != names:
             try:
-                self.joint_index = [list(msg.name).index(n) for n in self.p['joint_names']]
+                self.joint_index = (names, [names.index(n) for n in self.p['joint_names']])
             except ValueError:
-                self.get_logger().error(
-                    f'joint_states {list(msg.name)} lacks joint_names {self.p["joint_names"]}',
-                    throttle_duration_sec=5.0,
+                self.joint_index = None
+                return self.bad_joint_state(
+                    f'{list(names)} lacks joint_names {self.p["joint_names"]}'
                 )
-                return
-        pos = [msg.position[i] for i in self.joint_index]
+        if len(msg.position) != len(msg.name):
+            return self.bad_joint_state(
+                f'{len(msg.position)} positions for {len(msg.name)} names'
+            )
+        index = self.joint_index[1]
+        pos = [msg.position[i] for i in index]
         vel = (
-            [msg.velocity[i] for i in self.joint_index]
+            [msg.velocity[i] for i in index]
             if len(msg.velocity) == len(msg.name)
             else [0.0] * len(pos)
         )
         self.ctl.on_joints(self.now(), pos, vel)
+
+    def bad_joint_state(self, why):
+        self.bad_joint_states += 1
+        self.get_logger().error(f'joint_states dropped: {why}', throttle_duration_sec=5.0)
 
     def on_arm_state(self, msg):
         self.ctl.on_arm_state(None if msg.data == ARM_READY else msg.data)
@@ -161,11 +176,13 @@ class PourControllerNode(Node):
             # a pour heard with the last pour's LSTM state would start wrong
             response.success, response.message = False, 'inference reset service not available'
             return response
+        last = self.ctl.result
         try:
             self.ctl.start(self.now())
         except PourError as exc:
             response.success, response.message = False, str(exc)
             return response
+        self.report_settling(last)  # (if it settled only now, at this start)
         self.reset_client.call_async(Trigger.Request())
         self.get_logger().info(
             f'pour started, target {self.ctl.cfg.target_air_column:.4f} m, '
@@ -220,22 +237,33 @@ class PourControllerNode(Node):
                 self.get_logger().error(f'state {text}')
             else:
                 self.get_logger().info(f'state {text}')
-            if self.ctl.state == PourState.DONE and r.last_reading_after_stop is not None:
-                self.get_logger().info(f'done: heard settling at {self.level_text(r)}')
-            if self.ctl.state == PourState.DONE and r.stop_lead_observed is not None:
-                slowed = (
-                    ''
-                    if r.slowed_at is None
-                    else f', {r.stop_time - r.slowed_at:.1f} s after slowing at '
-                    f'{r.air_column_at_slowing * 1e3:.1f} mm'
-                )
-                self.get_logger().info(
-                    f'stopped at {r.air_column_at_stop * 1e3:.1f} mm '
-                    f'({r.rate_at_stop * 1e3:+.1f} mm/s){slowed}, heard settling at '
-                    f'{r.last_reading_after_stop * 1e3:.1f} mm: '
-                    f'lead {r.stop_lead_observed:.3f} s, '
-                    f'stop_lead_time now {self.ctl.stop_lead_time:.3f} s'
-                )
+        self.report_settling(r)
+
+    def report_settling(self, r):
+        """Log a DONE pour's level heard settling and the lead it taught, once it is final."""
+        if not r.settled or r is self.reported:
+            return
+        self.reported = r
+        if r.last_reading_after_stop is not None:
+            self.get_logger().info(f'done: heard settling at {self.level_text(r)}')
+        if r.stop_lead_observed is not None:
+            slowed = (
+                ''
+                if r.slowed_at is None
+                else f', {r.stop_time - r.slowed_at:.1f} s after slowing at '
+                f'{r.air_column_at_slowing * 1e3:.1f} mm'
+            )
+            learned = (
+                f'stop_lead_time now {self.ctl.stop_lead_time:.3f} s'
+                if plausible_lead(r.stop_lead_observed)
+                else f'not learned (beyond 0-{MAX_STOP_LEAD_S:g} s: a misheard level)'
+            )
+            self.get_logger().info(
+                f'stopped at {r.air_column_at_stop * 1e3:.1f} mm '
+                f'({r.rate_at_stop * 1e3:+.1f} mm/s){slowed}, heard settling at '
+                f'{r.last_reading_after_stop * 1e3:.1f} mm: '
+                f'lead {r.stop_lead_observed:.3f} s, {learned}'
+            )
 
     def level_text(self, r) -> str:
         """Describe the heard final level and its error: mm of H_a and, with a container, mL."""
@@ -264,6 +292,7 @@ class PourControllerNode(Node):
                 'rate_m_s': self.ctl.rate() or 0.0,
                 'stop_lead_time_s': self.ctl.stop_lead_time,
                 'stale_readings': self.ctl.stale_readings,
+                'bad_joint_states': self.bad_joint_states + self.ctl.bad_joint_states,
                 'reason': r.reason,
             },
         )
