@@ -33,7 +33,8 @@ _LOSSLESS = Param(
     'lossless',
     False,
     'reliable QoS on the input and output streams instead of best effort: nothing is '
-    'dropped, a slow consumer slows the stream (for bag replays in tests)',
+    'dropped, a slow consumer slows the stream (for bag replays in tests); set it at both '
+    'ends of a stream, as a lossless input hears no best-effort publisher (fake_mic_node)',
     read_only=True,
 )
 

@@ -36,7 +36,7 @@ def wait_matched(executor, pub, timeout=10.0):
 class Probe(Node):
     def __init__(self):
         super().__init__('probe')
-        self.frames, self.ranges, self.diag = [], [], {}
+        self.frames, self.ranges, self.diag, self.status = [], [], {}, {}
         self.audio = self.create_publisher(Float32MultiArray, 'audio', STREAM_QOS)
         self.spec_pub = self.create_publisher(Image, 'spectrogram', STREAM_QOS)
         self.create_subscription(Image, 'spectrogram', lambda m: self.frames.append(m), STREAM_QOS)
@@ -48,6 +48,7 @@ class Probe(Node):
     def on_diag(self, msg):
         for s in msg.status:
             self.diag[s.hardware_id] = {kv.key: kv.value for kv in s.values}
+            self.status[s.hardware_id] = (s.level, s.message)
 
 
 @pytest.fixture
@@ -151,6 +152,23 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     assert node.readout.spikes.threshold_mm == pytest.approx(3.0)
     assert node.set_parameters([Parameter('spike_threshold', value=0.0)])[0].successful
     assert node.readout.spikes.threshold_mm == 0.0
+    node.destroy_node()
+
+
+def test_spectrogram_node_diagnostics_warn_once_its_audio_stops(graph):
+    from audio_pouring.nodes.common import OK
+    from audio_pouring.nodes.common import WARN
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    ex, probe = graph
+    node = SpectrogramNode()
+    ex.add_node(node)
+    wait_matched(ex, probe.audio)
+    probe.audio.publish(pack_audio(np.zeros(2000, np.float32), 44100))
+    spin_until(ex, lambda: probe.status.get('spectrogram_node', (None,))[0] == OK, timeout=5)
+    # a microphone that died: said in /diagnostics, not first by an aborted pour
+    spin_until(ex, lambda: probe.status['spectrogram_node'][0] == WARN, timeout=5)
+    assert probe.status['spectrogram_node'][1].startswith('no audio for')
     node.destroy_node()
 
 

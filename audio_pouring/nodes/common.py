@@ -7,6 +7,7 @@ QoS profiles, /diagnostics and the Jazzy main().
 
 import math
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -121,6 +122,15 @@ def _fmt(v):
 
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+# s a stream that came may fall silent before a node's diagnostics say so: a dead
+# microphone upstream shows there, not first as an aborted pour
+STREAM_SILENT_S = 1.0
+
+
+def silence(last_monotonic, what):
+    """'no <what> for N s' once a stream that came has been silent STREAM_SILENT_S, else None."""
+    quiet = time.monotonic() - last_monotonic
+    return f'no {what} for {quiet:.1f} s' if quiet > STREAM_SILENT_S else None
 
 
 def run(node_cls, args=None):

@@ -23,6 +23,7 @@ from .common import OK
 from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
+from .common import silence
 from .common import stream_qos
 from .common import WARN
 from ..config_paths import default_containers_file
@@ -56,6 +57,7 @@ class InferenceNode(Node):
         on_set(self, self.validate, self.apply)
         self.span_m = tuple(v / 1000.0 for v in self.cfg.span_mm)
         self.counts = {'frames': 0, 'readings': 0, 'no_reading': 0, 'invalid': 0, 'resets': 0}
+        self.last_frame_at = None  # time.monotonic() of the last frame stepped
         self.step_ms = 0.0
         self.last_presence = 0.0
         self.pub = self.create_publisher(
@@ -103,6 +105,7 @@ class InferenceNode(Node):
             self.step_ms = 1e3 * (time.perf_counter() - t0)
             self.last_presence = presence
             self.counts['frames'] += 1
+            self.last_frame_at = time.monotonic()
             if ha_mm is not None:
                 self.counts['readings'] += 1
                 value = ha_mm / 1000.0
@@ -120,10 +123,11 @@ class InferenceNode(Node):
         return response
 
     def diagnostics(self):
-        level = OK if self.counts['frames'] else WARN
+        quiet = self.counts['frames'] and silence(self.last_frame_at, 'spectrogram')
+        level = OK if self.counts['frames'] and not quiet else WARN
         return (
             level,
-            'running' if self.counts['frames'] else 'no spectrogram yet',
+            quiet or ('running' if self.counts['frames'] else 'no spectrogram yet'),
             {
                 **self.counts,
                 'presence': self.last_presence,

@@ -123,6 +123,7 @@ class PourRecorderNode(Node):
             self.fail(exc)
             return
         self.pours += 1
+        self.error = ''  # this pour's bag is whole: an earlier failure is history
         self.last_counts = {t.lstrip('/'): n for t, n in bag.counts.items() if n}
         self.bag_pub.publish(String(data=str(bag.path)))
         self.get_logger().info(f'recorded {bag.path}: {self.last_counts}')

@@ -19,6 +19,7 @@ from .common import ERROR
 from .common import OK
 from .common import on_set
 from .common import run
+from .common import silence
 from .common import stream_qos
 from .common import WARN
 from ..core.dsp import DspConfig
@@ -39,6 +40,7 @@ class SpectrogramNode(Node):
         self.framer = StftFramer(self.dsp)
         self.resampler = None
         self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
+        self.last_chunk_at = None  # time.monotonic() of the last chunk taken
         self.last_error = ''
         self.proc_ms = 0.0
         qos = stream_qos(self.p['lossless'])
@@ -72,6 +74,7 @@ class SpectrogramNode(Node):
                 self.framer.reset()
             self.resampler = Resampler(rate, self.dsp.sample_rate)
         self.counts['chunks'] += 1
+        self.last_chunk_at = time.monotonic()
         frames = self.framer.push(self.resampler.push(samples))
         # The newest 16 kHz sample is "now"; frame k ends `behind` samples earlier.
         pending = self.framer.samples_since_last_frame
@@ -96,6 +99,9 @@ class SpectrogramNode(Node):
             )
         else:
             level, msg = OK, 'streaming'
+        quiet = self.counts['chunks'] and silence(self.last_chunk_at, 'audio')
+        if quiet:
+            level, msg = WARN, f'{quiet}; {msg}'
         rate = self.resampler.rate_in if self.resampler else 0
         return level, msg, {
             **self.counts,

@@ -317,7 +317,12 @@ class UR5ArmNode(Node):
                 return response
         was = self.fault
         self.fault = ''
-        if self.link is not None and self.connected and not self.state.program_running:
+        if (
+            self.link is not None
+            and self.connected
+            and self.state is not None
+            and not self.state.program_running
+        ):
             # the control script died with the stop: a new connection uploads it again
             self.drop('reconnecting to restart the control script', time.monotonic())
             self.next_try = 0.0
