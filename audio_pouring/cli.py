@@ -27,6 +27,24 @@ def mouth_radius_m(text) -> float:
     return r
 
 
+# train's options that only one of its two jobs takes (the rest both do)
+TRAINING_ONLY = ('kind', 'tilting', 'dribble')
+FINE_TUNING_ARGS = ('held_out', 'hold_out_every', 'synthetic', 'synthetic_clips', 'container')
+FINE_TUNING_ONLY = FINE_TUNING_ARGS + ('json',)
+
+
+def _given(a, names):
+    """Return the options given on the command line, for a function with its own defaults."""
+    return {n: getattr(a, n) for n in names if getattr(a, n) is not None}
+
+
+def _refuse(a, names, why):
+    given = _given(a, names)
+    if given:
+        flags = ', '.join('--' + n.replace('_', '-') for n in given)
+        raise ValueError(f'{flags}: {why}')
+
+
 def cmd_train(a):
     _threads(a.threads)
     if a.bags:
@@ -34,17 +52,13 @@ def cmd_train(a):
 
         if not a.init:
             raise ValueError('--bags fine-tunes a model: give it with --init')
+        _refuse(a, TRAINING_ONLY, 'only for training on simulated pours (without --bags)')
         res = finetune(
             a.init,
             a.bags,
             a.out,
-            held_out=a.held_out,
-            hold_out_every=a.hold_out_every,
-            steps=a.steps,
-            synthetic=a.synthetic,
-            **({'synthetic_clips': a.synthetic_clips} if a.synthetic_clips else {}),
-            container=a.container,
             seed=a.seed,
+            **_given(a, ('steps', 'batch', 'lr') + FINE_TUNING_ARGS),
         )
         if a.json:
             import json
@@ -58,17 +72,13 @@ def cmd_train(a):
         return
     from .train import train
 
+    _refuse(a, FINE_TUNING_ONLY, 'only for fine-tuning on recorded pours (with --bags)')
     train(
-        kind=a.kind,
-        steps=a.steps,
-        batch=a.batch,
         seed=a.seed,
         out=a.out,
         threads=a.threads,
         init=a.init,
-        tilting=a.tilting,
-        dribble=a.dribble,
-        **({'lr': a.lr} if a.lr else {}),
+        **_given(a, ('steps', 'batch', 'lr') + TRAINING_ONLY),
     )
 
 
@@ -139,9 +149,14 @@ def cmd_demo(a):
     _threads(1)
     from .demo import run_demo
 
-    rec = run_demo(a.container, a.target, a.png, record=a.record, pours=a.pours)
-    if not rec.final_state.startswith('DONE'):
-        raise RuntimeError(f'the pour ended {rec.final_state}')
+    records = run_demo(a.container, a.target, a.png, record=a.record, pours=a.pours)
+    failed = [
+        f'{i}: {r.final_state}'
+        for i, r in enumerate(records, 1)
+        if not r.final_state.startswith('DONE')
+    ]
+    if failed:
+        raise RuntimeError(f'{len(failed)} of {len(records)} pours did not end DONE ({failed})')
 
 
 def cmd_report(a):
@@ -161,9 +176,9 @@ def build_parser():
     p = argparse.ArgumentParser(prog='audio-pouring', description=__doc__)
     sub = p.add_subparsers(dest='command', required=True)
     t = sub.add_parser('train', help='train a model on simulated pours')
-    t.add_argument('--kind', choices=['lstm', 'gru', 'fc'], default='lstm')
-    t.add_argument('--steps', type=int, default=12000)
-    t.add_argument('--batch', type=int, default=32)
+    t.add_argument('--kind', choices=['lstm', 'gru', 'fc'], help='(default lstm)')
+    t.add_argument('--steps', type=int, help='(default 12000; with --bags 400)')
+    t.add_argument('--batch', type=int, help='clips per step (default 32; with --bags 16)')
     t.add_argument('--seed', type=int, default=0)
     t.add_argument('--threads', type=int, default=2)
     t.add_argument('--out', required=True, help='where to save the model (.pt)')
@@ -174,18 +189,16 @@ def build_parser():
     t.add_argument(
         '--tilting',
         type=int,
-        default=0,
         metavar='N',
         help='add N tilting pours (flow rising to the stop, as a robot pours) to the clips',
     )
     t.add_argument(
         '--dribble',
         type=int,
-        default=0,
         metavar='N',
         help='add N pours whose end breaks into drops (labelled "no reading") to the clips',
     )
-    t.add_argument('--lr', type=float, help='peak learning rate (default 2e-3)')
+    t.add_argument('--lr', type=float, help='peak learning rate (default 2e-3; with --bags 3e-4)')
     t.add_argument(
         '--held-out', nargs='+', help='bags to score on (default: the last quarter of --bags)'
     )
@@ -193,7 +206,7 @@ def build_parser():
         '--hold-out-every', type=int, metavar='N', help='score on every N-th bag instead'
     )
     t.add_argument(
-        '--synthetic', type=float, default=0.0, help='share of each batch from the simulator'
+        '--synthetic', type=float, help='share of each batch from the simulator (default 0)'
     )
     t.add_argument(
         '--synthetic-clips',

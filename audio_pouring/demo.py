@@ -13,6 +13,7 @@ import numpy as np
 
 from .config_paths import default_containers_file
 from .core.containers import load_containers
+from .core.containers import unknown_container
 from .orchestrate import NodeProcesses
 from .orchestrate import pour_graph
 from .orchestrate import Session
@@ -25,12 +26,19 @@ def run_demo(
     Pour to target_m, or `pours` times to targets spread around it (+-50 %).
 
     record: a folder for pour_recorder_node to put each pour's bag in (how the
-    fine-tuning data of README "Fine-tuning" was made).
+    fine-tuning data of README "Fine-tuning" was made). Returns each pour's record.
     """
-    c = load_containers(default_containers_file())[container]
+    containers = load_containers(default_containers_file())
+    reason = unknown_container(containers, container)
+    if reason:
+        raise ValueError(reason)
+    if pours < 1:
+        raise ValueError(f'--pours must be at least 1, got {pours}')
+    c = containers[container]
     targets = [target_m] if pours == 1 else list(np.linspace(0.5, 1.5, pours) * target_m)
+    records = []
     with NodeProcesses(keep_logs=True) as procs:
-        log(f'starting 5 nodes (logs in {procs.workdir}) ...')
+        log(f'starting {6 if record else 5} nodes (logs in {procs.workdir}) ...')
         pour_graph(procs, container)
         if record:
             procs.start('pour_recorder_node', {'folder': str(Path(record).resolve())})
@@ -43,6 +51,7 @@ def run_demo(
                     f'target H_a {target_m * 1e3:.1f} mm ...'
                 )
                 rec = s.pour(target_m)
+                records.append(rec)
                 if record:
                     s.spin_until(
                         lambda: procs.log('pour_recorder_node').count('recorded ') > i,
@@ -67,7 +76,7 @@ def run_demo(
     if png:
         plot_record(rec, c, png)
         log(f'plot -> {Path(png).resolve()}')
-    return rec
+    return records
 
 
 def plot_record(rec, container, path):

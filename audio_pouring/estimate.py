@@ -32,6 +32,11 @@ def read_mono(path):
         raise ValueError(f'{path}: not a readable audio file ({exc})') from exc
     if len(x) == 0:
         raise ValueError(f'{path}: the recording is empty')
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():  # one would leave the network's state NaN, and every reading after it
+        raise ValueError(
+            f'{path}: {bad.sum()} samples are NaN or inf, the first at {bad.argmax() / rate:.3f} s'
+        )
     return x.mean(axis=1), int(rate)
 
 

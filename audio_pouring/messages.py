@@ -130,6 +130,8 @@ def unpack_spectrogram(msg: Image, n_bins: int) -> np.ndarray:
     data = np.frombuffer(bytes(msg.data), np.float32)
     if len(data) != msg.height * msg.width:
         raise ValueError(f'image data has {len(data)} values for {msg.height}x{msg.width}')
+    if not np.isfinite(data).all():  # it would leave the network's state NaN for good
+        raise ValueError('spectrogram contains NaN or inf')
     return data.reshape(msg.height, msg.width).T
 
 

@@ -116,7 +116,7 @@ def validate(model: PouringNet, fs: FrameSet, max_examples=200):
 
 def train(
     kind='lstm',
-    steps=5000,
+    steps=12000,
     batch=32,
     lr=DEFAULT_LR,
     seed=0,

@@ -71,6 +71,17 @@ def test_estimate_explains_a_bad_recording(tmp_path, content, capsys, tiny_model
     assert 'bad.wav' in err and 'error' in err
 
 
+def test_estimate_refuses_a_recording_with_nan_samples(tmp_path, capsys, tiny_model):
+    # one NaN would leave the network's state NaN: every frame after it 'no reading'
+    x = np.zeros((16000, 1), np.float32)
+    x[8000] = np.nan
+    path = tmp_path / 'nan.wav'
+    sf.write(path, x, 16000, subtype='FLOAT')
+    args = ['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)]
+    assert main(args) == 2
+    assert '1 samples are NaN or inf, the first at 0.500 s' in capsys.readouterr().err
+
+
 def test_a_mouth_radius_in_millimetres_is_refused(stereo_wav, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(['estimate', str(stereo_wav), '--csv', str(tmp_path / 'x.csv'), '--mouth-radius',
@@ -195,3 +206,41 @@ def test_train_goes_on_from_a_model_with_tilting_pours_and_keeps_its_config(tmp_
     save_model(ensemble([init, init], {}), both)
     with pytest.raises(ValueError, match='ensemble'):
         train(init=both, **kw)
+
+
+def test_train_passes_on_what_was_given_and_refuses_what_its_job_ignores(monkeypatch, capsys):
+    # `train --bags` once ran 12000 steps (the training default) and dropped --lr and
+    # --batch: the README's fine-tuning command took 15x the time its figures did.
+    import audio_pouring.finetune
+    import audio_pouring.train
+
+    calls = []
+
+    def fake_finetune(init, bags, out, **kw):
+        calls.append(kw)
+        return {'before': {}, 'after': {}}
+
+    monkeypatch.setattr(audio_pouring.finetune, 'finetune', fake_finetune)
+    monkeypatch.setattr(audio_pouring.train, 'train', lambda **kw: calls.append(kw))
+    base = ['train', '--bags', 'b1', 'b2', '--init', 'm.pt', '--out', 'o.pt']
+    assert main(base + ['--lr', '1e-5', '--batch', '4', '--synthetic', '0.25']) == 0
+    assert calls[-1] == {'seed': 0, 'lr': 1e-5, 'batch': 4, 'synthetic': 0.25}  # steps: its own
+    assert main(['train', '--out', 'o.pt', '--lr', '1e-3', '--tilting', '600']) == 0
+    assert calls[-1] == {'seed': 0, 'out': 'o.pt', 'threads': 2, 'init': None, 'lr': 1e-3,
+                         'tilting': 600}
+    capsys.readouterr()
+    n = len(calls)
+    assert main(base + ['--tilting', '600', '--kind', 'gru']) == 2
+    assert '--kind, --tilting: only for training' in capsys.readouterr().err
+    assert main(['train', '--out', 'o.pt', '--hold-out-every', '4']) == 2
+    assert '--hold-out-every: only for fine-tuning' in capsys.readouterr().err
+    assert len(calls) == n
+
+
+@pytest.mark.parametrize(
+    'args, why',
+    [(['--container', 'mug2'], "container 'mug2' is not in"), (['--pours', '0'], 'at least 1')],
+)
+def test_demo_refuses_what_it_cannot_pour_before_starting_a_node(args, why, capsys):
+    assert main(['demo'] + args) == 2
+    assert why in capsys.readouterr().err

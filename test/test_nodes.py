@@ -235,3 +235,14 @@ def test_setting_stop_lead_time_to_its_value_restarts_what_was_learned(graph, ti
     assert node.set_parameters([Parameter('stop_lead_time', value=configured)])[0].successful
     assert node.ctl.stop_lead_time == pytest.approx(configured)
     node.destroy_node()
+
+
+def test_a_spectrogram_with_nan_or_inf_is_refused_not_fed_to_the_network():
+    from audio_pouring.messages import pack_spectrogram
+    from builtin_interfaces.msg import Time
+
+    frame = np.full((1, 257), -60.0, np.float32)
+    for bad in (np.nan, np.inf):
+        frame[0, 100] = bad
+        with pytest.raises(ValueError, match='NaN or inf'):
+            unpack_spectrogram(pack_spectrogram(frame, Time()), 257)
