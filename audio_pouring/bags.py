@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from rosbags.rosbag2 import Reader
+from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import get_typestore
@@ -71,16 +72,21 @@ def read_messages(path, topics=None):
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f'bag not found: {path}')
-    with Reader(path) as r:
-        conns = [c for c in r.connections if topics is None or c.topic in topics]
-        if topics is not None:
-            missing = set(topics) - {c.topic for c in conns}
-            if missing:
-                raise ValueError(
-                    f'{path}: no topics {sorted(missing)}; it has '
-                    f'{sorted({c.topic for c in r.connections})}'
-                )
-        return [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in r.messages(connections=conns)]
+    try:
+        with Reader(path) as r:
+            conns = [c for c in r.connections if topics is None or c.topic in topics]
+            if topics is not None:
+                missing = set(topics) - {c.topic for c in conns}
+                if missing:
+                    raise ValueError(
+                        f'{path}: no topics {sorted(missing)}; it has '
+                        f'{sorted({c.topic for c in r.connections})}'
+                    )
+            return [
+                (c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in r.messages(connections=conns)
+            ]
+    except ReaderError as exc:  # a truncated file, a foreign storage, no metadata
+        raise ValueError(f'cannot read the bag {path}: {exc}') from exc
 
 
 def deserialize(raw, msgtype):

@@ -21,8 +21,25 @@ from .bags import read_messages
 from .core.dsp import DspConfig
 from .core.dsp import Resampler
 from .core.dsp import StftFramer
+from .messages import AudioMessageError
+from .messages import RECORDED_TOPICS
+from .messages import unpack_audio
 
 G = 9.80665  # m/s^2: a force in N on the scale -> grams
+# what a recorded pour is read from, with the types the graph gives them; the bag's
+# other topics are left alone
+TOPIC_TYPES = {
+    '/' + topic: RECORDED_TOPICS[topic][1]
+    for topic in (
+        'audio',
+        'air_column',
+        'sim/air_column',
+        'scale/weight',
+        'scale/wrench',
+        'pour_state',
+        'diagnostics',
+    )
+}
 
 
 @dataclass
@@ -60,10 +77,22 @@ def load_pour(path, dsp: DspConfig = DspConfig()) -> RecordedPour:
     path = Path(path)
     chunks, readings, truth, scale, states, meta = [], [], [], [], [], {}
     for topic, msgtype, t_ns, raw in read_messages(path):
+        if topic not in TOPIC_TYPES:
+            continue
+        if msgtype != TOPIC_TYPES[topic]:
+            raise ValueError(f'{path}: {topic} is {msgtype}, not {TOPIC_TYPES[topic]}')
         t, msg = t_ns * 1e-9, deserialize(raw, msgtype)
         if topic == '/audio':
-            rate = int(msg.layout.dim[0].label.split('@')[1][:-2])
-            chunks.append((t, np.asarray(msg.data, np.float32), rate))
+            try:
+                samples, rate = unpack_audio(msg)
+            except AudioMessageError as exc:
+                raise ValueError(f'{path}: /audio message {len(chunks)}: {exc}') from exc
+            if chunks and rate != chunks[0][2]:
+                raise ValueError(
+                    f'{path}: the audio rate changes from {chunks[0][2]} to {rate} Hz at '
+                    f'message {len(chunks)}: one bag, one rate'
+                )
+            chunks.append((t, samples, rate))
         elif topic == '/air_column':
             readings.append((t, msg.range if np.isfinite(msg.range) else np.nan))
         elif topic == '/sim/air_column':

@@ -4,6 +4,8 @@ pour_recorder_node and the bag writer under it.
 Nothing published is lost, and a killed recorder loses at most a segment.
 """
 
+from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,6 +13,7 @@ import time
 
 from audio_pouring.bags import deserialize
 from audio_pouring.bags import read_messages
+from audio_pouring.bags import TYPESTORE
 from audio_pouring.config_paths import default_containers_file
 from audio_pouring.config_paths import default_model_path
 from audio_pouring.core.containers import load_containers
@@ -27,6 +30,7 @@ from audio_pouring.report import report
 import numpy as np
 import pytest
 
+TEST_DATA = Path(__file__).parent / 'data'
 WRITER = """
 import sys, time
 from audio_pouring.bags import TYPESTORE
@@ -102,6 +106,54 @@ def test_a_full_disk_is_a_clear_error_and_what_was_written_still_opens(tmp_path)
 def test_an_unwritable_folder_is_a_clear_error():
     with pytest.raises(RecordError, match='cannot record to /proc/pour'):
         SegmentedBagWriter('/proc/pour')  # not writable, not even for root
+
+
+def _audio_bag(path, chunks, msgtype='std_msgs/msg/Float32MultiArray'):
+    """Write /audio as another tool might: chunks of (samples, layout label)."""
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer
+
+    T = TYPESTORE.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/audio', msgtype, typestore=TYPESTORE)
+        for k, (samples, label) in enumerate(chunks):
+            if msgtype == 'std_msgs/msg/String':
+                msg = T[msgtype](data='hello')
+            else:
+                dim = T['std_msgs/msg/MultiArrayDimension']
+                dims = [] if label is None else [dim(label, len(samples), len(samples))]
+                msg = T[msgtype](
+                    layout=T['std_msgs/msg/MultiArrayLayout'](dim=dims, data_offset=0),
+                    data=np.asarray(samples, np.float32),
+                )
+            w.write(conn, 10**9 + k * 10**7, TYPESTORE.serialize_cdr(msg, msgtype))
+    return path
+
+
+def test_a_bag_that_is_not_a_whole_recorded_pour_is_one_clear_error(tmp_path):
+    # what report, evaluate --bags and train --bags say, not a traceback
+    ok = np.zeros(441, np.float32)
+    cases = {
+        'no rate label': ([(ok, None)], 'expected one layout dimension'),
+        'a NaN chunk': ([(ok, 'mono@44100Hz'), (ok + np.nan, 'mono@44100Hz')],
+                        'message 1: audio contains NaN'),
+        'two rates': ([(ok, 'mono@44100Hz'), (ok, 'mono@48000Hz')],
+                      'rate changes from 44100 to 48000 Hz at message 1'),
+    }
+    for name, (chunks, why) in cases.items():
+        bag = _audio_bag(tmp_path / name.replace(' ', '_'), chunks)
+        with pytest.raises(ValueError, match=why):
+            load_pour(bag)
+    strings = _audio_bag(tmp_path / 'strings', [(ok, None)], 'std_msgs/msg/String')
+    with pytest.raises(ValueError, match='/audio is std_msgs/msg/String'):
+        load_pour(strings)
+    # a recording cut short, as a killed `ros2 bag record` leaves it
+    cut = tmp_path / 'cut'
+    shutil.copytree(TEST_DATA / 'pour_glass', cut)
+    mcap = cut / 'pour_glass.mcap'
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    with pytest.raises(ValueError, match='cannot read the bag'):
+        load_pour(cut)
 
 
 def _publishers(node):
