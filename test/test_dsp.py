@@ -81,3 +81,56 @@ def test_spectrogram_matches_scipy_stft_magnitude():
 def test_db_floor_makes_silence_finite():
     frames = spectrogram_db(np.zeros(2048))
     assert np.all(frames == DspConfig().db_floor)
+
+
+def test_the_sample_clock_keeps_a_bursts_spacing_and_never_runs_ahead_of_arrival():
+    from audio_pouring.core.sample_clock import SampleClock
+
+    rate, n = 44100, 706  # 16 ms chunks
+    span = n / rate
+    sound = 100.0 + span * np.arange(200)  # when each chunk's last sample sounded
+    arrival = sound + 0.002
+    arrival[100:120] = arrival[120]  # a stall: 20 chunks read at once after 0.32 s
+    clock = SampleClock(rate)
+    got = np.array([clock.push(a, n) for a in arrival])
+    assert np.all(got <= arrival)
+    # the burst keeps its sound's spacing (arrival squeezed it to nothing) ...
+    np.testing.assert_allclose(np.diff(got[100:121]), span, rtol=0.02)
+    # ... and the times stay within the transport delay of the sound's
+    assert np.all(np.abs(got - sound) <= 0.002 + 1e-9)
+
+
+@pytest.mark.parametrize('drift, lag_s', [(1e-4, 3e-4), (1e-2, 0.025)])
+def test_the_sample_clock_follows_a_slow_source_clock(drift, lag_s):
+    from audio_pouring.core.sample_clock import SampleClock
+
+    rate, n = 16000, 256
+    clock = SampleClock(rate)
+    # a source whose chunks come at (1 + drift) times their nominal length, 20 s long
+    arrival = 5.0 + (1 + drift) * (n / rate) * np.arange(1250)
+    got = np.array([clock.push(a, n) for a in arrival])
+    assert np.all(got <= arrival) and arrival[-1] - got[-1] < lag_s
+
+
+def test_the_sample_clock_starts_over_after_a_gap_or_a_clock_that_went_back():
+    from audio_pouring.core.sample_clock import GAP_S
+    from audio_pouring.core.sample_clock import SampleClock
+
+    clock = SampleClock(16000)
+    for k in range(10):
+        clock.push(1.0 + 0.016 * k, 256)
+    assert clock.push(1.144 + GAP_S + 0.1, 256) == 1.144 + GAP_S + 0.1  # samples lost
+    assert clock.push(0.5, 256) == 0.5  # the clock went back
+
+
+def test_the_sample_clock_catches_up_on_a_lost_chunk_within_its_window():
+    from audio_pouring.core.sample_clock import FOLLOW_WINDOW_S
+    from audio_pouring.core.sample_clock import SampleClock
+
+    clock = SampleClock(16000)
+    arrival = 2.0 + 0.016 * np.delete(np.arange(300), 100)  # chunk 100 never came
+    got = np.array([clock.push(a, 256) for a in arrival])
+    late = arrival - got
+    assert late[:100].max() < 1e-9 and late[100:150].min() == pytest.approx(0.016)
+    after = arrival >= arrival[100] + FOLLOW_WINDOW_S + 1e-9
+    assert late[after].max() < 1e-9

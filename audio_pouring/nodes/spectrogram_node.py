@@ -8,8 +8,8 @@ produce no frame and therefore no reading downstream.
 
 import time
 
-from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32MultiArray
 
@@ -25,6 +25,7 @@ from .common import WARN
 from ..core.dsp import DspConfig
 from ..core.dsp import Resampler
 from ..core.dsp import StftFramer
+from ..core.sample_clock import SampleClock
 from ..messages import AudioMessageError
 from ..messages import pack_spectrogram
 from ..messages import unpack_audio
@@ -39,6 +40,7 @@ class SpectrogramNode(Node):
         self.dsp = DspConfig()
         self.framer = StftFramer(self.dsp)
         self.resampler = None
+        self.clock = None  # when the samples were heard (SampleClock), per stream rate
         self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
         self.last_chunk_at = None  # time.monotonic() of the last chunk taken
         self.last_error = ''
@@ -73,16 +75,18 @@ class SpectrogramNode(Node):
                 )
                 self.framer.reset()
             self.resampler = Resampler(rate, self.dsp.sample_rate)
+            self.clock = SampleClock(rate)
         self.counts['chunks'] += 1
         self.last_chunk_at = time.monotonic()
         frames = self.framer.push(self.resampler.push(samples))
-        # The newest 16 kHz sample is "now"; frame k ends `behind` samples earlier.
+        # The newest sample was heard at `newest` (SampleClock); frame k ends `behind`
+        # 16 kHz samples earlier. (Sim time starts at 0: no stamp before it.)
+        newest = self.clock.push(now.nanoseconds * 1e-9, len(samples))
         pending = self.framer.samples_since_last_frame
         for k, frame in enumerate(frames):
             behind = pending + (len(frames) - 1 - k) * self.dsp.hop
-            stamp = now - Duration(
-                nanoseconds=int(1e9 * (behind / self.dsp.sample_rate + self.resampler.delay_s))
-            )
+            t = newest - behind / self.dsp.sample_rate - self.resampler.delay_s
+            stamp = Time(nanoseconds=max(int(t * 1e9), 0), clock_type=now.clock_type)
             self.pub.publish(pack_spectrogram(frame[None], stamp.to_msg(), self.p['frame_id']))
         self.counts['frames'] += len(frames)
         self.proc_ms = 1e3 * (time.perf_counter() - t0)
