@@ -40,7 +40,7 @@ class SpectrogramNode(Node):
         self.dsp = DspConfig()
         self.framer = StftFramer(self.dsp)
         self.resampler = None
-        self.clock = None  # when the samples were heard (SampleClock), per stream rate
+        self.sample_clock = None  # when the samples were heard, per stream rate
         self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
         self.last_chunk_at = None  # time.monotonic() of the last chunk taken
         self.last_error = ''
@@ -75,13 +75,13 @@ class SpectrogramNode(Node):
                 )
                 self.framer.reset()
             self.resampler = Resampler(rate, self.dsp.sample_rate)
-            self.clock = SampleClock(rate)
+            self.sample_clock = SampleClock(rate)
         self.counts['chunks'] += 1
         self.last_chunk_at = time.monotonic()
         frames = self.framer.push(self.resampler.push(samples))
         # The newest sample was heard at `newest` (SampleClock); frame k ends `behind`
         # 16 kHz samples earlier. (Sim time starts at 0: no stamp before it.)
-        newest = self.clock.push(now.nanoseconds * 1e-9, len(samples))
+        newest = self.sample_clock.push(now.nanoseconds * 1e-9, len(samples))
         pending = self.framer.samples_since_last_frame
         for k, frame in enumerate(frames):
             behind = pending + (len(frames) - 1 - k) * self.dsp.hop
