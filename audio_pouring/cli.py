@@ -163,6 +163,8 @@ def cmd_report(a):
     from .report import report
 
     if a.summary:
+        if a.output:
+            raise ValueError("--summary prints a table; -o PNG is for one pour's plot")
         print(report(a.bags, summary=True, containers_file=a.containers))
         return
     if len(a.bags) != 1 or not a.output:

@@ -462,7 +462,7 @@ RECORDER = (
             'scale/wrench',
             'diagnostics',
         ],
-        'topics to record when they exist (types: README, Topics)',
+        'topics to record when they exist (types: README, Topics); audio or /audio alike',
         read_only=True,
     ),
     Param(
@@ -492,7 +492,7 @@ REPLAY = (
     Param(
         'topics',
         ['/audio'],
-        'topics to replay (recorded names; remap to publish elsewhere)',
+        'topics to replay (recorded names, audio or /audio alike; remap to publish elsewhere)',
         read_only=True,
     ),
     Param(

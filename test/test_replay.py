@@ -35,8 +35,15 @@ def recorded_truth(bag):
     return np.array(truth)[idx], n_frames
 
 
-@pytest.mark.parametrize('bag, container, _seed', TEST_BAGS)
-def test_replayed_pour_is_tracked(bag, container, _seed):
+# and once as a user might start it: the topic without its slash, and the node on sim
+# time with nothing publishing /clock (its pacing must not wait for it)
+REPLAYS = [(bag, container, {}) for bag, container, _ in TEST_BAGS] + [
+    (TEST_BAGS[0][0], TEST_BAGS[0][1], {'topics': ['audio'], 'use_sim_time': True})
+]
+
+
+@pytest.mark.parametrize('bag, container, replay', REPLAYS)
+def test_replayed_pour_is_tracked(bag, container, replay):
     truth, n_frames = recorded_truth(DATA / bag)
     with NodeProcesses() as procs:
         procs.start('spectrogram_node', {'lossless': True})
@@ -47,7 +54,9 @@ def test_replayed_pour_is_tracked(bag, container, _seed):
             # wait until spectrogram_node's and inference_node's publishers have
             # matched their readers (bag_replay_node waits for its own)
             s.wait_listened(('spectrogram_node', 'inference_node'))
-            procs.start('bag_replay_node', {'bag': str(DATA / bag), 'rate': 1.0}, one_shot=True)
+            procs.start(
+                'bag_replay_node', {'bag': str(DATA / bag), 'rate': 1.0, **replay}, one_shot=True
+            )
             s.spin_until(
                 lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read'
             )

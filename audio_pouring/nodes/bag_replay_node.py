@@ -3,13 +3,16 @@ bag_replay_node: replays topics of any Jazzy bag, in real time or faster.
 
 The recorded CDR bytes are published as they are (no decode/encode), on the
 recorded topic names (remap to publish elsewhere). Timing follows the bag's
-timestamps scaled by `rate`, driven by a 1 ms timer on the node clock. When
+timestamps scaled by `rate`, driven by a 1 ms timer on the steady clock. When
 the bag is done (and its subscribers have acknowledged it) the node shuts down.
 """
 
 import importlib
+import time
 
 import rclpy
+from rclpy.clock import Clock
+from rclpy.clock import ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 
@@ -39,9 +42,10 @@ class BagReplayNode(Node):
             raise ValueError('parameter "bag" is required: the path of a Jazzy bag')
         if self.p['rate'] <= 0:
             raise ValueError('parameter "rate" must be > 0')
-        self.msgs = read_messages(self.p['bag'], list(self.p['topics']))
+        topics = ['/' + t.lstrip('/') for t in self.p['topics']]  # ('audio' is '/audio')
+        self.msgs = read_messages(self.p['bag'], topics)
         if not self.msgs:
-            raise ValueError(f'{self.p["bag"]}: nothing to replay on {list(self.p["topics"])}')
+            raise ValueError(f'{self.p["bag"]}: nothing to replay on {topics}')
         self.pubs = {}
         for topic, msgtype, _, _ in self.msgs:
             if topic not in self.pubs:
@@ -53,7 +57,9 @@ class BagReplayNode(Node):
         self.t0_bag = self.msgs[0][2]
         self.t0 = None
         self.next = 0
-        self.create_timer(0.001, self.on_timer)
+        # the steady clock: under use_sim_time, the ROS clock stands still until
+        # something publishes /clock, and a system clock step would stall or burst it
+        self.create_timer(0.001, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         Diagnostics(self, self.diagnostics)
         self.get_logger().info(
             f'replaying {len(self.msgs)} messages from {self.p["bag"]} at x{self.p["rate"]}'
@@ -68,7 +74,7 @@ class BagReplayNode(Node):
         return all(p.get_subscription_count() > 0 for p in self.pubs.values())
 
     def on_timer(self):
-        now = self.get_clock().now().nanoseconds
+        now = time.monotonic_ns()
         if self.t0 is None:
             if self.p['wait_for_subscribers'] and not self.wait_for_subscribers():
                 return  # replay to an empty graph would lose the start of the bag

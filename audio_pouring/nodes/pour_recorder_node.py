@@ -44,7 +44,8 @@ class PourRecorderNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('pour_recorder_node', **node_kwargs)
         self.p = declare(self, RECORDER)
-        unknown = [t for t in self.p['topics'] if t not in RECORDED_TOPICS]
+        self.topics = [t.lstrip('/') for t in self.p['topics']]  # ('/audio' is 'audio')
+        unknown = [t for t in self.topics if t not in RECORDED_TOPICS]
         if unknown:
             raise ValueError(
                 f'no known type for topics {unknown}; known: {sorted(RECORDED_TOPICS)}'
@@ -56,7 +57,7 @@ class PourRecorderNode(Node):
         self.pours = 0
         self.last_counts = {}
         self.bag_pub = self.create_publisher(String, 'recorder/bag', LATCHED_QOS)
-        for topic in self.p['topics']:
+        for topic in self.topics:
             msg_cls, msgtype = RECORDED_TOPICS[topic]
             self.create_subscription(
                 msg_cls,
@@ -97,7 +98,7 @@ class PourRecorderNode(Node):
         except RecordError as exc:
             self.fail(exc)
             return
-        for topic in self.p['topics']:
+        for topic in self.topics:
             self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic][1])
         self.close_at = None
         self.get_logger().info(f'recording the pour to {path}')
