@@ -112,6 +112,7 @@ class Capture:
         self.overflows = 0
         self.clipped = 0
         self.last_block_at = None  # time.monotonic() of the last block read
+        self._reopened_after = None  # last_block_at of the stream before this one
         self.latencies = deque(maxlen=5000)
         self._next_adc = None
         self._level = deque(maxlen=max(1, int(sample_rate / block_size)))  # ~1 s of RMS
@@ -143,6 +144,7 @@ class Capture:
         self.stream = stream
         self.device_name = sd.query_devices(stream.device)['name']
         self._next_adc = None
+        self._reopened_after = self.last_block_at
         self.last_block_at = time.monotonic()
 
     def stop(self) -> None:
@@ -173,10 +175,15 @@ class Capture:
 
     def _take(self, data, adc, overflow):
         n = len(data)
-        self.last_block_at = time.monotonic()
+        now = self.last_block_at = time.monotonic()
         self.overflows += overflow
         if self._next_adc is not None and adc - self._next_adc > 0.5 * n / self.rate:
             self.lost_s += adc - self._next_adc  # samples the driver never delivered
+        elif self._next_adc is None and self._reopened_after is not None:
+            # the first block of a reopened stream: its ADC clock is a new one, so the
+            # time without audio since the old stream's last block is the gap
+            self.lost_s += max(0.0, now - self._reopened_after - n / self.rate)
+            self._reopened_after = None
         self._next_adc = adc + n / self.rate
         mono = data[:, self.channel] if self.channel >= 0 else data.mean(axis=1)
         mono = np.ascontiguousarray(mono, np.float32)

@@ -144,14 +144,21 @@ def test_a_missing_device_is_a_clear_error_and_the_node_keeps_running(source):
         assert 'next try in' in procs.log('mic_node')
 
 
-def test_a_stalled_source_shows_up_as_lost_time(source):
+# a stall within stall_timeout, and one past it that reopens the stream (whose new
+# ADC clock cannot tell the gap: it was not counted)
+@pytest.mark.parametrize('stall_s, params, lost_s', [
+    (1.0, {}, (0.6, 1.3)),
+    (3.0, {'stall_timeout': 1.0}, (2.5, 5.0)),
+])
+def test_a_stalled_source_shows_up_as_lost_time(source, stall_s, params, lost_s):
     with NodeProcesses() as procs:
-        procs.start('mic_node', {'device': 'pulse', 'max_latency': 0.25}, env=mic_env(source))
+        params = {'device': 'pulse', 'max_latency': 0.25, **params}
+        procs.start('mic_node', params, env=mic_env(source))
         with Session(procs) as s:
             _diag(s, 'mic_node', lambda lv, m, v: int(v['blocks']) > 50, 30.0, 'capture')
             level, _, values = s.node.diagnostics['mic_node']
             assert float(values['lost_time_s']) == 0.0, values
-            source.pause(1.0)
+            source.pause(stall_s)
             _, _, values = _diag(
                 s,
                 'mic_node',
@@ -159,9 +166,9 @@ def test_a_stalled_source_shows_up_as_lost_time(source):
                 10.0,
                 'lost time in diagnostics',
             )
-            print(f'1.0 s stall -> lost_time_s {values["lost_time_s"]}')
+            print(f'{stall_s} s stall -> lost_time_s {values["lost_time_s"]}')
             # the audio that came too late was dropped, the rest published
-            assert 0.6 <= float(values['lost_time_s']) <= 1.3, values
+            assert lost_s[0] <= float(values['lost_time_s']) <= lost_s[1], values
             blocks = int(values['blocks'])
             _diag(s, 'mic_node', lambda lv, m, v: int(v['blocks']) > blocks + 50, 10.0, 'resume')
             procs.check_alive()
