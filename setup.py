@@ -64,6 +64,7 @@ setup(
         'tqdm',
         'matplotlib',
         'torch',
+        'rosbags',  # bags.py: recorded pours, replay, fine-tuning
     ],
     zip_safe=True,
     maintainer='audio_pouring team',
