@@ -246,3 +246,19 @@ def test_a_spectrogram_with_nan_or_inf_is_refused_not_fed_to_the_network():
         frame[0, 100] = bad
         with pytest.raises(ValueError, match='NaN or inf'):
             unpack_spectrogram(pack_spectrogram(frame, Time()), 257)
+
+
+def test_a_count_of_trouble_warns_for_a_while_after_it_last_grew(monkeypatch):
+    # one clipped knock on the table kept mic_node at WARN until it was restarted
+    from audio_pouring.nodes import common
+
+    now = [100.0]
+    monkeypatch.setattr(common.time, 'monotonic', lambda: now[0])
+    clipped = common.Growth()
+    assert not clipped.recent(0)
+    assert clipped.recent(1)
+    now[0] += common.TROUBLE_WARNS_S - 1
+    assert clipped.recent(1)
+    now[0] += 2
+    assert not clipped.recent(1)
+    assert clipped.recent(4)

@@ -127,6 +127,23 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 STREAM_SILENT_S = 1.0
 
 
+# s a count of trouble (clipped samples, lost time, rejected chunks) warns after it
+# last grew: one knock on the table is not a microphone that clips
+TROUBLE_WARNS_S = 10.0
+
+
+class Growth:
+    """Whether a count has grown within the last TROUBLE_WARNS_S (asked once a second)."""
+
+    def __init__(self):
+        self._value, self._at = 0, None
+
+    def recent(self, value) -> bool:
+        if value != self._value:
+            self._value, self._at = value, time.monotonic()
+        return self._at is not None and time.monotonic() - self._at < TROUBLE_WARNS_S
+
+
 def silence(last_monotonic, what):
     """'no <what> for N s' once a stream that came has been silent STREAM_SILENT_S, else None."""
     quiet = time.monotonic() - last_monotonic

@@ -18,9 +18,11 @@ from std_msgs.msg import Float32MultiArray
 from .common import declare
 from .common import Diagnostics
 from .common import ERROR
+from .common import Growth
 from .common import OK
 from .common import run
 from .common import stream_qos
+from .common import TROUBLE_WARNS_S
 from .common import WARN
 from ..capture import Capture
 from ..capture import DeviceError
@@ -51,6 +53,7 @@ class MicNode(Node):
         self.create_timer(0.1, self.watch)
         # the first tick opens the device: blocks queued before the executor
         # spins would count as lost
+        self.trouble = Growth()  # of clipped samples + lost time
         Diagnostics(self, self.diagnostics)
 
     def publish_blocks(self):
@@ -89,8 +92,9 @@ class MicNode(Node):
         p50, p99 = cap.latency_percentiles_ms()
         if self.error:
             level, message = ERROR, self.error
-        elif cap.clipped or cap.lost_s:
-            level, message = WARN, 'capturing; audio was clipped or lost'
+        elif self.trouble.recent(cap.clipped + cap.lost_s):
+            level = WARN
+            message = f'capturing; audio clipped or lost in the last {TROUBLE_WARNS_S:g} s'
         else:
             level, message = OK, 'capturing'
         return (

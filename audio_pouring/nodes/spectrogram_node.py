@@ -16,6 +16,7 @@ from std_msgs.msg import Float32MultiArray
 from .common import declare
 from .common import Diagnostics
 from .common import ERROR
+from .common import Growth
 from .common import OK
 from .common import on_set
 from .common import run
@@ -48,6 +49,7 @@ class SpectrogramNode(Node):
         qos = stream_qos(self.p['lossless'])
         self.pub = self.create_publisher(Image, 'spectrogram', qos)
         self.create_subscription(Float32MultiArray, 'audio', self.on_audio, qos)
+        self.rejects = Growth()
         Diagnostics(self, self.diagnostics)
 
     def on_audio(self, msg):
@@ -96,7 +98,7 @@ class SpectrogramNode(Node):
             level, msg = (
                 (ERROR, self.last_error) if self.counts['rejected'] else (WARN, 'no audio yet')
             )
-        elif self.counts['rejected']:
+        elif self.rejects.recent(self.counts['rejected']):
             level, msg = (
                 WARN,
                 f'{self.counts["rejected"]} chunks rejected; last: {self.last_error}',
