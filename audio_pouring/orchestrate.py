@@ -257,7 +257,7 @@ def make_monitor():
             self.chunk_t = []  # receipt time of each audio chunk
             self.chunk_seq, self.chunk_src = [], []  # its publication: number, time
             self.chunk_shape = set()  # (samples, rate) of the chunks
-            self.frame_no = {}  # spectrogram stamp -> its publication number
+            self.frame_no = {}  # spectrogram stamp -> its publication: (number, time)
             self.reading_t = []  # per air_column message: receipt time
             self.reading_src = []  # per air_column message: publication time
             self.reading_stamp = []  # per air_column message: header stamp
@@ -338,7 +338,10 @@ def make_monitor():
                 self.record.audio.append((self.chunk_t[-1], samples, rate))
 
         def on_spectrogram(self, msg, info):
-            self.frame_no[seconds(msg.header.stamp)] = info['publication_sequence_number']
+            self.frame_no[seconds(msg.header.stamp)] = (
+                info['publication_sequence_number'],
+                1e-9 * info['source_timestamp'],
+            )
 
         def on_reading(self, msg, info):
             self.counts['air_column'] += 1
@@ -395,10 +398,10 @@ def make_monitor():
             known = [j for j, st in enumerate(self.reading_stamp) if st in self.frame_no]
             out, agreement = np.full(len(self.reading_stamp), np.nan), 0.0
             if known:
-                stamps = [self.reading_stamp[j] for j in known]
+                numbers, published = zip(*(self.frame_no[self.reading_stamp[j]] for j in known))
                 out[known], agreement = chunk_publication(
-                    [self.frame_no[st] for st in stamps],
-                    stamps,
+                    numbers,
+                    published,
                     self.chunk_seq,
                     self.chunk_src,
                     samples,

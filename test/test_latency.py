@@ -30,7 +30,7 @@ def test_the_framing_arithmetic_names_the_chunk_that_completes_each_frame(chunk,
 
 
 def simulated_graph(n_chunks=4000, seed=0):
-    """fake_mic -> spectrogram_node: publication times, frames' numbers and stamps, truth."""
+    """fake_mic -> spectrogram_node: chunks' and frames' publication, frames' stamps, truth."""
     rng = np.random.default_rng(seed)
     res = Resampler(44100)
     published = np.cumsum(rng.uniform(0.0155, 0.0165, n_chunks))
@@ -43,17 +43,18 @@ def simulated_graph(n_chunks=4000, seed=0):
     frames = framed(n_chunks, 706, 44100)
     chunk_no, behind = frames[:, 0], frames[:, 1]
     stamps = handled[chunk_no - 1] - behind / DSP.sample_rate - res.delay_s
-    return published, np.arange(1, len(frames) + 1), stamps, chunk_no
+    # each frame is published as its chunk is handled
+    return published, np.arange(1, len(frames) + 1), handled[chunk_no - 1], stamps, chunk_no
 
 
 def test_each_frame_is_paired_with_its_chunk_where_the_stamp_alone_is_not_enough():
-    published, frame_no, stamps, chunk_no = simulated_graph()
+    published, frame_no, frame_src, stamps, chunk_no = simulated_graph()
     # fake_mic had published 40 chunks when spectrogram_node subscribed (its chunk 1 is
     # fake_mic's 41), and the monitor came later still: it got fake_mic's 101 onwards
     seq = np.arange(41, 41 + len(published))
     got = seq >= 101
-    pub, agreement = chunk_publication(frame_no, stamps, seq[got], published[got], 706, 44100)
-    assert 0.5 < agreement < 1.0  # most stamps vote right, not all
+    pub, agreement = chunk_publication(frame_no, frame_src, seq[got], published[got], 706, 44100)
+    assert 0.9 < agreement < 1.0  # most frames vote right, not all (a node a chunk behind)
     seen = seq[chunk_no - 1] >= 101
     assert np.array_equal(pub[seen], published[chunk_no - 1][seen])
     assert np.all(np.isnan(pub[~seen]))
