@@ -244,9 +244,8 @@ class PourController:
         self._settling = SettledLevel()  # the level heard since the stop
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
-        self._awake_since = None  # the first tick after the controller's own last stall
-        # (tick, s): the controller's own last stalls, each with how much longer than
-        # STALL_SHARE of the shorter input timeout it was
+        # (tick, s): the controller's own last stalls, each ending at that tick, with how
+        # much longer than STALL_SHARE of the shorter input timeout it was
         self._stalls = deque(maxlen=8)
         self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
         self.stale_readings = 0  # readings dropped for coming too late after their sound
@@ -330,10 +329,7 @@ class PourController:
             return
         last = self._last_reading_at
         # (a gap that spans this controller's own stall is not a gap in the readings)
-        broken = last is None or (
-            heard_at - last > HEARD_GAP_S
-            and (self._awake_since is None or last >= self._awake_since)
-        )
+        broken = last is None or (heard_at - last > HEARD_GAP_S and not self._stalls_since(last))
         self._last_reading_at = heard_at
         self.result.last_reading = air_column
         if settling:
@@ -468,7 +464,11 @@ class PourController:
         # slowly all along still sees its inputs fall silent.
         if last is None:
             return math.inf
-        return now - last - sum(s for at, s in self._stalls if at > last)
+        return now - last - sum(self._stalls_since(last))
+
+    def _stalls_since(self, t) -> list:
+        """Return what each of the controller's own stalls that ended after t took too long."""
+        return [s for at, s in self._stalls if at > t]
 
     def _joints_fresh(self, now) -> bool:
         return (
@@ -518,10 +518,8 @@ class PourController:
         stall = STALL_SHARE * min(cfg.joint_state_timeout, cfg.perception_timeout)
         if self._last_tick is not None and now < self._last_tick:
             self._clock_went_back(now, self._last_tick - now)
-        elif self._last_tick is None or now - self._last_tick > stall:
-            self._awake_since = now
-            if self._last_tick is not None:
-                self._stalls.append((now, now - self._last_tick - stall))
+        elif self._last_tick is not None and now - self._last_tick > stall:
+            self._stalls.append((now, now - self._last_tick - stall))
         self._last_tick = now
         fault = self._fault(now) if self._phase != 'rest' else None
         if fault:
@@ -573,13 +571,13 @@ class PourController:
         # Every time heard is now in the future: none can say how old an input is. So
         # they are forgotten (the arm is held until it is heard again), and a pour on
         # the move aborts.
-        self._joints = self._last_message = self._awake_since = None
+        self._joints = self._last_message = None
         self._stalls.clear()
         self.abort(now, f'the clock went back {by:.3f} s (a sim time or bag restart?)')
 
     def _conclude_if_settled(self) -> None:
-        if self.state == PourState.DONE and self._settling.ended and not self.result.settled:
-            self.conclude()
+        if self._settling.ended:
+            self.conclude()  # (once its pour is DONE)
 
     def conclude(self) -> None:
         """
