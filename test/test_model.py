@@ -1,6 +1,10 @@
+from pathlib import Path
+import subprocess
+import sys
+
+from audio_pouring.config_paths import default_model_path
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.model import ensemble
-from audio_pouring.core.model import KINDS
 from audio_pouring.core.model import load_model
 from audio_pouring.core.model import ModelConfig
 from audio_pouring.core.model import ModelConfigError
@@ -8,6 +12,8 @@ from audio_pouring.core.model import PouringEnsemble
 from audio_pouring.core.model import PouringNet
 from audio_pouring.core.model import save_model
 from audio_pouring.core.model import StreamingModel
+from audio_pouring.core.model_config import KINDS
+from audio_pouring.core.model_config import read_model_config
 import numpy as np
 import pytest
 import torch
@@ -54,6 +60,7 @@ def test_save_load_round_trip(tmp_path):
     with torch.no_grad():
         torch.testing.assert_close(m(x), m2(x))
     assert m2.cfg == m.cfg
+    assert read_model_config(path) == m.cfg
 
 
 def test_ensemble_is_the_mean_of_its_members_and_round_trips(tmp_path):
@@ -67,6 +74,7 @@ def test_ensemble_is_the_mean_of_its_members_and_round_trips(tmp_path):
     e2 = load_model(path, DspConfig())
     assert isinstance(e2, PouringEnsemble) and len(e2.members) == 3
     assert e2.cfg == e.cfg and len(e2.cfg.trained['members']) == 3
+    assert read_model_config(path) == e.cfg
     with torch.no_grad():
         y = e2(x)
     mean_ha = torch.stack([m.to_mm(v) for m, v in zip(members, ys)]).mean(0)
@@ -90,23 +98,59 @@ def test_model_for_another_dsp_is_refused(tmp_path):
         load_model(path, DspConfig(hop=128))
 
 
-def test_unknown_config_version_is_refused(tmp_path):
+# Both readers of a model file: the whole model, and the config alone without torch
+READERS = (load_model, read_model_config)
+
+
+@pytest.mark.parametrize('read', READERS)
+def test_unknown_config_version_is_refused(tmp_path, read):
     m = _model('fc')
     blob = {'config': {**m.cfg.to_dict(), 'version': 99}, 'state_dict': m.state_dict()}
     torch.save(blob, tmp_path / 'm.pt')
     with pytest.raises(ModelConfigError, match='version 99'):
-        load_model(tmp_path / 'm.pt')
+        read(tmp_path / 'm.pt')
 
 
-def test_pickled_module_is_refused(tmp_path):
+@pytest.mark.parametrize('read', READERS)
+def test_pickled_module_is_refused(tmp_path, read):
     torch.save(_model('lstm'), tmp_path / 'whole.pt')  # the research code's format
     with pytest.raises(ModelConfigError, match='not an audio_pouring model'):
-        load_model(tmp_path / 'whole.pt')
+        read(tmp_path / 'whole.pt')
 
 
-def test_missing_file_is_a_clear_error(tmp_path):
+@pytest.mark.parametrize('read', READERS)
+def test_a_file_that_is_no_model_is_refused(tmp_path, read):
+    (tmp_path / 'notes.pt').write_text('not a model\n')
+    with pytest.raises(ModelConfigError, match='not an audio_pouring model'):
+        read(tmp_path / 'notes.pt')
+
+
+@pytest.mark.parametrize('read', READERS)
+def test_missing_file_is_a_clear_error(tmp_path, read):
     with pytest.raises(FileNotFoundError, match='model file not found'):
-        load_model(tmp_path / 'nope.pt')
+        read(tmp_path / 'nope.pt')
+
+
+def test_the_controller_reads_the_shipped_models_span_without_torch():
+    # pour_controller_node validates its target against the span: torch and the
+    # whole model cost it 2.2 s and ~270 MB at start-up
+    code = (
+        'import sys\n'
+        'from audio_pouring.config_paths import default_model_path\n'
+        'from audio_pouring.nodes.pour_controller_node import model_span_m\n'
+        'print(*model_span_m(default_model_path()))\n'
+        'assert "torch" not in sys.modules, "torch was imported"\n'
+    )
+    out = subprocess.run(
+        [sys.executable, '-c', code],
+        cwd=Path(__file__).resolve().parents[1],  # the source tree, as the tests import it
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    span_mm = load_model(default_model_path()).cfg.span_mm
+    assert [float(v) for v in out.stdout.split()] == [v / 1000.0 for v in span_mm]
 
 
 def test_the_mouth_radius_input_matters_and_unknown_is_not_zero():

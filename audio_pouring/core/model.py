@@ -24,9 +24,6 @@ equal. `PouringEnsemble` averages several PouringNets trained from different
 seeds; the shipped PouringNet is one (models/MODEL_CARD.md).
 """
 
-from dataclasses import asdict
-from dataclasses import dataclass
-from dataclasses import field
 from dataclasses import replace
 from pathlib import Path
 
@@ -36,57 +33,8 @@ import torch
 from torch import nn
 
 from .dsp import DspConfig
-
-CONFIG_VERSION = 1
-KINDS = ('lstm', 'gru', 'fc')
-
-
-class ModelConfigError(ValueError):
-    """A model file that this code cannot run as it is configured."""
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    kind: str = 'lstm'
-    hidden: int = 256
-    head_hidden: int = 128
-    dsp: DspConfig = DspConfig()
-    norm_mean: tuple = ()  # per-bin dB mean of the training set
-    norm_std: tuple = ()  # per-bin dB std
-    # Output unit 0 is (H_a - offset) / scale. A 10 mm scale keeps the H_a loss
-    # comparable to the presence loss when errors are ~1 mm (a 75 mm scale let
-    # the presence term dominate the shared LSTM's gradients late in training).
-    ha_offset_mm: float = 125.0
-    ha_scale_mm: float = 10.0
-    span_mm: tuple = (5.0, 260.0)  # H_a range the model was trained on
-    presence_threshold: float = 0.5
-    radius_ref_m: float = 0.03  # mouth radius input is (R - ref) / scale
-    radius_scale_m: float = 0.01
-    trained: dict = field(default_factory=dict)  # provenance: command, date, data ranges
-    version: int = CONFIG_VERSION
-
-    def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ModelConfigError(f'unknown model kind {self.kind!r}; expected one of {KINDS}')
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d['dsp'] = self.dsp.to_dict()
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> 'ModelConfig':
-        d = dict(d)
-        if d.get('version') != CONFIG_VERSION:
-            raise ModelConfigError(
-                f'model config version {d.get("version")!r} is not supported '
-                f'(this code reads {CONFIG_VERSION})'
-            )
-        d['dsp'] = DspConfig(**d['dsp'])
-        d['norm_mean'] = tuple(d['norm_mean'])
-        d['norm_std'] = tuple(d['norm_std'])
-        d['span_mm'] = tuple(d['span_mm'])
-        return cls(**d)
+from .model_config import ModelConfig
+from .model_config import ModelConfigError
 
 
 class PouringNet(nn.Module):

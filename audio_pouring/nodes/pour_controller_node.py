@@ -42,6 +42,7 @@ from ..core.control import PourError
 from ..core.control import PourState
 from ..core.control import resolve_target
 from ..core.control import UR5_JOINTS
+from ..core.model_config import read_model_config
 from ..messages import ARM_READY
 from ..messages import JointReader
 from ..messages import reading_of
@@ -52,9 +53,7 @@ CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
 
 
 def model_span_m(path) -> tuple:
-    from ..core.model import load_model
-
-    return tuple(v / 1000.0 for v in load_model(path).cfg.span_mm)
+    return tuple(v / 1000.0 for v in read_model_config(path).span_mm)
 
 
 class PourControllerNode(Node):
