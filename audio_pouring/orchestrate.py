@@ -23,6 +23,7 @@ import numpy as np
 
 from .latency import chunk_publication
 from .messages import ARM_READY
+from .nodes.common import DUMP_STACKS_SIGNAL
 from .params import NODES
 from .rosenv import apply_to_this_process
 from .rosenv import clean_dead_shm
@@ -32,6 +33,7 @@ from .rosenv import ros_env
 NODE_MODULES = {node: f'audio_pouring.nodes.{node}' for node in NODES}
 BENCH_NODE_MODULES = {'dds_floor': 'audio_pouring.dds_floor'}  # not installed executables
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
+STACK_DUMP_S = 0.5  # s a node that would not stop gets to write its stacks before SIGKILL
 
 
 def ros_arg(value) -> str:
@@ -64,7 +66,8 @@ class NodeProcesses:
 
     Their logs go to workdir (a new temporary folder by default). A temporary
     one is removed when the block ends cleanly and kept, with a note on
-    stderr, when it ends in an error, or always with keep_logs.
+    stderr, when it ends in an error or a node had to be killed, or always
+    with keep_logs.
     """
 
     def __init__(self, domain_id=None, workdir=None, keep_logs=False):
@@ -74,6 +77,7 @@ class NodeProcesses:
         self.procs = {}
         self.one_shot = set()
         self.killed = False  # a process died without closing its shared memory
+        self.hung = False  # a node had to be killed at the end
 
     def start(self, exe, params=None, remaps=None, name=None, one_shot=False, env=None):
         """Start a node; one_shot: it may end by itself (exit 0), e.g. a replay; env: extra."""
@@ -135,6 +139,8 @@ class NodeProcesses:
         was asked to stop, or exited non-zero on SIGINT. A node that had to be
         killed is only reported on stderr: under load, 2 of the ~60 graphs of a
         CI run had a node still in its shutdown after 5 s (it had done its work).
+        Before the kill it is asked for its threads' stacks, which land in its
+        log, and the logs are kept.
         """
         trouble = {}
         for n, p in self.procs.items():
@@ -147,10 +153,19 @@ class NodeProcesses:
             try:
                 p.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                p.send_signal(DUMP_STACKS_SIGNAL)
+                try:
+                    p.wait(timeout=STACK_DUMP_S)  # (it runs on: faulthandler's dump)
+                except subprocess.TimeoutExpired:
+                    pass
                 p.kill()
                 p.wait()
-                self.killed = True
-                print(f'{n} did not stop within {timeout:g} s of SIGINT: killed', file=sys.stderr)
+                self.killed = self.hung = True
+                print(
+                    f'{n} did not stop within {timeout:g} s of SIGINT: killed; the stacks '
+                    f'of its threads are at the end of {self.workdir / f"{n}.log"}',
+                    file=sys.stderr,
+                )
                 continue
             # (-SIGINT: the signal came before the node's own handler was in place)
             if p.returncode not in (0, -signal.SIGINT):
@@ -168,8 +183,8 @@ class NodeProcesses:
         restore_this_process(self._saved_env)
         if self.killed:
             clean_dead_shm()
-        failed = exc_type is not None or trouble
-        if self._remove_workdir and not failed:
+        keep = exc_type is not None or trouble or self.hung
+        if self._remove_workdir and not keep:
             shutil.rmtree(self.workdir, ignore_errors=True)
         elif self._remove_workdir:
             print(f'node logs kept in {self.workdir}', file=sys.stderr)

@@ -1,6 +1,7 @@
 """The orchestrator's own care: what a killed node leaves behind on this machine."""
 
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -83,3 +84,45 @@ def test_a_node_that_fails_once_shutdown_began_exits_cleanly_and_not_otherwise(
     )
     assert done.returncode == code, done.stderr[-2000:]
     assert 'a message could not be taken' in done.stderr
+
+
+HANGING_NODE = """
+import time
+from rclpy.node import Node
+from audio_pouring.nodes.common import run
+
+
+class Hangs(Node):
+    def __init__(self):
+        super().__init__('hangs')
+        print('up', flush=True)
+
+    def destroy_node(self):
+        while True:  # a shutdown that never ends
+            time.sleep(0.05)
+
+
+run(Hangs)
+"""
+
+
+def test_a_node_that_hangs_in_its_shutdown_is_killed_and_its_kept_log_shows_where(capsys):
+    with NodeProcesses() as procs:
+        log = procs.workdir / 'hangs.log'
+        with open(log, 'w') as out:  # started as NodeProcesses.start starts a node
+            procs.procs['hangs'] = subprocess.Popen(
+                [sys.executable, '-c', HANGING_NODE],
+                env=procs.env,
+                cwd=Path(__file__).resolve().parents[1],
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+        deadline = time.monotonic() + 30.0
+        while 'up' not in log.read_text():
+            assert time.monotonic() < deadline, log.read_text()
+            procs.check_alive()
+            time.sleep(0.05)
+    # reported, not failed; the stack faulthandler wrote before the kill is in the log
+    assert 'hangs did not stop within 5 s of SIGINT: killed' in capsys.readouterr().err
+    assert 'in destroy_node' in log.read_text(), log.read_text()
+    shutil.rmtree(procs.workdir)

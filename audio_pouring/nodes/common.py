@@ -5,6 +5,7 @@ Declaring parameters from params.py, validating them without side effects,
 QoS profiles, /diagnostics and the Jazzy main().
 """
 
+import faulthandler
 import math
 import signal
 import sys
@@ -164,6 +165,10 @@ def joint_limits_reason(values, n_joints):
     return None
 
 
+# The orchestrator sends it to a node that does not stop on SIGINT, before killing it.
+DUMP_STACKS_SIGNAL = signal.SIGUSR1
+
+
 def run(node_cls, args=None):
     """
     Run a node the Jazzy way: spin until Ctrl-C or shutdown, then clean up.
@@ -174,7 +179,11 @@ def run(node_cls, args=None):
     SIGINT or shutdown: a SIGINT that lands while rclpy takes a message
     surfaces as its RuntimeError 'Unable to convert call argument'
     (ros/joint_state_publisher#117), and that is the end that was asked for.
+
+    SIGUSR1 writes every thread's stack to stderr and the node runs on
+    (DUMP_STACKS_SIGNAL: `kill -USR1 <pid>` on a node that hangs).
     """
+    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
     interrupted = []
 
     def on_sigint(signum, frame):
