@@ -64,3 +64,15 @@ def test_a_goal_too_near_to_brake_for_is_passed_and_come_back_to():
     arm.move(1.0, HOME[:5] + (arm.pos[5] + 0.003,), 0.5)
     arm.step(1.0, DT)
     assert abs(arm.vel[5]) >= fast - 3.0 * DT - 1e-9  # braking at its acceleration, no faster
+
+
+def test_the_deadman_counts_a_stop_only_of_an_arm_that_was_moving():
+    arm = SimArm(HOME, ArmLimits())
+    goal = HOME[:5] + (6.0,)
+    # commands (due at 0.5 s) until the arm is there, then none: the deadman drops a
+    # goal that the arm stands still on
+    run(arm, 3.0, lambda t: arm.move(t, goal, 0.5 - t) if t < 2.0 else None)
+    assert not arm.moving and arm.deadman_stops == 0
+    # commands that end mid-move: the deadman stops it, and says so
+    run(arm, 1.0, lambda t: arm.move(t, HOME, 2.0) if t < 0.2 else None)
+    assert arm.deadman_stops == 1 and not arm.moving and arm.pos[5] > HOME[5] + 0.01

@@ -58,7 +58,8 @@ class SimArm:
         lim = self.limits
         if self._goal is not None and now - self._last_command > lim.deadman_timeout:
             self._goal = None
-            self.deadman_stops += 1
+            if self.moving:  # (an arm already still at its goal was not stopped)
+                self.deadman_stops += 1
         if self._goal is None:
             want, accel = np.zeros_like(self.vel), lim.stop_deceleration
         else:
