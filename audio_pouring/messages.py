@@ -190,13 +190,14 @@ class JointReader:
         return pos, vel
 
 
-def trajectory_goal(msg: JointTrajectory, names):
+def trajectory_goal(msg: JointTrajectory, names, lower, upper):
     """
     Read a joint_trajectory command: None = stop now, else (goal in `names`' order, s).
 
     One point is the goal, reached by its time_from_start. Several points are
     refused (ValueError), as are points without every named joint: an arm that
-    went straight to the last of a planned path could leave the path.
+    went straight to the last of a planned path could leave the path. So are
+    goals that are not finite or not within the joint limits `lower`..`upper`.
     """
     if not msg.points:
         return None
@@ -208,4 +209,8 @@ def trajectory_goal(msg: JointTrajectory, names):
         goal = [float(point.positions[i]) for i in order]
     except (ValueError, IndexError) as exc:
         raise ValueError(f'joints do not match {list(names)} ({exc})') from None
+    if not all(math.isfinite(q) for q in goal):
+        raise ValueError('a goal position is not finite')
+    if any(not lo <= q <= hi for q, lo, hi in zip(goal, lower, upper)):
+        raise ValueError(f'goal {[round(q, 3) for q in goal]} is outside the joint limits')
     return goal, seconds(point.time_from_start)

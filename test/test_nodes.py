@@ -408,20 +408,35 @@ def test_ur5_arm_node_publishes_each_robot_sample_once(ur5_node):
     listener.destroy_node()
 
 
-def test_a_trajectory_of_several_points_is_refused_and_the_arm_stops(ur5_node):
-    from audio_pouring.nodes.fake_arm_node import FakeArmNode
+def _bad_trajectory(kind):
     from trajectory_msgs.msg import JointTrajectoryPoint
 
-    path = _trajectory((0.0, -1.5, 1.5, -1.5, -1.5, 0.3))
-    path.points = [JointTrajectoryPoint(positions=[0.0] * 6)] + list(path.points)
+    if kind == 'several points':
+        path = _trajectory((0.0, -1.5, 1.5, -1.5, -1.5, 0.3))
+        path.points = [JointTrajectoryPoint(positions=[0.0] * 6)] + list(path.points)
+        return path
+    if kind == 'not finite':
+        return _trajectory((0.0, -1.5, 1.5, -1.5, -1.5, math.nan))
+    return _trajectory((0.0, -1.5, 1.5, -1.5, -1.5, 7.0))  # beyond the 6.28 rad limits
+
+
+@pytest.mark.parametrize('kind, why', [
+    ('several points', '2 points'),
+    ('not finite', 'not finite'),
+    ('outside the limits', 'outside the joint limits'),
+])
+def test_a_trajectory_the_arm_cannot_follow_is_refused_and_the_arm_stops(ur5_node, kind, why):
+    from audio_pouring.nodes.fake_arm_node import FakeArmNode
+
     node, link, _ = ur5_node
     node.on_trajectory(_trajectory((0.0, -1.5, 1.5, -1.5, -1.5, 0.5)))
     link.sent.clear()
-    node.on_trajectory(path)
-    assert [c[0] for c in link.sent if c[0] != 'beat'] == ['stop'] and node.goal is None
+    node.on_trajectory(_bad_trajectory(kind))
+    # a stop, and no heartbeat for the refused command
+    assert [c[0] for c in link.sent] == ['stop'] and node.goal is None
     assert node.counts['rejected_commands'] == 1
     arm = FakeArmNode()
     arm.on_trajectory(_trajectory((0.0, -1.5, 1.5, -1.5, -1.5, 0.5)))
-    arm.on_trajectory(path)
-    assert arm.rejected == 1 and arm.arm._goal is None and '2 points' in arm.last_error
+    arm.on_trajectory(_bad_trajectory(kind))
+    assert arm.rejected == 1 and arm.arm._goal is None and why in arm.last_error
     arm.destroy_node()

@@ -95,7 +95,9 @@ class FakeArmNode(Node):
     def on_trajectory(self, msg):
         now = self.now()
         try:
-            command = trajectory_goal(msg, self.names)
+            command = trajectory_goal(
+                msg, self.names, self.p['lower_limits'], self.p['upper_limits']
+            )
             if command is None:
                 self.arm.stop(now)
             else:

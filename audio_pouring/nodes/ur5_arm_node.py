@@ -230,19 +230,21 @@ class UR5ArmNode(Node):
 
     # --- commands -----------------------------------------------------------
     def on_trajectory(self, msg):
-        if self.link is not None and self.goal is not None:
-            self.link.send('beat')
         try:
-            command = trajectory_goal(msg, self.names)
+            command = trajectory_goal(
+                msg, self.names, self.p['lower_limits'], self.p['upper_limits']
+            )
         except ValueError as exc:
             return self.refuse(str(exc))
         if command is None:
             self.stop()
             return
         goal, duration = np.array(command[0]), max(command[1], 1e-3)
-        reason = self.refusal(goal)
+        reason = self.refusal()
         if reason:
             return self.refuse(reason)
+        if self.goal is not None:
+            self.link.send('beat')
         here = np.array(self.state.q)
         speed = float(np.clip(np.abs(goal - here).max() / duration, 1e-3, self.p['max_speed']))
         if self.goal is not None:
@@ -296,16 +298,12 @@ class UR5ArmNode(Node):
         self.counts['rejected_commands'] += 1
         self.get_logger().error(f'refused a trajectory: {reason}', throttle_duration_sec=1.0)
 
-    def refusal(self, goal) -> str:
+    def refusal(self) -> str:
+        """Why no move can be sent now, or ''."""
         if self.fault:
             return f'the arm is in fault ({self.fault}); call ~/reset'
         if not self.connected or self.state is None:
             return 'not connected to the robot'
-        if not np.all(np.isfinite(goal)):
-            return 'a goal position is not finite'
-        lo, hi = np.array(self.p['lower_limits']), np.array(self.p['upper_limits'])
-        if np.any(goal < lo) or np.any(goal > hi):
-            return f'goal {np.round(goal, 3).tolist()} is outside the joint limits'
         return ''
 
     def stop(self):
