@@ -58,6 +58,12 @@ RECORDED_TOPICS = {
 }
 
 
+# |sample| above which an audio chunk is refused: float audio is in [-1, 1], and integer
+# PCM sent unscaled (int16: up to 32767) read 90 dB too loud, so PouringNet heard a pour
+# in nearly every frame of silence. The margin lets a float chain's overs through.
+MAX_SAMPLE = 2.0
+
+
 class AudioMessageError(ValueError):
     """An audio message that cannot be used; the reason says why."""
 
@@ -103,6 +109,12 @@ def unpack_audio(msg: Float32MultiArray):
         )
     if not np.all(np.isfinite(samples)):
         raise AudioMessageError('audio contains NaN or inf')
+    peak = float(np.max(np.abs(samples)))
+    if peak > MAX_SAMPLE:
+        raise AudioMessageError(
+            f'samples reach {peak:.6g}, beyond the [-1, 1] of float audio '
+            '(integer PCM must be scaled: int16 / 32768)'
+        )
     return samples, rate
 
 

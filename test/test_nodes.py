@@ -100,6 +100,7 @@ def _bad_audio():
         msg(np.zeros(600), label='mono'),
         msg(np.zeros(600), label='mono@48000Hz'),
         msg(np.zeros(600), size=5),
+        msg(np.full(600, 3276.7)),  # int16 PCM sent unscaled
     ]
 
 

@@ -77,7 +77,8 @@ class PouringScene:
         drops = 0.0
         if self.drip_rate_hz > 0 and self.silent_for:
             drops = float(drip_rate(self.drip_rate_hz, self.drip_decay_s, self.silent_for))
-        return self.synth.block(world.relative_flow, world.level, drops=drops * self.block_s)
+        block = self.synth.block(world.relative_flow, world.level, drops=drops * self.block_s)
+        return np.clip(block, -1.0, 1.0)  # the ADC's full scale (gain_db near 0 clips)
 
     def run_until(self, now: float, tilt: float, max_burst_s: float = MAX_BURST_S) -> list:
         """
