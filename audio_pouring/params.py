@@ -118,7 +118,8 @@ CONTROLLER = (
     Param(
         'start_pose',
         list(_POUR.start_pose),
-        'joint positions (rad) the pour starts from and returns to',
+        'joint positions (rad) the pour starts from and returns to; `start` is refused while '
+        'the arm is further than position_tolerance from it',
     ),
     Param(
         'tilt_joint',

@@ -53,6 +53,21 @@ def test_start_needs_joint_states_and_perception():
         c.start(0.0)
 
 
+def test_start_needs_the_arm_at_start_pose():
+    # (the tilt's goal is start_pose with the tilt joint turned: from elsewhere the
+    # base would swing toward it while the source pours)
+    c = PourController(CFG)
+    c.on_air_column(0.0, None)
+    c.on_joints(0.0, (1.2,) + HOME[1:], [0.0] * 6)
+    with pytest.raises(PourError, match='joint 0 is 1.200 rad from it'):
+        c.start(0.0)
+    assert c.state == PourState.IDLE and c.tick(0.0) is None
+    near = tuple(q + 0.9 * CFG.position_tolerance for q in HOME)
+    c.on_joints(0.01, near, [0.0] * 6)
+    c.start(0.01)
+    assert c.state == PourState.POURING
+
+
 def test_tilts_with_a_heartbeat_then_stops_at_the_target():
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
     cmd, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)

@@ -356,6 +356,15 @@ class PourController:
             raise PourError('the arm is still returning from the last pour')
         if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
             raise PourError('no fresh joint_states from the arm')
+        # The tilt's goal is start_pose with the tilt joint turned: from anywhere else
+        # every joint would travel toward it while the source pours.
+        off = [abs(q - s) for q, s in zip(self._joints[1], self.cfg.start_pose)]
+        joint = int(np.argmax(off))
+        if off[joint] > self.cfg.position_tolerance:
+            raise PourError(
+                f'the arm is not at start_pose: joint {joint} is {off[joint]:.3f} rad from it '
+                f'(position_tolerance {self.cfg.position_tolerance} rad); move it there first'
+            )
         if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
             raise PourError(
                 'no fresh air_column: is inference_node running and connected?' + self._lag_note()
