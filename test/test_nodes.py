@@ -209,6 +209,23 @@ def test_pour_controller_node_reads_joint_states_by_name_and_drops_malformed_one
     node.destroy_node()
 
 
+def test_pour_controller_node_refuses_a_target_air_column_that_a_volume_overrides(
+    graph, tiny_model
+):
+    node = _controller(tiny_model)
+    node.set_parameters([Parameter('container', value='glass')])
+    assert node.set_parameters([Parameter('target_volume', value=100.0)])[0].successful
+    by_volume = node.ctl.cfg.target_air_column
+    result = node.set_parameters([Parameter('target_air_column', value=0.09)])[0]
+    # (it used to be accepted, and the pour went on to the volume)
+    assert not result.successful and 'target_volume is set' in result.reason
+    assert node.ctl.cfg.target_air_column == by_volume and node.p['target_air_column'] == 0.05
+    both = [Parameter('target_volume', value=0.0), Parameter('target_air_column', value=0.09)]
+    assert node.set_parameters_atomically(both).successful
+    assert node.ctl.cfg.target_air_column == 0.09
+    node.destroy_node()
+
+
 def test_fake_mic_node_follows_the_tilt_joint_by_name(graph):
     from audio_pouring.nodes.fake_mic_node import FakeMicNode
     from sensor_msgs.msg import JointState

@@ -101,6 +101,13 @@ class PourControllerNode(Node):
 
     def validate_update(self, changes):
         values = {**self.p, **changes}
+        if 'target_air_column' in changes and 'target_volume' not in changes:
+            if values['target_volume'] > 0:
+                # it would be accepted and not used: the volume is the target
+                return (
+                    f'target_volume is set ({values["target_volume"]:g} mL) and is the '
+                    'target; set target_volume to 0.0 to use target_air_column'
+                )
         return self.validate(values) or self.ctl.refusal(self.pour_config(values))
 
     def target(self, values):
@@ -115,7 +122,7 @@ class PourControllerNode(Node):
     def apply_update(self, changes):
         self.p.update(changes)
         self.ctl.configure(self.pour_config(self.p), lead_set='stop_lead_time' in changes)
-        if {'target_air_column', 'target_volume'} & set(changes):
+        if {'target_air_column', 'target_volume', 'container'} & set(changes):
             via = (
                 f' (target_volume {self.p["target_volume"]:.1f} mL)'
                 if self.p['target_volume'] > 0
