@@ -43,6 +43,15 @@ def test_resampler_keeps_a_tone_and_removes_aliases(rate):
 def test_resampler_rejects_nonsense_rates():
     with pytest.raises(ValueError):
         Resampler(0)
+    # 16000/44101: an 882k-tap filter, and no device runs at it
+    with pytest.raises(ValueError, match='16000/44101'):
+        Resampler(44101)
+    Resampler(44056)  # an old video rate, 2000/5507: still a device's
+
+
+def test_a_long_chunk_is_resampled_as_chunks_are():
+    x = np.random.default_rng(2).standard_normal(3 * 44100 + 123)  # in one push
+    np.testing.assert_allclose(Resampler(44100).push(x), resample_batch(x, 44100), atol=1e-12)
 
 
 def test_stft_framer_streaming_equals_batch():

@@ -101,6 +101,7 @@ def _bad_audio():
         msg(np.zeros(600), label='mono@48000Hz'),
         msg(np.zeros(600), size=5),
         msg(np.full(600, 3276.7)),  # int16 PCM sent unscaled
+        msg(np.zeros(600), label='mono@44101Hz'),  # 16000/44101: no device's rate
     ]
 
 
@@ -123,6 +124,24 @@ def test_spectrogram_node_survives_and_counts_bad_audio(graph):
     spin_until(ex, lambda: len(probe.frames) > 0)
     spin_until(ex, lambda: 'spectrogram_node' in probe.diag, timeout=3.0)
     assert probe.diag['spectrogram_node']['rejected'] == str(len(bad))
+    node.destroy_node()
+
+
+def test_spectrogram_node_warns_while_the_audio_rate_keeps_changing(graph):
+    from audio_pouring.nodes.common import OK
+    from audio_pouring.nodes.common import WARN
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    node = SpectrogramNode()
+    for _ in range(3):
+        node.on_audio(pack_audio(np.zeros(2000, np.float32), 44100))
+    assert node.diagnostics()[0] == OK
+    frames = node.counts['frames']
+    for k in range(20):  # two publishers on `audio`, at 44.1 and 16 kHz
+        node.on_audio(pack_audio(np.zeros(200, np.float32), (16000, 44100)[k % 2]))
+    level, msg, values = node.diagnostics()
+    assert level == WARN and '20 audio rate changes' in msg and values['frames'] == frames
+    assert node.counts['rejected'] == 0
     node.destroy_node()
 
 

@@ -11,6 +11,7 @@ from dataclasses import asdict
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
+from typing import Optional
 
 import numpy as np
 from scipy import signal
@@ -98,13 +99,35 @@ def _rate_ratio(rate_in: int, rate_out: int) -> tuple:
     return ratio.numerator, ratio.denominator
 
 
+# A rate whose ratio to the output rate has a term above this is refused: the filter is
+# 20 x max(up, down) taps long (44101 Hz to 16 kHz, 16000/44101: 882k taps, 0.14 s to
+# design; 383999 Hz: 7.7M taps, 1.4 s and 440 MB). Device rates stay far below it
+# (44.1 kHz: 160/441; 11025 Hz: 640/441; 44056 Hz: 2000/5507).
+MAX_RATIO_TERM = 6000
+
+
+def resampling_refusal(rate_in: int, rate_out: int) -> Optional[str]:
+    """Why rate_in cannot be resampled to rate_out, or None."""
+    if rate_in <= 0 or rate_out <= 0:
+        return f'sample rates must be positive, got {rate_in} -> {rate_out}'
+    up, down = _rate_ratio(rate_in, rate_out)
+    if max(up, down) > MAX_RATIO_TERM:
+        return (
+            f'{rate_in} Hz is {up}/{down} of {rate_out} Hz: no audio device runs at such a '
+            'rate (a mislabelled stream?)'
+        )
+    return None
+
+
+@lru_cache(maxsize=8)  # a stream that changes rate back and forth designs each once
 def resampler_taps(rate_in: int, rate_out: int) -> np.ndarray:
     """Design the anti-aliasing FIR that scipy.signal.resample_poly would use."""
     up, down = _rate_ratio(rate_in, rate_out)
     max_rate = max(up, down)
     half_len = 10 * max_rate
-    taps = signal.firwin(2 * half_len + 1, 1.0 / max_rate, window=('kaiser', 5.0))
-    return taps * up
+    taps = signal.firwin(2 * half_len + 1, 1.0 / max_rate, window=('kaiser', 5.0)) * up
+    taps.setflags(write=False)  # (shared by the cache)
+    return taps
 
 
 def resample_batch(samples: np.ndarray, rate_in: int, rate_out: int = 16000) -> np.ndarray:
@@ -127,8 +150,9 @@ class Resampler:
     """Stateful polyphase resampler: any chunk sizes, same output as one batch call."""
 
     def __init__(self, rate_in: int, rate_out: int = 16000):
-        if rate_in <= 0 or rate_out <= 0:
-            raise ValueError(f'sample rates must be positive, got {rate_in} -> {rate_out}')
+        reason = resampling_refusal(rate_in, rate_out)
+        if reason:
+            raise ValueError(reason)
         self.rate_in, self.rate_out = int(rate_in), int(rate_out)
         self.up, self.down = _rate_ratio(self.rate_in, self.rate_out)
         self._identity = self.up == self.down
@@ -154,6 +178,15 @@ class Resampler:
         samples = np.asarray(samples, np.float64)
         if self._identity:
             return samples.copy()
+        # A second at a time: the gather takes 16 bytes per tap per output sample (one
+        # 60 s chunk at 44.1 kHz took 1.3 GB at once).
+        step = self.rate_in
+        if len(samples) <= step:
+            return self._push(samples)
+        pieces = [self._push(samples[i:i + step]) for i in range(0, len(samples), step)]
+        return np.concatenate(pieces)
+
+    def _push(self, samples: np.ndarray) -> np.ndarray:
         k = self._n_taps_per_phase
         buf = np.concatenate([self._hist, samples])
         start_in = self._n_in - len(self._hist)  # absolute index of buf[0]

@@ -25,6 +25,7 @@ from .common import stream_qos
 from .common import WARN
 from ..core.dsp import DspConfig
 from ..core.dsp import Resampler
+from ..core.dsp import resampling_refusal
 from ..core.dsp import StftFramer
 from ..core.sample_clock import SampleClock
 from ..messages import AudioMessageError
@@ -50,6 +51,10 @@ class SpectrogramNode(Node):
         self.pub = self.create_publisher(Image, 'spectrogram', qos)
         self.create_subscription(Float32MultiArray, 'audio', self.on_audio, qos)
         self.rejects = Growth()
+        # Two publishers at different rates on `audio` restart the spectrogram at each
+        # chunk: no frame ever completes, and diagnostics must say why.
+        self.rate_flaps = Growth()
+        self.last_rate_change = ''
         Diagnostics(self, self.diagnostics)
 
     def on_audio(self, msg):
@@ -62,6 +67,9 @@ class SpectrogramNode(Node):
                 raise AudioMessageError(
                     f'audio at {rate} Hz, expected_sample_rate is {expected} Hz'
                 )
+            refusal = resampling_refusal(rate, self.dsp.sample_rate)
+            if refusal:
+                raise AudioMessageError(refusal)
         except AudioMessageError as exc:
             self.counts['rejected'] += 1
             self.last_error = str(exc)
@@ -71,9 +79,10 @@ class SpectrogramNode(Node):
             if self.resampler is not None:
                 # A new stream: what is buffered belongs to the old rate.
                 self.counts['rate_changes'] += 1
+                self.last_rate_change = f'{self.resampler.rate_in} -> {rate} Hz'
                 self.get_logger().warn(
-                    f'audio rate changed {self.resampler.rate_in} -> {rate} Hz; '
-                    'restarting the spectrogram'
+                    f'audio rate changed {self.last_rate_change}; restarting the spectrogram',
+                    throttle_duration_sec=2.0,
                 )
                 self.framer.reset()
             self.resampler = Resampler(rate, self.dsp.sample_rate)
@@ -102,6 +111,12 @@ class SpectrogramNode(Node):
             level, msg = (
                 WARN,
                 f'{self.counts["rejected"]} chunks rejected; last: {self.last_error}',
+            )
+        elif self.rate_flaps.recent(self.counts['rate_changes']):
+            level, msg = (
+                WARN,
+                f'{self.counts["rate_changes"]} audio rate changes (last '
+                f'{self.last_rate_change}); each restarts the spectrogram',
             )
         else:
             level, msg = OK, 'streaming'
