@@ -176,6 +176,31 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     node.destroy_node()
 
 
+def test_inference_node_counts_frames_lost_upstream_and_warns(graph, tiny_model):
+    from audio_pouring.messages import pack_spectrogram
+    from audio_pouring.nodes.common import OK
+    from audio_pouring.nodes.common import WARN
+    from audio_pouring.nodes.inference_node import InferenceNode
+    from builtin_interfaces.msg import Time as TimeMsg
+
+    node = InferenceNode(parameter_overrides=[Parameter('model_path', value=str(tiny_model))])
+    frame = np.full((1, 257), -60.0, np.float32)
+
+    def at(t):
+        node.on_spectrogram(pack_spectrogram(frame, TimeMsg(sec=int(t), nanosec=int(t % 1 * 1e9))))
+
+    for k in range(10):
+        at(100.0 + 0.016 * k)
+    assert node.counts['lost_frames'] == 0 and node.diagnostics()[0] == OK
+    at(100.0 + 0.016 * 13)  # frames 10-12 never came
+    level, msg, values = node.diagnostics()
+    assert values['lost_frames'] == 3 and level == WARN and 'gap of 64 ms' in msg
+    at(105.0)  # a new stream, not a loss
+    at(90.0)  # a clock that went back
+    assert node.counts['lost_frames'] == 3 and node.counts['frames'] == 13
+    node.destroy_node()
+
+
 def test_spectrogram_node_diagnostics_warn_once_its_audio_stops(graph):
     from audio_pouring.nodes.common import OK
     from audio_pouring.nodes.common import WARN

@@ -18,6 +18,7 @@ from std_srvs.srv import Trigger
 
 from .common import declare
 from .common import Diagnostics
+from .common import Growth
 from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import on_set
@@ -36,8 +37,15 @@ from ..core.model import load_model
 from ..messages import air_column_range
 from ..messages import INVALID
 from ..messages import NO_READING
+from ..messages import seconds
 from ..messages import unpack_spectrogram
 from ..params import INFERENCE
+
+# A stamp this many hops after the last frame's says frames were lost upstream (a
+# best-effort queue that overflowed, a chunk dropped): the network did not hear them.
+# Beyond STREAM_RESTART_S it is a new stream, not a loss.
+LOST_FRAMES_GAP_HOPS = 1.5
+STREAM_RESTART_S = 0.5
 
 
 class InferenceNode(Node):
@@ -56,7 +64,18 @@ class InferenceNode(Node):
         )
         on_set(self, self.validate, self.apply)
         self.span_m = tuple(v / 1000.0 for v in self.cfg.span_mm)
-        self.counts = {'frames': 0, 'readings': 0, 'no_reading': 0, 'invalid': 0, 'resets': 0}
+        self.counts = {
+            'frames': 0,
+            'readings': 0,
+            'no_reading': 0,
+            'invalid': 0,
+            'resets': 0,
+            'lost_frames': 0,
+        }
+        self.hop_s = self.cfg.dsp.hop / self.cfg.dsp.sample_rate
+        self.last_stamp = None  # s, of the last frame stepped
+        self.troubles = Growth()
+        self.last_trouble = ''
         self.last_frame_at = None  # time.monotonic() of the last frame stepped
         self.step_ms = 0.0
         self.last_presence = 0.0
@@ -94,11 +113,13 @@ class InferenceNode(Node):
             frames = unpack_spectrogram(msg, self.cfg.dsp.n_bins)
         except ValueError as exc:
             self.counts['invalid'] += 1
+            self.last_trouble = f'invalid spectrogram: {exc}'
             self.get_logger().warn(f'dropped a spectrogram: {exc}', throttle_duration_sec=2.0)
             self.pub.publish(
                 air_column_range(msg.header.stamp, INVALID, self.span_m, self.p['frame_id'])
             )
             return
+        self.count_lost_frames(seconds(msg.header.stamp), len(frames))
         for frame in frames:
             t0 = time.perf_counter()
             ha_mm, presence = self.readout.step(frame)
@@ -116,6 +137,15 @@ class InferenceNode(Node):
                 air_column_range(msg.header.stamp, value, self.span_m, self.p['frame_id'])
             )
 
+    def count_lost_frames(self, stamp, n_frames):
+        """Count the frames missing between the last message and this one (stamp: its last)."""
+        if self.last_stamp is not None:
+            gap = stamp - (n_frames - 1) * self.hop_s - self.last_stamp
+            if LOST_FRAMES_GAP_HOPS * self.hop_s < gap <= STREAM_RESTART_S:
+                self.counts['lost_frames'] += round(gap / self.hop_s) - 1
+                self.last_trouble = f'frames lost upstream: a gap of {1e3 * gap:.0f} ms'
+        self.last_stamp = stamp
+
     def on_reset(self, request, response):
         self.readout.reset()
         self.counts['resets'] += 1
@@ -125,9 +155,12 @@ class InferenceNode(Node):
     def diagnostics(self):
         quiet = self.counts['frames'] and silence(self.last_frame_at, 'spectrogram')
         level = OK if self.counts['frames'] and not quiet else WARN
+        msg = quiet or ('running' if self.counts['frames'] else 'no spectrogram yet')
+        if self.troubles.recent(self.counts['invalid'] + self.counts['lost_frames']):
+            level, msg = WARN, f'{msg}; {self.last_trouble}'
         return (
             level,
-            quiet or ('running' if self.counts['frames'] else 'no spectrogram yet'),
+            msg,
             {
                 **self.counts,
                 'presence': self.last_presence,
