@@ -84,7 +84,7 @@ class BagMessages:
         try:
             self._reader = Reader(self.path)
             self._reader.open()
-        except ReaderError as exc:  # a truncated file, a foreign storage, no metadata
+        except (ReaderError, OSError) as exc:  # truncated, foreign storage, no metadata, access
             raise self._unreadable(exc) from exc
         conns = [c for c in self._reader.connections if topics is None or c.topic in topics]
         missing = set(topics or ()) - {c.topic for c in conns}
@@ -106,7 +106,9 @@ class BagMessages:
     def __next__(self):
         try:
             c, t, raw = next(self._messages)
-        except ReaderError as exc:
+        except StopIteration:
+            raise
+        except Exception as exc:  # a corrupt record: ReaderError, or its parser's own error
             raise self._unreadable(exc) from exc
         return c.topic, c.msgtype, t, bytes(raw)
 
@@ -128,7 +130,11 @@ def read_messages(path, topics=None):
 
 
 def deserialize(raw, msgtype):
-    return TYPESTORE.deserialize_cdr(raw, msgtype)
+    """Deserialize a message from CDR bytes; ValueError for bytes that are not one."""
+    try:
+        return TYPESTORE.deserialize_cdr(raw, msgtype)
+    except Exception as exc:  # rosbags' SerdeError, or an overflow on garbage lengths
+        raise ValueError(f'not a {msgtype} message: {type(exc).__name__}: {exc}') from exc
 
 
 # The recorded pours under test/data: (file, container, seed). One container

@@ -81,7 +81,10 @@ def load_pour(path, dsp: DspConfig = DspConfig()) -> RecordedPour:
             continue
         if msgtype != TOPIC_TYPES[topic]:
             raise ValueError(f'{path}: {topic} is {msgtype}, not {TOPIC_TYPES[topic]}')
-        t, msg = t_ns * 1e-9, deserialize(raw, msgtype)
+        try:
+            t, msg = t_ns * 1e-9, deserialize(raw, msgtype)
+        except ValueError as exc:
+            raise ValueError(f'{path}: a {topic} message at {t_ns * 1e-9:.3f} s: {exc}') from None
         if topic == '/audio':
             try:
                 samples, rate = unpack_audio(msg)

@@ -154,6 +154,16 @@ def test_a_bag_that_is_not_a_whole_recorded_pour_is_one_clear_error(tmp_path):
     mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
     with pytest.raises(ValueError, match='cannot read the bag'):
         load_pour(cut)
+    # a message whose bytes are not CDR (it raised rosbags' SerdeError: a traceback)
+    garbage = tmp_path / 'garbage'
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer
+
+    with Writer(garbage, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/audio', 'std_msgs/msg/Float32MultiArray', typestore=TYPESTORE)
+        w.write(conn, 10**9, b'\x00\x01\x00\x00' + b'\xff' * 12)  # a CDR header, then junk
+    with pytest.raises(ValueError, match='/audio message at 1.000 s: not a std_msgs'):
+        load_pour(garbage)
 
 
 def _publishers(node):
