@@ -47,6 +47,12 @@ def bag_example(pour, container):
         raise ValueError(f'{pour.path}: no scale readings (scale/weight or scale/wrench) to label')
     ha = scale_labels(pour, container) * 1e3
     pour_mask = pouring_frames(pour) & np.isfinite(ha)
+    if not pour_mask.any():
+        # trained on, it would teach that nothing pours; scored, it scores nan
+        raise ValueError(
+            f'{pour.path}: the scale never rises during the recording, so no frame is '
+            'labelled as pouring (a force sensor that reads the load as negative?)'
+        )
     return pour.frames.astype(np.float32), np.nan_to_num(ha), pour_mask, container.mouth_radius
 
 
@@ -144,6 +150,11 @@ def finetune(
         test = [load_pour(b) for b in held_out]
     elif hold_out_every:
         n = hold_out_every
+        if not 2 <= n <= len(pours):
+            raise ValueError(
+                f'hold_out_every {n}: every n-th of the {len(pours)} bags is held out, '
+                f'so n must be 2 to {len(pours)}'
+            )
         test = pours[n - 1::n]
         pours = [p for i, p in enumerate(pours) if i % n != n - 1]
     else:

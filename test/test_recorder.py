@@ -166,6 +166,30 @@ def test_a_bag_that_is_not_a_whole_recorded_pour_is_one_clear_error(tmp_path):
         load_pour(garbage)
 
 
+def test_a_scale_that_never_rises_is_refused_as_labels(tmp_path):
+    import dataclasses
+
+    from audio_pouring.finetune import bag_example
+
+    glass = load_containers(default_containers_file())['glass']
+    pour = load_pour(TEST_DATA / 'pour_glass')
+    t = np.linspace(pour.frame_t[0], pour.frame_t[-1], 20)
+    rising = dataclasses.replace(pour, scale=(t, np.linspace(0.0, 150.0, 20)))
+    assert bag_example(rising, glass)[2].any()
+    # a force sensor that reads the load as negative: every frame "not pouring"
+    falling = dataclasses.replace(pour, scale=(t, np.linspace(0.0, -150.0, 20)))
+    with pytest.raises(ValueError, match='the scale never rises'):
+        bag_example(falling, glass)
+
+
+@pytest.mark.parametrize('every', [-1, 1, 4])
+def test_hold_out_every_must_leave_bags_both_to_score_and_to_train_on(tmp_path, every):
+    bags = [TEST_DATA / 'pour_glass'] * 3
+    # with 3 bags, every 4th held out none: it scored nothing and reported success
+    with pytest.raises(ValueError, match='n must be 2 to 3'):
+        finetune(default_model_path(), bags, tmp_path / 'ft.pt', hold_out_every=every)
+
+
 def _publishers(node):
     from audio_pouring.nodes.common import LATCHED_QOS
     from audio_pouring.nodes.common import RELIABLE_QOS
