@@ -492,6 +492,14 @@ RECORDER = (
         (0.0, 30.0),
         read_only=True,
     ),
+    Param(
+        'max_bag_s',
+        120.0,
+        'a bag is closed after this long even without DONE or ABORTED (a controller that '
+        'died mid-pour), so that it stays small enough to open (s)',
+        (1.0, 3600.0),
+        read_only=True,
+    ),
 )
 
 REPLAY = (

@@ -9,6 +9,7 @@ folder one multi-file rosbag2 that rosbags and `ros2 bag` read. A kill loses
 at most the open segment: `segment_s` plus the time to write it.
 """
 
+import errno
 import os
 from pathlib import Path
 import shutil
@@ -20,6 +21,8 @@ import yaml
 
 from .bags import TYPESTORE
 
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # libyaml where PyYAML has it
+
 
 class RecordError(RuntimeError):
     """The bag cannot be written (folder, disk); the message says why."""
@@ -29,9 +32,15 @@ class SegmentedBagWriter:
     def __init__(self, path, segment_s=0.5):
         self.path = Path(path)
         self.segment_ns = int(segment_s * 1e9)
+        # The bag is written under a hidden name until its first metadata.yaml: killed
+        # before that, the recorder left an empty pour_* folder, which is no bag, and
+        # `report pours/pour_*` stopped on it.
+        self._dir = self.path.with_name(f'.{self.path.name}.partial')
         try:
-            self.path.mkdir(parents=True, exist_ok=False)
-            probe = self.path / '.writable'
+            if self.path.exists():
+                raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST))
+            self._dir.mkdir(parents=True, exist_ok=False)
+            probe = self._dir / '.writable'
             probe.write_bytes(b'')
             probe.unlink()
         except OSError as exc:
@@ -62,7 +71,7 @@ class SegmentedBagWriter:
         pending, self._pending, self._segment_start = self._pending, [], None
         pending.sort(key=lambda m: m[1])
         name = f'segment_{len(self.files):05d}'
-        tmp = Path(tempfile.mkdtemp(prefix='.seg', dir=self.path))
+        tmp = Path(tempfile.mkdtemp(prefix='.seg', dir=self._dir))
         try:
             with Writer(tmp / name, version=9, storage_plugin=StoragePlugin.MCAP) as w:
                 conns = {
@@ -71,7 +80,7 @@ class SegmentedBagWriter:
                 }
                 for topic, t_ns, raw in pending:
                     w.write(conns[topic], t_ns, raw)
-            os.replace(tmp / name / f'{name}.mcap', self.path / f'{name}.mcap')
+            os.replace(tmp / name / f'{name}.mcap', self._dir / f'{name}.mcap')
         except OSError as exc:
             raise RecordError(f'cannot write {self.path}: {exc.strerror or exc}') from exc
         finally:
@@ -88,6 +97,9 @@ class SegmentedBagWriter:
         )
         try:
             self._write_metadata()
+            if self._dir != self.path:  # a bag from now on
+                os.rename(self._dir, self.path)
+                self._dir = self.path
         except OSError as exc:  # the last metadata.yaml stays: the bag opens without this file
             raise RecordError(f'cannot write {self.path}: {exc.strerror or exc}') from exc
 
@@ -124,11 +136,18 @@ class SegmentedBagWriter:
             'custom_data': None,
             'ros_distro': 'jazzy',
         }
-        tmp = self.path / '.metadata.yaml.tmp'
-        tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False))
-        os.replace(tmp, self.path / 'metadata.yaml')  # atomic: never half a file
+        tmp = self._dir / '.metadata.yaml.tmp'
+        # (libyaml's dumper: the list of segments grows, and PyYAML's own took 0.2 s
+        # per flush at 600 of them, on the recorder's only thread)
+        text = yaml.dump(
+            {'rosbag2_bagfile_information': info}, Dumper=_YAML_DUMPER, sort_keys=False
+        )
+        tmp.write_text(text)
+        os.replace(tmp, self._dir / 'metadata.yaml')  # atomic: never half a file
 
     def close(self):
         if not self.closed:
             self.closed = True
             self.flush()
+            if not self.files:  # nothing came: no bag
+                shutil.rmtree(self._dir, ignore_errors=True)

@@ -270,6 +270,33 @@ def test_pour_controller_node_refuses_a_target_air_column_that_a_volume_override
     node.destroy_node()
 
 
+def test_pour_recorder_node_needs_pour_state_and_closes_a_bag_left_open(graph, tmp_path):
+    from audio_pouring.nodes.pour_recorder_node import PourRecorderNode
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    with pytest.raises(ValueError, match='must include pour_state'):
+        PourRecorderNode(parameter_overrides=[Parameter('topics', value=['audio'])])
+    node = PourRecorderNode(
+        parameter_overrides=[
+            Parameter('folder', value=str(tmp_path)),
+            Parameter('max_bag_s', value=5.0),
+        ]
+    )
+    node.on_message('pour_state', String, serialize_message(String(data='POURING')))
+    node.on_timer()  # (and then the controller died: no DONE comes)
+    assert node.bag is not None
+    node.opened_at -= 5.1  # (monotonic s)
+    node.on_timer()
+    assert node.bag is None and node.pours == 1
+    assert (next(tmp_path.glob('pour_*')) / 'metadata.yaml').exists()
+    # a pour of which nothing came leaves no folder that looks like a bag
+    node.on_pour_state('POURING')
+    node.finish()
+    assert node.pours == 1 and len(list(tmp_path.iterdir())) == 1
+    node.destroy_node()
+
+
 def test_fake_mic_node_follows_the_tilt_joint_by_name(graph):
     from audio_pouring.nodes.fake_mic_node import FakeMicNode
     from sensor_msgs.msg import JointState

@@ -10,6 +10,7 @@ the node shuts down.
 """
 
 import importlib
+from pathlib import Path
 import time
 
 import rclpy
@@ -45,7 +46,8 @@ class BagReplayNode(Node):
         if self.p['rate'] <= 0:
             raise ValueError('parameter "rate" must be > 0')
         topics = ['/' + t.lstrip('/') for t in self.p['topics']]  # ('audio' is '/audio')
-        self.bag = BagMessages(self.p['bag'], topics)  # read while it plays, not loaded whole
+        # read while it plays, not loaded whole
+        self.bag = BagMessages(Path(self.p['bag']).expanduser(), topics)
         self.pending = next(self.bag, None)  # the next message due
         if self.pending is None:
             self.bag.close()

@@ -13,7 +13,10 @@ finished bag is published on `recorder/bag` (latched).
 
 from datetime import datetime
 from pathlib import Path
+import time
 
+from rclpy.clock import Clock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
@@ -51,9 +54,15 @@ class PourRecorderNode(Node):
             raise ValueError(
                 f'no known type for topics {unknown}; known: {sorted(RECORDED_TOPICS)}'
             )
+        if 'pour_state' not in self.topics:
+            raise ValueError('topics must include pour_state: it opens and closes each bag')
         self.folder = Path(self.p['folder']).expanduser()
         self.bag = None
+        # time.monotonic() s: when the bag closes (the tail after DONE/ABORTED, or its
+        # max_bag_s); on the steady clock, as the flush timer, so that a sim time that
+        # stands still neither holds the tail open nor stops the flushes
         self.close_at = None
+        self.opened_at = None
         self.error = ''
         self.pours = 0
         self.last_counts = {}
@@ -68,7 +77,9 @@ class PourRecorderNode(Node):
                 RELIABLE_QOS if topic in ('pour_state', 'arm_state') else RECORD_QOS,
                 raw=True,
             )
-        self.create_timer(self.p['segment_s'], self.on_timer)
+        self.create_timer(
+            self.p['segment_s'], self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         Diagnostics(self, self.diagnostics)
 
     def now_ns(self) -> int:
@@ -89,7 +100,7 @@ class PourRecorderNode(Node):
             self.finish()
             self.begin()
         elif state.startswith(END_STATES) and self.bag is not None and self.close_at is None:
-            self.close_at = self.now_ns() + int(self.p['tail_s'] * 1e9)
+            self.close_at = time.monotonic() + self.p['tail_s']
 
     def begin(self):
         stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
@@ -102,6 +113,7 @@ class PourRecorderNode(Node):
         for topic in self.topics:
             self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic][1])
         self.close_at = None
+        self.opened_at = time.monotonic()
         self.get_logger().info(f'recording the pour to {path}')
 
     def on_timer(self):
@@ -112,7 +124,14 @@ class PourRecorderNode(Node):
         except RecordError as exc:
             self.fail(exc)
             return
-        if self.close_at is not None and self.now_ns() >= self.close_at:
+        now = time.monotonic()
+        if self.close_at is None and now - self.opened_at > self.p['max_bag_s']:
+            self.get_logger().warn(
+                f'no DONE or ABORTED within max_bag_s ({self.p["max_bag_s"]:g} s): '
+                'closing the bag'
+            )
+            self.close_at = now
+        if self.close_at is not None and now >= self.close_at:
             self.finish()
 
     def finish(self):
@@ -123,6 +142,9 @@ class PourRecorderNode(Node):
             bag.close()
         except RecordError as exc:
             self.fail(exc)
+            return
+        if not bag.files:
+            self.get_logger().warn(f'nothing came to record for {bag.path}: no bag kept')
             return
         self.pours += 1
         self.error = ''  # this pour's bag is whole: an earlier failure is history
