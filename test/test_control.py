@@ -330,6 +330,73 @@ def test_a_clock_that_goes_back_aborts_the_pour_and_holds_the_arm_until_heard_ag
     assert cmd.kind == 'move' and cmd.positions == HOME
 
 
+def test_a_clock_that_goes_back_blames_nothing_that_was_heard_on_the_new_clock():
+    c = started()
+    _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
+    t -= 20.0
+    c.on_joints(t, HOME, [0.1] + [0.0] * 5)  # already on the new clock
+    c.on_air_column(t, 0.09)
+    c.tick(t)
+    # (it said 'then arm fault: no joint_states', for the one just heard)
+    assert c.state == PourState.ABORTED and 'then' not in c.result.reason
+    c.on_joints(t + 0.01, HOME[:5] + (HOME[5] + 0.3,), [0.0] * 6)
+    assert c.tick(t + 0.01).kind == 'move'  # and back it goes
+
+
+def test_a_clock_that_goes_back_while_a_done_pour_settles_learns_nothing_from_it():
+    c, level, t = _stopped_at_target(0.048)
+    c.on_joints(t, HOME, [0.0] * 6)
+    c.tick(t)
+    c.tick(t + 0.01)
+    assert c.state == PourState.DONE and not c.result.settled
+    lead_before = c.stop_lead_time
+    t -= 30.0  # the bag or sim time restarts: a new stream's readings follow
+    c.on_joints(t, HOME, [0.0] * 6)
+    c.tick(t)
+    _, t = feed(c, t, t + 0.5, lambda t: 0.11)
+    feed(c, t, t + 0.3, lambda t: None)
+    assert c.result.settled and c.result.stop_lead_observed is None
+    assert c.stop_lead_time == lead_before and c.state == PourState.DONE
+
+
+def test_a_pipeline_lag_is_not_a_silence_of_the_readings():
+    # readings every 16 ms, each 0.15 s after its sound: no_reading_timeout 0.12 s
+    # aborted it 'for no reading', with the last one come 6 ms before
+    lag = 0.15
+    c = started(PourConfig(**{**CFG.__dict__, 'no_reading_timeout': 0.12}))
+    t = 0.0
+    while t < 2.0:
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, 0.09, max(t - lag, 0.0))
+        c.tick(t)
+        t += 0.016
+    assert c.state == PourState.POURING, c.result.reason
+    while t < 2.5:  # and readings that stop coming, as 'no reading' does
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, None, t - lag)
+        c.tick(t)
+        t += 0.016
+    assert c.state == PourState.ABORTED and 'no reading' in c.result.reason
+
+
+def test_a_reading_that_comes_out_of_order_breaks_no_run():
+    c = started()
+    t = 0.0
+    while t < 0.3:
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, 0.09, t)
+        c.tick(t)
+        t += 0.016
+    c.on_air_column(t, 0.09, t - 0.2)  # late, and older than the last
+    while t < 0.8:
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, 0.09, t)
+        c.tick(t)
+        t += 0.016
+    # heard lock_on_time after the first reading, not after the late one
+    assert c.result.state == PourState.POURING and c._heard_at == 0.0
+
+
 def test_abort_tilts_back_and_ends_at_rest():
     c = started()
     feed(c, 0.0, 0.5, lambda t: 0.09)

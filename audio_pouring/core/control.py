@@ -240,7 +240,8 @@ class PourController:
         self._heard_at = None  # when the run of readings that made the pour heard began
         self._run_since = None  # the first reading of the current run, before it is heard
         self._counted_since = None  # the first reading of this pour past its lock-on
-        self._last_reading_at = None
+        self._last_reading_at = None  # the newest stamp of a reading
+        self._newest_heard = None  # the newest stamp of any air_column message
         self._settling = SettledLevel()  # the level heard since the stop
         self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
         self._last_tick = None
@@ -322,15 +323,19 @@ class PourController:
         self._stale_lag = None
         if heard_at is None or heard_at > now:
             heard_at = now
+        if self._newest_heard is None or heard_at > self._newest_heard:
+            self._newest_heard = heard_at
         settling = self.result.stop_time is not None and self.state != PourState.ABORTED
         if air_column is None:
             if settling:
                 self._settle(None, False)
             return
         last = self._last_reading_at
-        # (a gap that spans this controller's own stall is not a gap in the readings)
+        # (a gap that spans this controller's own stall is not a gap in the readings; a
+        # reading that comes after a newer one, out of order, is none either)
         broken = last is None or (heard_at - last > HEARD_GAP_S and not self._stalls_since(last))
-        self._last_reading_at = heard_at
+        if last is None or heard_at > last:
+            self._last_reading_at = heard_at
         self.result.last_reading = air_column
         if settling:
             self._settle(air_column, broken)
@@ -374,6 +379,7 @@ class PourController:
         self._rate = None
         self._settling = SettledLevel()
         self._heard_at = self._run_since = self._last_reading_at = self._counted_since = None
+        self._newest_heard = None
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = 'tilt'
@@ -516,8 +522,10 @@ class PourController:
                 f'no pour heard within hear_timeout {cfg.hear_timeout:.1f} s: is the microphone '
                 'live and near the pour? (a source with little left pours later in the tilt)'
             )
+        # (how long the sound went without a reading, by the stamps: the pipeline's lag is
+        # no silence, and a perception that stops altogether is stale, above)
         heard = self._heard_at is not None
-        if heard and self._silent_for(now, self._last_reading_at) > cfg.no_reading_timeout:
+        if heard and self._newest_heard - self._last_reading_at > cfg.no_reading_timeout:
             return f'no reading for more than {cfg.no_reading_timeout:.2f} s during the pour'
         return None
 
@@ -525,12 +533,15 @@ class PourController:
         """Advance the state machine; the command to send now (None: nothing)."""
         cfg = self.cfg
         stall = STALL_SHARE * min(cfg.joint_state_timeout, cfg.perception_timeout)
-        if self._last_tick is not None and now < self._last_tick:
+        went_back = self._last_tick is not None and now < self._last_tick
+        if went_back:
             self._clock_went_back(now, self._last_tick - now)
         elif self._last_tick is not None and now - self._last_tick > stall:
             self._stalls.append((now, now - self._last_tick - stall))
         self._last_tick = now
-        fault = self._fault(now) if self._phase != 'rest' else None
+        # (the tick the clock went back on has aborted for it: inputs not heard again yet
+        # are no fault of their own)
+        fault = self._fault(now) if self._phase != 'rest' and not went_back else None
         if fault:
             self.abort(now, fault)
         if self._arm_fault and self._phase != 'rest':
@@ -577,11 +588,19 @@ class PourController:
         return None
 
     def _clock_went_back(self, now, by) -> None:
-        # Every time heard is now in the future: none can say how old an input is. So
-        # they are forgotten (the arm is held until it is heard again), and a pour on
-        # the move aborts.
-        self._joints = self._last_message = None
+        # The inputs timed after now came on the old clock: none can say how old they
+        # are. So they are forgotten (the arm is held until it is heard again), and a
+        # pour on the move aborts. Those already heard on the new clock stay.
+        if self._joints is not None and self._joints[0] > now:
+            self._joints = None
+        if self._last_message is not None and self._last_message > now:
+            self._last_message = None
+        if self._newest_heard is not None and self._newest_heard > now:
+            self._last_reading_at = self._newest_heard = None
         self._stalls.clear()
+        if self.state == PourState.DONE and not self.result.settled:
+            # its settling is cut short: the readings to come are another stream's
+            self.result.settled = True
         self.abort(now, f'the clock went back {by:.3f} s (a sim time or bag restart?)')
 
     def _conclude_if_settled(self) -> None:
