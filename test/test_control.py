@@ -397,6 +397,23 @@ def test_a_reading_that_comes_out_of_order_breaks_no_run():
     assert c.result.state == PourState.POURING and c._heard_at == 0.0
 
 
+def test_readings_of_sound_from_before_the_start_are_not_the_pours():
+    c = PourController(CFG)
+    c.on_joints(1.0, HOME, [0.0] * 6)
+    c.on_air_column(1.0, None)
+    c.start(1.0)
+    t = 1.0
+    for k in range(25):  # a queue drained after the start: readings of 0.6-1.0 s
+        c.on_air_column(t, 0.09, 0.6 + 0.016 * k)
+    while t < 2.0:
+        c.on_joints(t, HOME, [0.1] + [0.0] * 5)
+        c.on_air_column(t, 0.09, t)
+        c.tick(t)
+        t += 0.016
+    # heard lock_on_time after the start, not after the first of the old readings
+    assert c._heard_at == 1.0 and c.state == PourState.POURING
+
+
 def test_abort_tilts_back_and_ends_at_rest():
     c = started()
     feed(c, 0.0, 0.5, lambda t: 0.09)

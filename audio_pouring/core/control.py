@@ -325,6 +325,10 @@ class PourController:
             heard_at = now
         if self._newest_heard is None or heard_at > self._newest_heard:
             self._newest_heard = heard_at
+        if self.state == PourState.POURING and heard_at < self.result.start_time:
+            # sound from before the start (a queue drained late, the network not reset
+            # yet): none of this pour's
+            return
         settling = self.result.stop_time is not None and self.state != PourState.ABORTED
         if air_column is None:
             if settling:
