@@ -131,15 +131,16 @@ def test_missing_file_is_a_clear_error(tmp_path, read):
         read(tmp_path / 'nope.pt')
 
 
-def test_the_controller_reads_the_shipped_models_span_without_torch():
+def test_the_controller_reads_the_shipped_models_span_without_torch_or_scipy_signal():
     # pour_controller_node validates its target against the span: torch and the
-    # whole model cost it 2.2 s and ~270 MB at start-up
+    # whole model cost it 1.5 s and ~200 MB at start-up, scipy.signal another 1.0 s
     code = (
         'import sys\n'
         'from audio_pouring.config_paths import default_model_path\n'
         'from audio_pouring.nodes.pour_controller_node import model_span_m\n'
         'print(*model_span_m(default_model_path()))\n'
         'assert "torch" not in sys.modules, "torch was imported"\n'
+        'assert "scipy.signal" not in sys.modules, "scipy.signal was imported"\n'
     )
     out = subprocess.run(
         [sys.executable, '-c', code],

@@ -7,8 +7,6 @@ share the same filter taps, window and dB conversion, so the only difference
 between them is where the chunk boundaries fall.
 """
 
-from dataclasses import asdict
-from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
 from typing import Optional
@@ -16,28 +14,7 @@ from typing import Optional
 import numpy as np
 from scipy import signal
 
-
-@dataclass(frozen=True)
-class DspConfig:
-    """Everything that shapes a spectrogram frame; saved with every model."""
-
-    sample_rate: int = 16000
-    n_fft: int = 512
-    hop: int = 256
-    # dB of a bin's magnitude is clipped here, so digital silence is a fixed,
-    # finite value instead of -inf; -120 dB is below a 24-bit ADC's floor.
-    db_floor: float = -120.0
-
-    @property
-    def n_bins(self) -> int:
-        return self.n_fft // 2 + 1
-
-    @property
-    def hop_s(self) -> float:
-        return self.hop / self.sample_rate
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+from .dsp_config import DspConfig
 
 
 @lru_cache(maxsize=8)

@@ -2,11 +2,12 @@
 A model's configuration, and reading it from a model file without torch.
 
 pour_controller_node needs only the span of H_a the model was trained on, to
-validate its target: loading torch and the whole model for that cost it 2.2 s
-and about 270 MB at start-up. A model file is torch.save's zip archive, whose
-data.pkl holds the config as plain Python values beside references to the
-tensors; `read_model_config` unpickles it with the tensors left out, and
-refuses anything else a pickle could name.
+validate its target: loading torch and the whole model for that took 2.5 s and
+290 MB in a bare process, against 1.0 s and 100 MB without them (and 0.3 s
+since DspConfig came apart from scipy.signal). A model file is torch.save's
+zip archive, whose data.pkl holds the config as plain Python values beside
+references to the tensors; `read_model_config` unpickles it with the tensors
+left out, and refuses anything else a pickle could name.
 """
 
 import collections
@@ -17,7 +18,7 @@ from pathlib import Path
 import pickle
 import zipfile
 
-from .dsp import DspConfig
+from .dsp_config import DspConfig
 
 CONFIG_VERSION = 1
 KINDS = ('lstm', 'gru', 'fc')

@@ -72,7 +72,7 @@ class InferenceNode(Node):
             'resets': 0,
             'lost_frames': 0,
         }
-        self.hop_s = self.cfg.dsp.hop / self.cfg.dsp.sample_rate
+        self.hop_s = self.cfg.dsp.hop_s
         self.last_stamp = None  # s, of the last frame stepped
         self.troubles = Growth()
         self.last_trouble = ''
