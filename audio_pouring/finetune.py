@@ -28,6 +28,7 @@ from .core.model import ModelConfig
 from .core.model import save_model
 from .pour_bags import load_pour
 from .pour_bags import pouring_frames
+from .pour_bags import SCALE_NOISE_G
 from .pour_bags import scale_labels
 from .train import GAIN_AUG_DB
 from .train import loss_fn
@@ -47,11 +48,13 @@ def bag_example(pour, container):
         raise ValueError(f'{pour.path}: no scale readings (scale/weight or scale/wrench) to label')
     ha = scale_labels(pour, container) * 1e3
     pour_mask = pouring_frames(pour) & np.isfinite(ha)
-    if not pour_mask.any():
-        # trained on, it would teach that nothing pours; scored, it scores nan
+    t, grams = pour.scale
+    if not pour_mask.any() and grams[-1] < grams[0] - SCALE_NOISE_G:
+        # read as a pour into a scale that never rose, it would teach that nothing
+        # pours (a pour that poured nothing, an early abort, is such an example)
         raise ValueError(
-            f'{pour.path}: the scale never rises during the recording, so no frame is '
-            'labelled as pouring (a force sensor that reads the load as negative?)'
+            f'{pour.path}: the scale falls from {grams[0]:.0f} to {grams[-1]:.0f} g: a '
+            'force sensor that reads the load as negative?'
         )
     return pour.frames.astype(np.float32), np.nan_to_num(ha), pour_mask, container.mouth_radius
 
@@ -72,6 +75,8 @@ def score(model, pours, containers, container=None):
     for pour in pours:
         c = _container_of(pour, containers, container)
         x, ha, mask, radius = bag_example(pour, c)
+        if not mask.any():
+            continue  # nothing poured: no level to score
         y = model(torch.from_numpy(x)[None], torch.tensor([radius]))[0]
         pred = model.to_mm(y).numpy()
         row = {'bag': pour.path.name, 'vs_scale_mm': float(np.mean(np.abs(pred - ha)[mask]))}

@@ -145,7 +145,10 @@ def scale_labels(pour: RecordedPour, container) -> np.ndarray:
     return np.where(np.isfinite(grams), container.air_column_for_weight(grams), np.nan)
 
 
-def pouring_frames(pour: RecordedPour, noise_g=3.0) -> np.ndarray:
+SCALE_NOISE_G = 3.0  # g: a scale's step that is noise, not liquid landing
+
+
+def pouring_frames(pour: RecordedPour, noise_g=SCALE_NOISE_G) -> np.ndarray:
     """Frames while liquid lands: the scale rising from its start to its end level."""
     t, w = pour.scale
     if len(t) < 2:

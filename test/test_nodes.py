@@ -264,6 +264,8 @@ def test_pour_controller_node_refuses_a_target_air_column_that_a_volume_override
     # (it used to be accepted, and the pour went on to the volume)
     assert not result.successful and 'target_volume is set' in result.reason
     assert node.ctl.cfg.target_air_column == by_volume and node.p['target_air_column'] == 0.05
+    # a parameter dump loaded back, one parameter at a time: the unchanged value passes
+    assert node.set_parameters([Parameter('target_air_column', value=0.05)])[0].successful
     both = [Parameter('target_volume', value=0.0), Parameter('target_air_column', value=0.09)]
     assert node.set_parameters_atomically(both).successful
     assert node.ctl.cfg.target_air_column == 0.09

@@ -166,7 +166,7 @@ def test_a_bag_that_is_not_a_whole_recorded_pour_is_one_clear_error(tmp_path):
         load_pour(garbage)
 
 
-def test_a_scale_that_never_rises_is_refused_as_labels(tmp_path):
+def test_a_scale_that_falls_is_refused_as_labels_and_a_flat_one_is_a_pour_of_nothing(tmp_path):
     import dataclasses
 
     from audio_pouring.finetune import bag_example
@@ -178,8 +178,11 @@ def test_a_scale_that_never_rises_is_refused_as_labels(tmp_path):
     assert bag_example(rising, glass)[2].any()
     # a force sensor that reads the load as negative: every frame "not pouring"
     falling = dataclasses.replace(pour, scale=(t, np.linspace(0.0, -150.0, 20)))
-    with pytest.raises(ValueError, match='the scale never rises'):
+    with pytest.raises(ValueError, match='the scale falls from 0 to -150 g'):
         bag_example(falling, glass)
+    # a pour that poured nothing (an early abort): a true example of no pour
+    flat = dataclasses.replace(pour, scale=(t, np.zeros(20)))
+    assert not bag_example(flat, glass)[2].any()
 
 
 @pytest.mark.parametrize('every', [-1, 1, 4])

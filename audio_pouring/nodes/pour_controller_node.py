@@ -101,8 +101,9 @@ class PourControllerNode(Node):
 
     def validate_update(self, changes):
         values = {**self.p, **changes}
-        if 'target_air_column' in changes and 'target_volume' not in changes:
-            if values['target_volume'] > 0:
+        moved = changes.get('target_air_column', self.p['target_air_column'])
+        if moved != self.p['target_air_column'] and 'target_volume' not in changes:
+            if values['target_volume'] > 0:  # (the same value, as a dump reloaded, is fine)
                 # it would be accepted and not used: the volume is the target
                 return (
                     f'target_volume is set ({values["target_volume"]:g} mL) and is the '
