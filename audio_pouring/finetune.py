@@ -28,8 +28,8 @@ from .core.model import ModelConfig
 from .core.model import save_model
 from .pour_bags import load_pour
 from .pour_bags import pouring_frames
-from .pour_bags import SCALE_NOISE_G
 from .pour_bags import scale_labels
+from .pour_bags import SCALE_NOISE_G
 from .train import GAIN_AUG_DB
 from .train import loss_fn
 from .train import WINDOW

@@ -494,9 +494,10 @@ RECORDER = (
     ),
     Param(
         'max_bag_s',
-        120.0,
+        300.0,
         'a bag is closed after this long even without DONE or ABORTED (a controller that '
-        'died mid-pour), so that it stays small enough to open (s)',
+        'died mid-pour), so that it stays small enough to open; keep it above the '
+        "controller's max_pour_duration and its return (s)",
         (1.0, 3600.0),
         read_only=True,
     ),

@@ -150,4 +150,10 @@ class SegmentedBagWriter:
             self.closed = True
             self.flush()
             if not self.files:  # nothing came: no bag
-                shutil.rmtree(self._dir, ignore_errors=True)
+                self.abandon()
+
+    def abandon(self):
+        """Give the bag up unclosed; one with no segment written yet leaves nothing behind."""
+        self.closed = True
+        if not self.files:
+            shutil.rmtree(self._dir, ignore_errors=True)

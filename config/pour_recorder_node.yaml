@@ -6,4 +6,4 @@ pour_recorder_node:
       sim/flow, sim/volume, scale/weight, scale/wrench, diagnostics]
     segment_s: 0.5
     tail_s: 1.5
-    max_bag_s: 120.0
+    max_bag_s: 300.0

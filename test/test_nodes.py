@@ -292,10 +292,6 @@ def test_pour_recorder_node_needs_pour_state_and_closes_a_bag_left_open(graph, t
     node.on_timer()
     assert node.bag is None and node.pours == 1
     assert (next(tmp_path.glob('pour_*')) / 'metadata.yaml').exists()
-    # a pour of which nothing came leaves no folder that looks like a bag
-    node.on_pour_state('POURING')
-    node.finish()
-    assert node.pours == 1 and len(list(tmp_path.iterdir())) == 1
     node.destroy_node()
 
 

@@ -108,6 +108,26 @@ def test_an_unwritable_folder_is_a_clear_error():
         SegmentedBagWriter('/proc/pour')  # not writable, not even for root
 
 
+def test_a_bag_is_hidden_until_its_first_segment_and_leaves_nothing_when_given_up_before(
+    tmp_path,
+):
+    T = TYPESTORE.types['std_msgs/msg/Float64']
+    raw = TYPESTORE.serialize_cdr(T(data=1.0), 'std_msgs/msg/Float64')
+    for end in ('close', 'abandon'):
+        w = SegmentedBagWriter(tmp_path / f'pour_{end}')
+        w.add_topic('/t', 'std_msgs/msg/Float64')
+        assert list(tmp_path.glob('pour_*')) == []  # (a kill now leaves no pour_* folder)
+        getattr(w, end)()
+    assert list(tmp_path.iterdir()) == []  # nothing written, nothing left
+    w = SegmentedBagWriter(tmp_path / 'pour_1')
+    w.add_topic('/t', 'std_msgs/msg/Float64')
+    w.write('/t', 10**9, raw)
+    w.flush()
+    w.abandon()  # (a later write failed): what was written stays a bag
+    assert [p.name for p in tmp_path.iterdir()] == ['pour_1']
+    assert len(read_messages(tmp_path / 'pour_1')) == 1
+
+
 def _audio_bag(path, chunks, msgtype='std_msgs/msg/Float32MultiArray'):
     """Write /audio as another tool might: chunks of (samples, layout label)."""
     from rosbags.rosbag2 import StoragePlugin

@@ -36,7 +36,8 @@ from ..params import RECORDER
 from ..recording import RecordError
 from ..recording import SegmentedBagWriter
 
-END_STATES = ('DONE', 'ABORTED')
+# IDLE: a controller that started afresh (it died mid-pour) ends the bag too
+END_STATES = ('DONE', 'ABORTED', 'IDLE')
 # best effort matches every publisher (a reliable subscriber would not hear a
 # best-effort stream); deep, so a slow write never drops a message
 RECORD_QOS = QoSProfile(
@@ -143,9 +144,6 @@ class PourRecorderNode(Node):
         except RecordError as exc:
             self.fail(exc)
             return
-        if not bag.files:
-            self.get_logger().warn(f'nothing came to record for {bag.path}: no bag kept')
-            return
         self.pours += 1
         self.error = ''  # this pour's bag is whole: an earlier failure is history
         self.last_counts = {t.lstrip('/'): n for t, n in bag.counts.items() if n}
@@ -156,6 +154,8 @@ class PourRecorderNode(Node):
         """Give up this pour's bag (what is on disk stays readable); the pour goes on."""
         self.error = str(exc)
         self.get_logger().error(f'{exc}; not recording this pour')
+        if self.bag is not None:
+            self.bag.abandon()
         self.bag, self.close_at = None, None
 
     def diagnostics(self):
