@@ -23,10 +23,10 @@ import numpy as np
 
 from .latency import chunk_publication
 from .messages import ARM_READY
-from .nodes.common import DUMP_STACKS_SIGNAL
 from .params import NODES
 from .rosenv import apply_to_this_process
 from .rosenv import clean_dead_shm
+from .rosenv import DUMP_STACKS_SIGNAL
 from .rosenv import restore_this_process
 from .rosenv import ros_env
 

@@ -25,9 +25,14 @@ import itertools
 import os
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+
+# A node's run() dumps its threads' stacks on it; the orchestrator sends it to a node
+# that does not stop on SIGINT, before killing it.
+DUMP_STACKS_SIGNAL = signal.SIGUSR1
 
 # Each graph of a run gets its own domain: a process left over by one test
 # cannot talk to the next one's nodes. 1..230 are valid on any host.

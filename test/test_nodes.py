@@ -510,7 +510,7 @@ def _bad_trajectory(kind):
 @pytest.mark.parametrize('kind, why', [
     ('several points', '2 points'),
     ('not finite', 'not finite'),
-    ('outside the limits', 'outside the joint limits'),
+    ('outside the limits', 'is outside the joint limits'),  # (SimArm: 'goal outside')
 ])
 def test_a_trajectory_the_arm_cannot_follow_is_refused_and_the_arm_stops(ur5_node, kind, why):
     from audio_pouring.nodes.fake_arm_node import FakeArmNode

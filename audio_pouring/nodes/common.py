@@ -26,6 +26,8 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 
+from ..rosenv import DUMP_STACKS_SIGNAL
+
 # QoS per topic (README "Topics"): streams are sensor data, best effort, so a
 # slow subscriber drops old chunks instead of stalling the publisher; readings
 # and commands are reliable; the pour state is latched for late joiners.
@@ -163,10 +165,6 @@ def joint_limits_reason(values, n_joints):
     if any(lo >= hi for lo, hi in zip(lower, upper)):
         return 'each of lower_limits must be below its upper_limits'
     return None
-
-
-# The orchestrator sends it to a node that does not stop on SIGINT, before killing it.
-DUMP_STACKS_SIGNAL = signal.SIGUSR1
 
 
 def run(node_cls, args=None):
