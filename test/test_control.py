@@ -387,7 +387,8 @@ def test_a_reading_that_comes_out_of_order_breaks_no_run():
         c.on_air_column(t, 0.09, t)
         c.tick(t)
         t += 0.016
-    c.on_air_column(t, 0.09, t - 0.2)  # late, and older than the last
+    c.on_air_column(t, 0.07, t - 0.2)  # late, and older than the last
+    assert c.result.last_reading == 0.09  # not the level now
     while t < 0.8:
         c.on_joints(t, HOME, [0.1] + [0.0] * 5)
         c.on_air_column(t, 0.09, t)

@@ -47,6 +47,7 @@ def test_resampler_rejects_nonsense_rates():
     with pytest.raises(ValueError, match='16000/44101'):
         Resampler(44101)
     Resampler(44056)  # an old video rate, 2000/5507: still a device's
+    Resampler(11127)  # the old Macs', 16000/11127
 
 
 def test_a_long_chunk_is_resampled_as_chunks_are():

@@ -335,11 +335,11 @@ class PourController:
                 self._settle(None, False)
             return
         last = self._last_reading_at
-        # (a gap that spans this controller's own stall is not a gap in the readings; a
-        # reading that comes after a newer one, out of order, is none either)
+        if last is not None and heard_at < last:
+            return  # out of order, after a newer reading: too late to be the level
+        # (a gap that spans this controller's own stall is not a gap in the readings)
         broken = last is None or (heard_at - last > HEARD_GAP_S and not self._stalls_since(last))
-        if last is None or heard_at > last:
-            self._last_reading_at = heard_at
+        self._last_reading_at = heard_at
         self.result.last_reading = air_column
         if settling:
             self._settle(air_column, broken)

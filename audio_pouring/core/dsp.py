@@ -78,9 +78,11 @@ def _rate_ratio(rate_in: int, rate_out: int) -> tuple:
 
 # A rate whose ratio to the output rate has a term above this is refused: the filter is
 # 20 x max(up, down) taps long (44101 Hz to 16 kHz, 16000/44101: 882k taps, 0.14 s to
-# design; 383999 Hz: 7.7M taps, 1.4 s and 440 MB). Device rates stay far below it
-# (44.1 kHz: 160/441; 11025 Hz: 640/441; 44056 Hz: 2000/5507).
-MAX_RATIO_TERM = 6000
+# design; 383999 Hz: 7.7M taps, 1.4 s and 440 MB). Device rates stay within it (44.1
+# kHz: 160/441; 44056 Hz: 2000/5507; the old Macs' 11127 Hz: 16000/11127).
+MAX_RATIO_TERM = 16000
+# Output samples x taps per phase that one slice of Resampler.push gathers (16 bytes each)
+GATHER_BUDGET = 1_000_000
 
 
 def resampling_refusal(rate_in: int, rate_out: int) -> Optional[str]:
@@ -155,9 +157,9 @@ class Resampler:
         samples = np.asarray(samples, np.float64)
         if self._identity:
             return samples.copy()
-        # A second at a time: the gather takes 16 bytes per tap per output sample (one
-        # 60 s chunk at 44.1 kHz took 1.3 GB at once).
-        step = self.rate_in
+        # In slices of GATHER_BUDGET: the gather takes 16 bytes per tap per output sample
+        # (one 60 s chunk at 44.1 kHz took 1.3 GB at once)
+        step = max(1, GATHER_BUDGET // self._n_taps_per_phase) * self.down // self.up + 1
         if len(samples) <= step:
             return self._push(samples)
         pieces = [self._push(samples[i:i + step]) for i in range(0, len(samples), step)]
