@@ -143,6 +143,11 @@ class Resampler:
             # phase p uses taps p, p + up, p + 2 up, ... against x[i0], x[i0 - 1], ...
             self._phases = padded.reshape(self._n_taps_per_phase, self.up).T.copy()
             self.delay_s = (len(taps) - 1) / 2 / (self.up * self.rate_in)
+            # In slices of GATHER_BUDGET: the gather takes 16 bytes per tap per output
+            # sample (one 60 s chunk at 44.1 kHz took 1.3 GB at once)
+            self._slice = (
+                max(1, GATHER_BUDGET // self._n_taps_per_phase) * self.down // self.up + 1
+            )
         else:
             self.delay_s = 0.0
         self.reset()
@@ -157,9 +162,7 @@ class Resampler:
         samples = np.asarray(samples, np.float64)
         if self._identity:
             return samples.copy()
-        # In slices of GATHER_BUDGET: the gather takes 16 bytes per tap per output sample
-        # (one 60 s chunk at 44.1 kHz took 1.3 GB at once)
-        step = max(1, GATHER_BUDGET // self._n_taps_per_phase) * self.down // self.up + 1
+        step = self._slice
         if len(samples) <= step:
             return self._push(samples)
         pieces = [self._push(samples[i:i + step]) for i in range(0, len(samples), step)]

@@ -34,6 +34,7 @@ from ..core.containers import unknown_container
 from ..core.dsp import DspConfig
 from ..core.estimator import ModelReadout
 from ..core.model import load_model
+from ..core.sample_clock import GAP_S
 from ..messages import air_column_range
 from ..messages import INVALID
 from ..messages import NO_READING
@@ -43,9 +44,8 @@ from ..params import INFERENCE
 
 # A stamp this many hops after the last frame's says frames were lost upstream (a
 # best-effort queue that overflowed, a chunk dropped): the network did not hear them.
-# Beyond STREAM_RESTART_S it is a new stream, not a loss.
+# Beyond sample_clock's GAP_S it is a new stream (its clock starts over), not a loss.
 LOST_FRAMES_GAP_HOPS = 1.5
-STREAM_RESTART_S = 0.5
 
 
 class InferenceNode(Node):
@@ -72,7 +72,6 @@ class InferenceNode(Node):
             'resets': 0,
             'lost_frames': 0,
         }
-        self.hop_s = self.cfg.dsp.hop_s
         self.last_stamp = None  # s, of the last frame stepped
         self.troubles = Growth()
         self.last_trouble = ''
@@ -139,10 +138,11 @@ class InferenceNode(Node):
 
     def count_lost_frames(self, stamp, n_frames):
         """Count the frames missing between the last message and this one (stamp: its last)."""
+        hop_s = self.cfg.dsp.hop_s
         if self.last_stamp is not None:
-            gap = stamp - (n_frames - 1) * self.hop_s - self.last_stamp
-            if LOST_FRAMES_GAP_HOPS * self.hop_s < gap <= STREAM_RESTART_S:
-                self.counts['lost_frames'] += round(gap / self.hop_s) - 1
+            gap = stamp - (n_frames - 1) * hop_s - self.last_stamp
+            if LOST_FRAMES_GAP_HOPS * hop_s < gap <= GAP_S:
+                self.counts['lost_frames'] += round(gap / hop_s) - 1
                 self.last_trouble = f'frames lost upstream: a gap of {1e3 * gap:.0f} ms'
         self.last_stamp = stamp
 

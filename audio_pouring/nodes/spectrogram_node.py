@@ -67,7 +67,8 @@ class SpectrogramNode(Node):
                 raise AudioMessageError(
                     f'audio at {rate} Hz, expected_sample_rate is {expected} Hz'
                 )
-            refusal = resampling_refusal(rate, self.dsp.sample_rate)
+            new_rate = self.resampler is None or self.resampler.rate_in != rate
+            refusal = new_rate and resampling_refusal(rate, self.dsp.sample_rate)
             if refusal:
                 raise AudioMessageError(refusal)
         except AudioMessageError as exc:
@@ -75,7 +76,7 @@ class SpectrogramNode(Node):
             self.last_error = str(exc)
             self.get_logger().warn(f'dropped an audio chunk: {exc}', throttle_duration_sec=2.0)
             return
-        if self.resampler is None or self.resampler.rate_in != rate:
+        if new_rate:
             if self.resampler is not None:
                 # A new stream: what is buffered belongs to the old rate.
                 self.counts['rate_changes'] += 1
