@@ -210,8 +210,15 @@ def test_spectrogram_node_diagnostics_warn_once_its_audio_stops(graph):
     node = SpectrogramNode()
     ex.add_node(node)
     wait_matched(ex, probe.audio)
-    probe.audio.publish(pack_audio(np.zeros(2000, np.float32), 44100))
-    spin_until(ex, lambda: probe.status.get('spectrogram_node', (None,))[0] == OK, timeout=5)
+    chunk = pack_audio(np.zeros(2000, np.float32), 44100)
+
+    def streaming():
+        # Audio keeps coming until /diagnostics says OK: one chunk alone may be lost (best
+        # effort), or go quiet before the 1 Hz diagnostics tick that would have said OK.
+        probe.audio.publish(chunk)
+        return probe.status.get('spectrogram_node', (None,))[0] == OK
+
+    spin_until(ex, streaming, timeout=5)
     # a microphone that died: said in /diagnostics, not first by an aborted pour
     spin_until(ex, lambda: probe.status['spectrogram_node'][0] == WARN, timeout=5)
     assert probe.status['spectrogram_node'][1].startswith('no audio for')
