@@ -90,6 +90,8 @@ def test_the_dds_floor_relays_time_each_audio_chunk_through_two_hops():
             # effort) heard those between or not.
             seq, src = n.chunk_seq[first_chunk:], n.chunk_src[first_chunk:]
             assert len(seq) >= 2, f'the monitor heard {len(seq)} audio chunks in 1 s'
+            # the last chunk heard directly comes through the two hops later
+            s.spin_until(lambda: n.floor[-1][2] >= src[-1] - 1e-3, 10.0, 'the relays to catch up')
             published = seq[-1] - seq[0] + 1
             relayed = np.array([c for *_, c in n.floor if src[0] - 1e-3 < c < src[-1] + 1e-3])
             print(f'{published} chunks published, {len(relayed)} relayed, {len(seq)} heard')

@@ -166,11 +166,15 @@ def test_a_stalled_source_shows_up_as_lost_time(source, stall_s, params, lost_s)
                 10.0,
                 'lost time in diagnostics',
             )
+            blocks = int(values['blocks'])
+            # counted once the backlog is through: it is dropped block by block, and a
+            # diagnostics tick may fall within it
+            _, _, values = _diag(
+                s, 'mic_node', lambda lv, m, v: int(v['blocks']) > blocks + 50, 10.0, 'resume'
+            )
             print(f'{stall_s} s stall -> lost_time_s {values["lost_time_s"]}')
             # the audio that came too late was dropped, the rest published
             assert lost_s[0] <= float(values['lost_time_s']) <= lost_s[1], values
-            blocks = int(values['blocks'])
-            _diag(s, 'mic_node', lambda lv, m, v: int(v['blocks']) > blocks + 50, 10.0, 'resume')
             procs.check_alive()
 
 

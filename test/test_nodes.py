@@ -122,8 +122,12 @@ def test_spectrogram_node_survives_and_counts_bad_audio(graph):
     # and it still works afterwards
     probe.audio.publish(pack_audio(np.zeros(2000, np.float32), 44100))
     spin_until(ex, lambda: len(probe.frames) > 0)
-    spin_until(ex, lambda: 'spectrogram_node' in probe.diag, timeout=3.0)
-    assert probe.diag['spectrogram_node']['rejected'] == str(len(bad))
+    # (a tick before the last reject would say fewer)
+    spin_until(
+        ex,
+        lambda: probe.diag.get('spectrogram_node', {}).get('rejected') == str(len(bad)),
+        timeout=3.0,
+    )
     node.destroy_node()
 
 

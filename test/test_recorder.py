@@ -244,7 +244,9 @@ def test_every_message_published_during_20_pours_is_recorded(tmp_path):
 
     per_pour = {'audio': 60, 'air_column': 60, 'joint_states': 150, 'scale/weight': 3}
     with NodeProcesses() as procs:
-        procs.start('pour_recorder_node', {'folder': str(tmp_path), 'tail_s': 0.2})
+        # (a tail long enough for what is still queued at DONE: the recorder takes
+        # pour_state on its own reader, maybe ahead of 150 joint_states)
+        procs.start('pour_recorder_node', {'folder': str(tmp_path), 'tail_s': 1.0})
         # a second recorder that cannot write: an error, and nothing else changes
         procs.start('pour_recorder_node', {'folder': '/proc/pours'}, name='bad_recorder')
         with Session(procs) as s:
@@ -285,6 +287,28 @@ def test_every_message_published_during_20_pours_is_recorded(tmp_path):
         got.pop('diagnostics', None)  # the recorder's own, at 1 Hz
         assert got == per_pour, bag
     print(f'{len(bags)} pours, each recorded complete: {per_pour}')
+
+
+def test_a_recorder_started_mid_pour_records_the_rest_of_it(tmp_path):
+    from std_msgs.msg import String
+
+    with NodeProcesses() as procs:
+        with Session(procs) as s:
+            _, state = _publishers(s.node)
+            state.publish(String(data='POURING'))  # before the recorder is there to hear it
+            procs.start('pour_recorder_node', {'folder': str(tmp_path), 'tail_s': 0.2})
+            bags = []
+            s.node.create_subscription(String, 'recorder/bag', lambda m: bags.append(m.data), 10)
+            s.spin_until(
+                lambda: 'recording the pour' in procs.log('pour_recorder_node'),
+                30.0,
+                'the recorder to hear the latched POURING',
+            )
+            state.publish(String(data='DONE'))
+            s.spin_until(lambda: bags, 10.0, 'the bag')
+    states = [deserialize(raw, t).data for topic, t, _, raw in read_messages(bags[0])
+              if topic == '/pour_state']
+    assert states == ['POURING', 'DONE']
 
 
 def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):

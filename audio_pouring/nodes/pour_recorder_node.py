@@ -18,6 +18,7 @@ import time
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
@@ -29,7 +30,6 @@ from .common import Diagnostics
 from .common import ERROR
 from .common import LATCHED_QOS
 from .common import OK
-from .common import RELIABLE_QOS
 from .common import run
 from ..messages import RECORDED_TOPICS
 from ..params import RECORDER
@@ -42,6 +42,16 @@ END_STATES = ('DONE', 'ABORTED', 'IDLE')
 # best-effort stream); deep, so a slow write never drops a message
 RECORD_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+# The states open and close the bags: reliable, and transient local (their writers
+# latch them) so that a recorder that matches the controller late, or starts
+# mid-pour, still hears the POURING it missed; deep, so that a slow write never
+# drops one.
+STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
@@ -74,8 +84,7 @@ class PourRecorderNode(Node):
                 msg_cls,
                 topic,
                 lambda raw, topic=topic, msg_cls=msg_cls: self.on_message(topic, msg_cls, raw),
-                # the states decide when a bag opens and closes: reliable
-                RELIABLE_QOS if topic in ('pour_state', 'arm_state') else RECORD_QOS,
+                STATE_QOS if topic in ('pour_state', 'arm_state') else RECORD_QOS,
                 raw=True,
             )
         self.create_timer(
