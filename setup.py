@@ -1,5 +1,6 @@
 from glob import glob
 import os
+import sys
 
 from setuptools import find_packages
 from setuptools import setup
@@ -23,8 +24,11 @@ def ros2_run_launchers():
     Write lib/audio_pouring/<node> launchers for a pip install.
 
     `ros2 run` looks only in lib/<package>/; colcon installs the console
-    scripts there itself, pip puts them in bin/.
+    scripts there itself, pip puts them in bin/. Written only for a wheel:
+    colcon loads this file in the source tree, which may be read-only.
     """
+    if not {'bdist_wheel', 'editable_wheel'} & set(sys.argv):
+        return []
     out = os.path.join('build', 'ros2_run_launchers')
     os.makedirs(out, exist_ok=True)
     paths = []
@@ -50,7 +54,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        (
+            os.path.join('share', package_name, 'config'),
+            glob('config/*.yaml') + glob('config/*.xml'),
+        ),
         (os.path.join('share', package_name, 'models'), glob('models/*')),
         (os.path.join('share', package_name, 'launch'), glob('launch/*.py')),
         (os.path.join('lib', package_name), ros2_run_launchers()),

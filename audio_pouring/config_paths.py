@@ -26,3 +26,7 @@ def default_model_path() -> Path:
 
 def default_containers_file() -> Path:
     return share_file('config', 'containers.yaml')
+
+
+def fastdds_loopback_profile() -> Path:
+    return share_file('config', 'fastdds_loopback.xml')

@@ -1,10 +1,10 @@
 """
 The environment every ROS process of a test, demo or benchmark gets.
 
-Loopback-only discovery, a private domain and log folder per run, and a
-Fast DDS profile that announces a new participant 20 times in its first
-2 s, so two fresh processes find each other in < 1 s instead of ~2.5 s a third
-of the time (ros2-wheels-facts.md).
+Loopback-only discovery, a private domain and log folder per run, and the
+Fast DDS profile config/fastdds_loopback.xml, which announces a new
+participant 20 times in its first 2 s, so two fresh processes find each other
+in < 1 s instead of ~2.5 s a third of the time (ros2-wheels-facts.md).
 
 User data goes over UDPv4 on 127.0.0.1 (the profile's default unicast
 locator); discovery keeps what ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST gives
@@ -30,6 +30,8 @@ import subprocess
 import sys
 import tempfile
 
+from .config_paths import fastdds_loopback_profile
+
 # A node's run() dumps its threads' stacks on it; the orchestrator sends it to a node
 # that does not stop on SIGINT, before killing it.
 DUMP_STACKS_SIGNAL = signal.SIGUSR1
@@ -38,31 +40,18 @@ DUMP_STACKS_SIGNAL = signal.SIGUSR1
 # cannot talk to the next one's nodes. 1..230 are valid on any host.
 _domains = (1 + (os.getpid() * 7 + k) % 230 for k in itertools.count())
 
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <participant profile_name="default_participant" is_default_profile="true"><rtps>
-    <defaultUnicastLocatorList><locator><udpv4><address>127.0.0.1</address></udpv4></locator>
-    </defaultUnicastLocatorList><builtin>
-    <discovery_config><initialAnnouncements><count>20</count>
-      <period><nanosec>100000000</nanosec></period></initialAnnouncements></discovery_config>
-  </builtin></rtps></participant>
-</profiles>
-"""
-
 
 def ros_env(domain_id: int = None, workdir: Path = None) -> dict:
     """Return a copy of os.environ set up for an isolated ROS graph on this machine."""
     workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_ros_'))
     workdir.mkdir(parents=True, exist_ok=True)
-    profile = workdir / 'fastdds.xml'
-    profile.write_text(FASTDDS_PROFILE)
     env = dict(os.environ)  # whole: the wheels' bootstrap needs LD_LIBRARY_PATH with it
     env.update(
         {
             'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
             'ROS_DOMAIN_ID': str(domain_id if domain_id is not None else next(_domains)),
             'ROS_LOG_DIR': str(workdir / 'log'),
-            'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile),
+            'FASTRTPS_DEFAULT_PROFILES_FILE': str(fastdds_loopback_profile()),
             'OPENBLAS_NUM_THREADS': '1',
             'OMP_NUM_THREADS': '1',
             'PYTHONUNBUFFERED': '1',

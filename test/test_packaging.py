@@ -95,6 +95,21 @@ def test_ros2_run_resolution_finds_every_node_in_the_install():
         assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing: run `make setup`'
 
 
+def test_every_shipped_file_is_installed_to_share():
+    # what the nodes load from share/ (config_paths), and the profile that users point
+    # FASTRTPS_DEFAULT_PROFILES_FILE at
+    from ament_index_python.packages import get_package_share_directory
+
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    share = Path(get_package_share_directory('audio_pouring'))
+    shipped = [f for d in ('config', 'models', 'launch') for f in (ROOT / d).glob('*.*')]
+    assert ROOT / 'config' / 'fastdds_loopback.xml' in shipped
+    for f in shipped:
+        installed = share / f.parent.name / f.name
+        assert installed.is_file(), f'{installed} missing: setup.py data_files, `make setup`'
+        assert installed.read_bytes() == f.read_bytes(), f'{installed} is stale: `make setup`'
+
+
 def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly():
     """What `ros2 run audio_pouring spectrogram_node --ros-args ...` does, minus ros2cli."""
     from ament_index_python.packages import get_package_prefix
