@@ -26,6 +26,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-soundfile</exec_depend>
   <exec_depend>python3-pytorch-pip</exec_depend>
+  <!-- bags.py, recording.py: bag_replay_node, pour_recorder_node, report, finetune -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- mic_node; rosdep installs PortAudio with it -->
   <exec_depend>python3-sounddevice-pip</exec_depend>
   <exec_depend>libportaudio2</exec_depend>

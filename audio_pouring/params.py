@@ -122,6 +122,13 @@ CONTROLLER = (
         'the arm is further than position_tolerance from it',
     ),
     Param(
+        'position_tolerance',
+        _POUR.position_tolerance,
+        'how close every joint must be to start_pose for `start`, and to count as back '
+        'there after a pour (rad)',
+        (0.001, 0.05),
+    ),
+    Param(
         'tilt_joint',
         _POUR.tilt_joint,
         'index into joint_names of the joint that tilts the source',
@@ -539,6 +546,16 @@ NODES = {
 }
 
 
+_ROS_TYPES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+
+
+def ros_type(value) -> str:
+    """Return the ROS parameter type of a default: `double[]` takes [0.0, 1.0], not [0, 1]."""
+    if isinstance(value, list):
+        return _ROS_TYPES[type(value[0])] + '[]'
+    return _ROS_TYPES[type(value)]
+
+
 def markdown_tables() -> str:
     out = []
     for node, params in NODES.items():
@@ -549,7 +566,7 @@ def markdown_tables() -> str:
         for p in params:
             rng = '' if p.range is None else f'{p.range[0]} .. {p.range[1]}'
             out.append(
-                f'| `{p.name}` | {type(p.default).__name__} | `{p.default!r}` | {rng} | '
+                f'| `{p.name}` | {ros_type(p.default)} | `{p.default!r}` | {rng} | '
                 f'{"yes" if p.read_only else ""} | {p.description} |'
             )
         out.append('')

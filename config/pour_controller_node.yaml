@@ -9,6 +9,7 @@ pour_controller_node:
     joint_names: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint,
       wrist_2_joint, wrist_3_joint]
     start_pose: [0.0, -1.571, 1.571, -1.571, -1.571, 0.8]
+    position_tolerance: 0.005
     tilt_joint: 5
     max_tilt: 1.0
     tilt_speed: 0.05

@@ -9,11 +9,14 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
     container = LaunchConfiguration('container')
-    target = LaunchConfiguration('target_air_column')
+    # a double even when written `target_air_column:=0` (an integer would fail the
+    # declared type instead of the range check, with a less helpful reason)
+    target = ParameterValue(LaunchConfiguration('target_air_column'), value_type=float)
     return LaunchDescription(
         [
             DeclareLaunchArgument('container', default_value='glass'),

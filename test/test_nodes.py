@@ -229,6 +229,16 @@ def test_spectrogram_node_diagnostics_warn_once_its_audio_stops(graph):
     node.destroy_node()
 
 
+def test_pour_recorder_node_under_a_namespace_still_hears_the_absolute_diagnostics(graph):
+    from audio_pouring.nodes.pour_recorder_node import PourRecorderNode
+
+    node = PourRecorderNode(namespace='/cell1')
+    topics = {s.topic_name for s in node.subscriptions}
+    # (report --summary reads the container and target from the controller's diagnostics)
+    assert '/diagnostics' in topics and '/cell1/audio' in topics and '/cell1/pour_state' in topics
+    node.destroy_node()
+
+
 UR5 = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
        'wrist_2_joint', 'wrist_3_joint')
 
@@ -261,6 +271,16 @@ def test_pour_controller_node_reads_joint_states_by_name_and_drops_malformed_one
     assert node.ctl.positions == tilted
     assert node.bad_joint_states + node.ctl.bad_joint_states == 3
     assert node.diagnostics()[2]['bad_joint_states'] == 3
+    node.destroy_node()
+
+
+def test_pour_controller_node_takes_the_start_pose_tolerance_as_a_parameter(graph, tiny_model):
+    node = _controller(tiny_model)
+    assert node.set_parameters([Parameter('position_tolerance', value=0.02)])[0].successful
+    assert node.ctl.cfg.position_tolerance == 0.02
+    # (0.5 rad off start_pose, the tilt would swing the other joints while it pours)
+    assert not node.set_parameters([Parameter('position_tolerance', value=0.5)])[0].successful
+    assert node.ctl.cfg.position_tolerance == 0.02
     node.destroy_node()
 
 

@@ -97,12 +97,16 @@ def on_set(node, validate, apply):
     node.add_post_set_parameters_callback(post)
 
 
+# absolute, whatever a node's namespace: where diagnostic aggregators listen (REP 107)
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+
 class Diagnostics:
     """Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz."""
 
     def __init__(self, node, values_fn, period=1.0):
         self._node, self._values = node, values_fn
-        self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         node.create_timer(period, self.publish)
 
     def publish(self):

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
+import torch
 
 from .common import declare
 from .common import Diagnostics
@@ -171,6 +172,10 @@ class InferenceNode(Node):
 
 
 def main(args=None):
+    # One LSTM step per 16 ms frame is too small to split across threads: torch's
+    # default (a thread per core) only spins against the other nodes. The tests and
+    # benchmarks run it on one thread (rosenv's OMP_NUM_THREADS), so does ros2 run.
+    torch.set_num_threads(1)
     run(InferenceNode, args)
 
 

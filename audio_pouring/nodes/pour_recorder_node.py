@@ -27,6 +27,7 @@ from std_msgs.msg import String
 
 from .common import declare
 from .common import Diagnostics
+from .common import DIAGNOSTICS_TOPIC
 from .common import ERROR
 from .common import LATCHED_QOS
 from .common import OK
@@ -82,7 +83,7 @@ class PourRecorderNode(Node):
             msg_cls, msgtype = RECORDED_TOPICS[topic]
             self.create_subscription(
                 msg_cls,
-                topic,
+                DIAGNOSTICS_TOPIC if topic == 'diagnostics' else topic,
                 lambda raw, topic=topic, msg_cls=msg_cls: self.on_message(topic, msg_cls, raw),
                 STATE_QOS if topic in ('pour_state', 'arm_state') else RECORD_QOS,
                 raw=True,
