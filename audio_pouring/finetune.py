@@ -60,10 +60,11 @@ def bag_example(pour, container):
 
 
 def _container_of(pour, containers, name=None):
+    given = name
     name = name or pour.container
     reason = unknown_container(containers, name) if name else f'{pour.path}: no container'
     if reason:
-        raise ValueError(f'{reason} (pass --container)')
+        raise ValueError(reason if given else f'{reason} (pass --container)')
     return containers[name]
 
 
@@ -122,6 +123,23 @@ class BagSampler:
         return tuple(map(torch.from_numpy, (x, ha, pour, radius)))
 
 
+def _resolved(bag) -> Path:
+    return Path(bag).expanduser().resolve()
+
+
+def _settings_refusal(held_out, hold_out_every, steps, batch, synthetic):
+    if held_out is not None and hold_out_every is not None:
+        return 'held_out and hold_out_every: give one of them (each says what is scored)'
+    if steps < 1 or batch < 1:
+        return f'steps {steps}, batch {batch}: each must be at least 1'
+    if not 0.0 <= synthetic < 1.0 or batch - int(round(batch * synthetic)) < 1:
+        return (
+            f'synthetic {synthetic:g}: the share of each batch from the simulator, 0 to '
+            f'below 1, leaving at least one of the batch of {batch} to the bags'
+        )
+    return None
+
+
 def finetune(
     init,
     bags,
@@ -146,14 +164,19 @@ def finetune(
     synthetic: the share of each batch drawn from the first `synthetic_clips` clips
     of the synthetic training set.
     """
+    reason = _settings_refusal(held_out, hold_out_every, steps, batch, synthetic)
+    if reason:
+        raise ValueError(reason)  # before minutes of loading bags and simulating clips
     torch.manual_seed(seed)
     torch.set_flush_denormal(True)
     rng = np.random.default_rng(seed)
     containers = load_containers(default_containers_file())
-    pours = [load_pour(b) for b in bags]
     if held_out is not None:
         test = [load_pour(b) for b in held_out]
-    elif hold_out_every:
+        scored = {_resolved(b) for b in held_out}
+        pours = [load_pour(b) for b in bags if _resolved(b) not in scored]
+    elif hold_out_every is not None:
+        pours = [load_pour(b) for b in bags]
         n = hold_out_every
         if not 2 <= n <= len(pours):
             raise ValueError(
@@ -163,6 +186,7 @@ def finetune(
         test = pours[n - 1::n]
         pours = [p for i, p in enumerate(pours) if i % n != n - 1]
     else:
+        pours = [load_pour(b) for b in bags]
         k = max(1, len(pours) // 4)
         pours, test = pours[:-k], pours[-k:]
     if not pours:

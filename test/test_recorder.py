@@ -205,12 +205,33 @@ def test_a_scale_that_falls_is_refused_as_labels_and_a_flat_one_is_a_pour_of_not
     assert not bag_example(flat, glass)[2].any()
 
 
-@pytest.mark.parametrize('every', [-1, 1, 4])
+@pytest.mark.parametrize('every', [-1, 0, 1, 4])
 def test_hold_out_every_must_leave_bags_both_to_score_and_to_train_on(tmp_path, every):
     bags = [TEST_DATA / 'pour_glass'] * 3
     # with 3 bags, every 4th held out none: it scored nothing and reported success
+    # (and 0 was taken for "not given": the last quarter)
     with pytest.raises(ValueError, match='n must be 2 to 3'):
         finetune(default_model_path(), bags, tmp_path / 'ft.pt', hold_out_every=every)
+
+
+def test_a_held_out_bag_is_not_trained_on(tmp_path):
+    bag = TEST_DATA / 'pour_glass'
+    # (it was: the scores after fine-tuning were on a pour it had learnt)
+    with pytest.raises(ValueError, match='no bags left to train on'):
+        finetune(default_model_path(), [bag], tmp_path / 'ft.pt', held_out=[bag / '..' / bag.name])
+
+
+@pytest.mark.parametrize('kw, match', [
+    ({'held_out': [TEST_DATA / 'pour_glass'], 'hold_out_every': 2}, 'give one of them'),
+    ({'steps': 0}, 'steps 0, batch 16: each must be at least 1'),
+    ({'batch': 0}, 'each must be at least 1'),
+    ({'synthetic': 1.5}, 'synthetic 1.5: the share of each batch'),
+    ({'synthetic': -0.1}, 'synthetic -0.1'),
+    ({'synthetic': 0.97, 'batch': 16}, 'leaving at least one of the batch of 16'),
+])
+def test_fine_tuning_settings_that_cannot_work_are_refused_before_any_work(tmp_path, kw, match):
+    with pytest.raises(ValueError, match=match):
+        finetune(tmp_path / 'no_model.pt', [tmp_path / 'no_bag'], tmp_path / 'ft.pt', **kw)
 
 
 def _publishers(node):
@@ -345,9 +366,11 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     assert s['final_error_mm'] == pytest.approx((rec.final_m - 0.06) * 1e3, abs=0.5)
     print(f'report: {s}')
 
-    def tune(out, **kw):  # trained and scored on this one bag
+    same_pour = shutil.copytree(bags[0], tmp_path / 'same_pour')
+
+    def tune(out, **kw):  # trained and scored on this one pour (a held-out bag is not trained on)
         return finetune(
-            default_model_path(), [bags[0]], tmp_path / out, held_out=[bags[0]], batch=4, **kw
+            default_model_path(), [bags[0]], tmp_path / out, held_out=[same_pour], batch=4, **kw
         )
 
     # fine-tuning learns the pour it is trained on: within 1 mm of the scale (~0.35 mm
