@@ -12,8 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from .config_paths import default_containers_file
+from .config_paths import default_model_path
 from .core.containers import load_containers
 from .core.containers import unknown_container
+from .core.control import resolve_target
+from .core.model_config import read_model_config
 from .orchestrate import NodeProcesses
 from .orchestrate import pour_graph
 from .orchestrate import Session
@@ -36,6 +39,11 @@ def run_demo(
         raise ValueError(f'--pours must be at least 1, got {pours}')
     c = containers[container]
     targets = [target_m] if pours == 1 else list(np.linspace(0.5, 1.5, pours) * target_m)
+    span_m = read_model_config(default_model_path()).span_m
+    for i, t in enumerate(targets):
+        _, reason = resolve_target(t, 0.0, c, span_m)
+        if reason:  # before the nodes start, not at the i-th pour
+            raise ValueError(f'pour {i + 1} of {pours}, to {t:.4f} m: {reason}')
     records = []
     with NodeProcesses(keep_logs=True) as procs:
         log(f'starting {6 if record else 5} nodes (logs in {procs.workdir}) ...')

@@ -58,6 +58,18 @@ def test_estimate_writes_a_row_per_frame_and_a_plot(stereo_wav, tmp_path, tiny_m
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.parametrize('rate, warned', [(8000, True), (16000, False), (44100, False)])
+def test_estimate_warns_of_audio_sampled_below_what_the_model_hears(
+    tmp_path, capsys, tiny_model, rate, warned
+):
+    path = tmp_path / 'tel.wav'
+    sf.write(path, np.random.default_rng(0).normal(0, 0.01, rate), rate)
+    assert main(['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model',
+                 str(tiny_model)]) == 0
+    err = capsys.readouterr().err
+    assert ('holds nothing above 4000 Hz' in err) == warned, err
+
+
 @pytest.mark.parametrize('content', [None, b'', b'not audio at all'])
 def test_estimate_explains_a_bad_recording(tmp_path, content, capsys, tiny_model):
     path = tmp_path / 'bad.wav'
@@ -239,7 +251,12 @@ def test_train_passes_on_what_was_given_and_refuses_what_its_job_ignores(monkeyp
 
 @pytest.mark.parametrize(
     'args, why',
-    [(['--container', 'mug2'], "container 'mug2' is not in"), (['--pours', '0'], 'at least 1')],
+    [
+        (['--container', 'mug2'], "container 'mug2' is not in"),
+        (['--pours', '0'], 'at least 1'),
+        # its third pour (+50 %) is above the 120 mm glass: said before two pours ran
+        (['--target', '0.1', '--pours', '3'], 'pour 3 of 3, to 0.1500 m: target_air_column'),
+    ],
 )
 def test_demo_refuses_what_it_cannot_pour_before_starting_a_node(args, why, capsys):
     assert main(['demo'] + args) == 2

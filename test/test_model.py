@@ -137,8 +137,8 @@ def test_the_controller_reads_the_shipped_models_span_without_torch_or_scipy_sig
     code = (
         'import sys\n'
         'from audio_pouring.config_paths import default_model_path\n'
-        'from audio_pouring.nodes.pour_controller_node import model_span_m\n'
-        'print(*model_span_m(default_model_path()))\n'
+        'from audio_pouring.nodes import pour_controller_node as n\n'
+        'print(*n.read_model_config(default_model_path()).span_m)\n'
         'assert "torch" not in sys.modules, "torch was imported"\n'
         'assert "scipy.signal" not in sys.modules, "scipy.signal was imported"\n'
     )

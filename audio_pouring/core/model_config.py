@@ -52,6 +52,11 @@ class ModelConfig:
         if self.kind not in KINDS:
             raise ModelConfigError(f'unknown model kind {self.kind!r}; expected one of {KINDS}')
 
+    @property
+    def span_m(self) -> tuple:
+        """The H_a range the model was trained on, in m: where a target can be heard."""
+        return tuple(v / 1000.0 for v in self.span_mm)
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d['dsp'] = self.dsp.to_dict()

@@ -9,7 +9,6 @@ reading; the timer keeps the heartbeat and the timeouts going.
 """
 
 import dataclasses
-from pathlib import Path
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from rclpy.node import Node
@@ -52,15 +51,11 @@ from ..params import CONTROLLER
 CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
 
 
-def model_span_m(path) -> tuple:
-    return tuple(v / 1000.0 for v in read_model_config(path).span_mm)
-
-
 class PourControllerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('pour_controller_node', **node_kwargs)
         self.p = declare(self, CONTROLLER)
-        self.span_m = model_span_m(Path(self.p['model_path'] or default_model_path()))
+        self.span_m = read_model_config(self.p['model_path'] or default_model_path()).span_m
         self.containers = load_containers(self.p['containers_file'] or default_containers_file())
         reason = self.validate(self.p)
         if reason:
