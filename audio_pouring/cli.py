@@ -136,7 +136,14 @@ def cmd_estimate(a):
     from .estimate import plot
     from .estimate import write_csv
 
+    import soundfile
+
+    from .core.dsp import band_limit_warning
+
     readings, frames, cfg = estimate(a.recording, a.model, a.mouth_radius)
+    warning = band_limit_warning(soundfile.info(str(a.recording)).samplerate, cfg.dsp.sample_rate)
+    if warning:
+        print(f'warning: {a.recording}: {warning}', file=sys.stderr)
     write_csv(readings, a.csv)
     n = sum(r.air_column_mm is not None for r in readings)
     print(f'{a.recording}: {len(readings)} frames, {n} with a reading -> {a.csv}')

@@ -149,6 +149,19 @@ def test_spectrogram_node_warns_while_the_audio_rate_keeps_changing(graph):
     node.destroy_node()
 
 
+def test_spectrogram_node_warns_of_audio_sampled_below_what_the_model_hears(graph):
+    from audio_pouring.nodes.common import OK
+    from audio_pouring.nodes.common import WARN
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    for rate, level in ((8000, WARN), (11025, WARN), (16000, OK), (48000, OK)):
+        node = SpectrogramNode()
+        node.on_audio(pack_audio(np.zeros(2000, np.float32), rate))  # 8 kHz: telephony
+        got, msg, _ = node.diagnostics()
+        assert got == level and (f'holds nothing above {rate // 2} Hz' in msg) == (level == WARN)
+        node.destroy_node()
+
+
 def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     from audio_pouring.messages import pack_spectrogram
     from audio_pouring.nodes.inference_node import InferenceNode

@@ -98,6 +98,19 @@ def resampling_refusal(rate_in: int, rate_out: int) -> Optional[str]:
     return None
 
 
+def band_limit_warning(rate_in: int, rate_out: int) -> Optional[str]:
+    """Say what audio at rate_in lacks for a model that hears up to rate_out / 2, or None."""
+    if rate_in >= rate_out:
+        return None
+    # PouringNet was trained on 16 kHz and up (sim/dataset.py RANGES): below it the top
+    # of the band it listens to is empty (the README's real pour at 8 kHz: no reading)
+    return (
+        f'audio at {rate_in} Hz holds nothing above {rate_in / 2:.0f} Hz, and PouringNet '
+        f'(trained at 16 kHz and up) listens up to {rate_out / 2:.0f} Hz: expect fewer or '
+        'wrong readings, or none'
+    )
+
+
 @lru_cache(maxsize=8)  # a stream that changes rate back and forth designs each once
 def resampler_taps(rate_in: int, rate_out: int) -> np.ndarray:
     """Design the anti-aliasing FIR that scipy.signal.resample_poly would use."""

@@ -23,6 +23,7 @@ from .common import run
 from .common import silence
 from .common import stream_qos
 from .common import WARN
+from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
 from ..core.dsp import Resampler
 from ..core.dsp import resampling_refusal
@@ -43,6 +44,7 @@ class SpectrogramNode(Node):
         self.framer = StftFramer(self.dsp)
         self.resampler = None
         self.sample_clock = None  # when the samples were heard, per stream rate
+        self.band_limit = None  # what the stream's rate lacks for the model
         self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
         self.last_chunk_at = None  # time.monotonic() of the last chunk taken
         self.last_error = ''
@@ -88,6 +90,9 @@ class SpectrogramNode(Node):
                 self.framer.reset()
             self.resampler = Resampler(rate, self.dsp.sample_rate)
             self.sample_clock = SampleClock(rate)
+            self.band_limit = band_limit_warning(rate, self.dsp.sample_rate)
+            if self.band_limit:
+                self.get_logger().warn(self.band_limit, throttle_duration_sec=2.0)
         self.counts['chunks'] += 1
         self.last_chunk_at = time.monotonic()
         frames = self.framer.push(self.resampler.push(samples))
@@ -119,6 +124,8 @@ class SpectrogramNode(Node):
                 f'{self.counts["rate_changes"]} audio rate changes (last '
                 f'{self.last_rate_change}); each restarts the spectrogram',
             )
+        elif self.band_limit:
+            level, msg = WARN, self.band_limit
         else:
             level, msg = OK, 'streaming'
         quiet = self.counts['chunks'] and silence(self.last_chunk_at, 'audio')
