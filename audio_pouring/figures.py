@@ -283,10 +283,14 @@ def readme_with_figures(readme: str) -> str:
 
 
 def main(argv=None):
-    import sys
+    import argparse
 
-    argv = sys.argv[1:] if argv is None else argv
-    if '--write' in argv:
+    ap = argparse.ArgumentParser(description="the README's figures, from bench/results")
+    ap.add_argument('--write', action='store_true', help="rewrite the README's figures section")
+    a = ap.parse_args(argv)
+    if not RESULTS.is_dir():  # an installed package: the results live in the source tree
+        ap.error(f'no {RESULTS}: run this from a source checkout (make bench writes them)')
+    if a.write:
         p = ROOT / 'README.md'
         p.write_text(readme_with_figures(p.read_text()))
     else:

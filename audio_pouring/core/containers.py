@@ -137,7 +137,10 @@ def unknown_container(containers: dict, name: str):
 
 def load_containers(path) -> dict:
     """config/containers.yaml -> {name: Container}."""
-    data = yaml.safe_load(Path(path).read_text())
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:  # a typo in a hand-edited profile: say where
+        raise ValueError(f'{path}: not valid YAML: {exc}') from exc
     if not isinstance(data, dict) or 'containers' not in data:
         raise ValueError(f'{path}: expected a top-level "containers" mapping')
     out = {}
