@@ -41,7 +41,7 @@ def run_demo(
     targets = [target_m] if pours == 1 else list(np.linspace(0.5, 1.5, pours) * target_m)
     span_m = read_model_config(default_model_path()).span_m
     for i, t in enumerate(targets):
-        _, reason = resolve_target(t, 0.0, c, span_m)
+        _, reason = resolve_target(float(t), 0.0, c, span_m)
         if reason:  # before the nodes start, not at the i-th pour
             raise ValueError(f'pour {i + 1} of {pours}, to {t:.4f} m: {reason}')
     records = []

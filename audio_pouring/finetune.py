@@ -127,9 +127,16 @@ def _resolved(bag) -> Path:
     return Path(bag).expanduser().resolve()
 
 
-def _settings_refusal(held_out, hold_out_every, steps, batch, synthetic):
+def _settings_refusal(n_bags, held_out, hold_out_every, steps, batch, synthetic):
     if held_out is not None and hold_out_every is not None:
         return 'held_out and hold_out_every: give one of them (each says what is scored)'
+    if held_out is not None and not held_out:
+        return 'held_out is empty: no bag to score on'
+    if hold_out_every is not None and not 2 <= hold_out_every <= n_bags:
+        return (
+            f'hold_out_every {hold_out_every}: every n-th of the {n_bags} bags is held out, '
+            f'so n must be 2 to {n_bags}'
+        )
     if steps < 1 or batch < 1:
         return f'steps {steps}, batch {batch}: each must be at least 1'
     if not 0.0 <= synthetic < 1.0 or batch - int(round(batch * synthetic)) < 1:
@@ -164,7 +171,7 @@ def finetune(
     synthetic: the share of each batch drawn from the first `synthetic_clips` clips
     of the synthetic training set.
     """
-    reason = _settings_refusal(held_out, hold_out_every, steps, batch, synthetic)
+    reason = _settings_refusal(len(bags), held_out, hold_out_every, steps, batch, synthetic)
     if reason:
         raise ValueError(reason)  # before minutes of loading bags and simulating clips
     torch.manual_seed(seed)
@@ -178,11 +185,6 @@ def finetune(
     elif hold_out_every is not None:
         pours = [load_pour(b) for b in bags]
         n = hold_out_every
-        if not 2 <= n <= len(pours):
-            raise ValueError(
-                f'hold_out_every {n}: every n-th of the {len(pours)} bags is held out, '
-                f'so n must be 2 to {len(pours)}'
-            )
         test = pours[n - 1::n]
         pours = [p for i, p in enumerate(pours) if i % n != n - 1]
     else:

@@ -15,13 +15,36 @@ from pathlib import Path
 import shutil
 import tempfile
 
+from rosbags.interfaces import Qos
+from rosbags.interfaces import QosDurability
+from rosbags.interfaces import QosHistory
+from rosbags.interfaces import QosLiveliness
+from rosbags.interfaces import QosReliability
+from rosbags.interfaces import QosTime
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer
+from rosbags.rosbag2.metadata import dump_qos_v9
 import yaml
 
 from .bags import TYPESTORE
 
 _YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # libyaml where PyYAML has it
+_UNSET = QosTime(0, 0)  # rmw's default: no deadline, lifespan or lease
+# What a latched writer (reliable, transient local, keep last 1) offers. Stored with
+# its topic, `ros2 bag play` republishes the topic so, and latched readers (the
+# controller's arm_state, the recorder's states) hear the replay: a bag without
+# offered QoS plays back volatile, which they do not match.
+LATCHED_OFFER = Qos(
+    QosHistory.KEEP_LAST,
+    1,
+    QosReliability.RELIABLE,
+    QosDurability.TRANSIENT_LOCAL,
+    _UNSET,
+    _UNSET,
+    QosLiveliness.AUTOMATIC,
+    _UNSET,
+    False,
+)
 
 
 class RecordError(RuntimeError):
@@ -46,14 +69,16 @@ class SegmentedBagWriter:
         except OSError as exc:
             raise RecordError(f'cannot record to {self.path}: {exc.strerror or exc}') from exc
         self.topics = {}  # topic -> msgtype
+        self.offered_qos = {}  # topic -> the Qos its writers offer (none: not known)
         self.counts = {}  # topic -> messages written to closed segments
         self.files = []  # per segment file: its metadata entry
         self._pending = []  # (topic, t_ns, raw) of the open segment
         self._segment_start = None
         self.closed = False
 
-    def add_topic(self, topic, msgtype):
+    def add_topic(self, topic, msgtype, offered_qos=()):
         self.topics.setdefault(topic, msgtype)
+        self.offered_qos.setdefault(topic, list(offered_qos))
         self.counts.setdefault(topic, 0)
 
     def write(self, topic, t_ns, raw: bytes):
@@ -75,7 +100,12 @@ class SegmentedBagWriter:
         try:
             with Writer(tmp / name, version=9, storage_plugin=StoragePlugin.MCAP) as w:
                 conns = {
-                    t: w.add_connection(t, self.topics[t], typestore=TYPESTORE)
+                    t: w.add_connection(
+                        t,
+                        self.topics[t],
+                        typestore=TYPESTORE,
+                        offered_qos_profiles=self.offered_qos[t],
+                    )
                     for t in sorted({m[0] for m in pending})
                 }
                 for topic, t_ns, raw in pending:
@@ -121,7 +151,7 @@ class SegmentedBagWriter:
                         'name': topic,
                         'type': msgtype,
                         'serialization_format': 'cdr',
-                        'offered_qos_profiles': [],
+                        'offered_qos_profiles': dump_qos_v9(self.offered_qos[topic]),
                         'type_description_hash': '',
                     },
                     'message_count': self.counts[topic],

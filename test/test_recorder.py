@@ -103,6 +103,32 @@ def test_a_full_disk_is_a_clear_error_and_what_was_written_still_opens(tmp_path)
     assert values == [float(i) for i in range(len(values))] and len(values) > 100
 
 
+def test_a_latched_topic_is_stored_latched_so_that_it_replays_latched(tmp_path):
+    from audio_pouring.recording import LATCHED_OFFER
+    from rosbags.interfaces import QosDurability
+    from rosbags.rosbag2 import Reader
+
+    w = SegmentedBagWriter(tmp_path / 'pour')
+    w.add_topic('/pour_state', 'std_msgs/msg/String', [LATCHED_OFFER])
+    w.add_topic('/audio', 'std_msgs/msg/Float32MultiArray')
+    state = TYPESTORE.serialize_cdr(TYPESTORE.types['std_msgs/msg/String'](data='DONE'),
+                                    'std_msgs/msg/String')
+    w.write('/pour_state', 1, state)
+    w.write('/audio', 2, TYPESTORE.serialize_cdr(
+        TYPESTORE.types['std_msgs/msg/Float32MultiArray'](
+            layout=TYPESTORE.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+            data=np.zeros(2, np.float32),
+        ),
+        'std_msgs/msg/Float32MultiArray',
+    ))
+    w.close()
+    # (without offered QoS, `ros2 bag play` publishes volatile: latched readers miss it)
+    with Reader(tmp_path / 'pour') as r:
+        qos = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
+    assert [q.durability for q in qos['/pour_state']] == [QosDurability.TRANSIENT_LOCAL]
+    assert qos['/audio'] == []
+
+
 def test_an_unwritable_folder_is_a_clear_error():
     with pytest.raises(RecordError, match='cannot record to /proc/pour'):
         SegmentedBagWriter('/proc/pour')  # not writable, not even for root
@@ -223,6 +249,8 @@ def test_a_held_out_bag_is_not_trained_on(tmp_path):
 
 @pytest.mark.parametrize('kw, match', [
     ({'held_out': [TEST_DATA / 'pour_glass'], 'hold_out_every': 2}, 'give one of them'),
+    ({'held_out': []}, 'held_out is empty'),
+    ({'hold_out_every': 2}, 'n must be 2 to 1'),  # (before loading a bag: there is none)
     ({'steps': 0}, 'steps 0, batch 16: each must be at least 1'),
     ({'batch': 0}, 'each must be at least 1'),
     ({'synthetic': 1.5}, 'synthetic 1.5: the share of each batch'),

@@ -64,7 +64,7 @@ class InferenceNode(Node):
             model, self.mouth_radius(self.p['container']), 1e3 * self.p['spike_threshold']
         )
         on_set(self, self.validate, self.apply)
-        self.span_m = tuple(v / 1000.0 for v in self.cfg.span_mm)
+        self.span_m = self.cfg.span_m
         self.counts = {
             'frames': 0,
             'readings': 0,

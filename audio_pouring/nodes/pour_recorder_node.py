@@ -34,6 +34,7 @@ from .common import OK
 from .common import run
 from ..messages import RECORDED_TOPICS
 from ..params import RECORDER
+from ..recording import LATCHED_OFFER
 from ..recording import RecordError
 from ..recording import SegmentedBagWriter
 
@@ -45,9 +46,10 @@ RECORD_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT
 )
 # The states open and close the bags: reliable, and transient local (their writers
-# latch them) so that a recorder that matches the controller late, or starts
-# mid-pour, still hears the POURING it missed; deep, so that a slow write never
-# drops one.
+# latch them: README, Topics) so that a recorder that matches the controller late,
+# or starts while it pours, still hears the POURING it missed; deep, so that a slow
+# write never drops one. The bag stores them as latched, so that they replay so.
+STATE_TOPICS = ('pour_state', 'arm_state')
 STATE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
@@ -85,7 +87,7 @@ class PourRecorderNode(Node):
                 msg_cls,
                 DIAGNOSTICS_TOPIC if topic == 'diagnostics' else topic,
                 lambda raw, topic=topic, msg_cls=msg_cls: self.on_message(topic, msg_cls, raw),
-                STATE_QOS if topic in ('pour_state', 'arm_state') else RECORD_QOS,
+                STATE_QOS if topic in STATE_TOPICS else RECORD_QOS,
                 raw=True,
             )
         self.create_timer(
@@ -122,7 +124,8 @@ class PourRecorderNode(Node):
             self.fail(exc)
             return
         for topic in self.topics:
-            self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic][1])
+            offered = [LATCHED_OFFER] if topic in STATE_TOPICS else []
+            self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic][1], offered)
         self.close_at = None
         self.opened_at = time.monotonic()
         self.get_logger().info(f'recording the pour to {path}')
