@@ -32,6 +32,18 @@ def pour_summary(pour, containers) -> dict:
         'target_mm': pour.target_m * 1e3 if pour.target_m is not None else np.nan,
         'reference': 'truth' if truth is not None else ('scale' if label is not None else ''),
     }
+    # a bag of audio alone (a replay's input, as test/data's) has none of the controller's
+    missing = [
+        what
+        for what, present in (
+            ('/air_column', len(pour.readings[0])),
+            ('/pour_state', pour.states),
+            ("the controller's /diagnostics (target)", pour.target_m is not None),
+        )
+        if not present
+    ]
+    if missing:
+        out['missing'] = ', '.join(missing)
     if ref is None or not np.isfinite(ref).any():
         return out
     final = ref[np.isfinite(ref)][-1]
@@ -118,7 +130,8 @@ def summary_table(rows) -> str:
             f'| {name} | {len(rs)} | {f(np.mean(fe) if fe else np.nan, ".2f")} | '
             f'{f(np.mean(he) if he else np.nan, ".2f")} |'
         )
-    return '\n'.join(out)
+    notes = [f'{r["bag"]} has no {r["missing"]}' for r in rows if 'missing' in r]
+    return '\n'.join(out + ([''] + notes if notes else []))
 
 
 def report(bags, out=None, summary=False, containers_file=None):

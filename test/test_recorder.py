@@ -129,6 +129,14 @@ def test_a_latched_topic_is_stored_latched_so_that_it_replays_latched(tmp_path):
     assert qos['/audio'] == []
 
 
+def test_report_says_what_a_bag_of_audio_alone_lacks():
+    # (a replay's input: it printed nan and blank cells, and said nothing of why)
+    table = report([TEST_DATA / 'pour_glass'], summary=True)
+    assert table.endswith(
+        "pour_glass has no /air_column, /pour_state, the controller's /diagnostics (target)"
+    )
+
+
 def test_an_unwritable_folder_is_a_clear_error():
     with pytest.raises(RecordError, match='cannot record to /proc/pour'):
         SegmentedBagWriter('/proc/pour')  # not writable, not even for root
