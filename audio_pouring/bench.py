@@ -149,7 +149,9 @@ def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     }
     configs = {
         'no_approach': PourConfig(approach_time=0.0, stop_lead_time=NO_APPROACH_LEAD_S),
-        'fixed_approach': PourConfig(approach_rate=0.0, stop_lead_time=FIXED_APPROACH_LEAD_S),
+        'fixed_approach': PourConfig(
+            approach_rate=0.0, approach_flow=0.0, stop_lead_time=FIXED_APPROACH_LEAD_S
+        ),
     }
     for name in CLOSED_LOOP_CONTAINERS:
         c = containers[name]

@@ -68,8 +68,14 @@ def simulate_pour(
     pour_controller_node's does across its pours; None: pour_cfg's, afresh.
     """
     base = pour_cfg or PourConfig()
+    # (the controller is told the container, as pour_controller_node is by `container`)
     cfg = PourConfig(
-        **{**base.__dict__, 'target_air_column': target_m, 'stop_compensation': compensation}
+        **{
+            **base.__dict__,
+            'target_air_column': target_m,
+            'stop_compensation': compensation,
+            'container': container,
+        }
     )
     scene = PouringScene(container, seed=seed, **scene_kwargs)
     world, block_s = scene.world, scene.block_s

@@ -161,6 +161,14 @@ CONTROLLER = (
         'this over the fall rate, to a tenth of approach_speed at the least (m/s); 0: never',
         (0.0, 1.0),
     ),
+    Param(
+        'approach_flow',
+        _POUR.approach_flow,
+        'once the stop is near, slow the tilt further while the flow into the container is '
+        'above this, by this over the flow (mL/s): the H_a rate times the surface of the '
+        'liquid, so it needs `container`; 0: never',
+        (0.0, 1000.0),
+    ),
     Param('return_speed', _POUR.return_speed, 'speed back to the start pose (rad/s)', (0.05, 3.0)),
     Param(
         'perception_timeout',

@@ -16,6 +16,7 @@ pour_controller_node:
     approach_time: 3.5
     approach_speed: 0.03
     approach_rate: 0.015
+    approach_flow: 15.0
     return_speed: 1.0
     perception_timeout: 0.5
     joint_state_timeout: 0.2
@@ -23,7 +24,7 @@ pour_controller_node:
     hear_timeout: 10.0
     no_reading_timeout: 1.0
     stop_compensation: true
-    stop_lead_time: 0.22
+    stop_lead_time: 0.18
     adapt_stop_lead: true
     rate_window: 1.5
     lock_on_time: 0.5

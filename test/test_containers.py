@@ -18,6 +18,16 @@ def test_frustum_volume_is_exact():
     assert c.mouth_radius == 0.04
 
 
+def test_the_liquid_surface_is_the_section_at_the_level_under_the_air_column():
+    c = cont.tapered('cup', 0.1, 0.02, 0.04)
+    assert c.cross_section(0.0) == pytest.approx(np.pi * 0.04**2)  # full: the mouth
+    assert c.cross_section(0.05) == pytest.approx(np.pi * 0.03**2)
+    assert c.cross_section(0.1) == pytest.approx(np.pi * 0.02**2)  # empty: the bottom
+    # a reading past either end is the nearest end's
+    assert c.cross_section(0.2) == c.cross_section(0.1)
+    assert c.cross_section(-0.01) == c.cross_section(0.0)
+
+
 def test_segments_follow_the_air_column():
     b = cont.bottle('b', 0.25, 0.04, 0.012, 0.17, 0.2)
     segs = b.air_column_segments(0.1)

@@ -2,6 +2,7 @@
 
 import math
 
+from audio_pouring.core.containers import cylinder
 from audio_pouring.core.control import PourConfig
 from audio_pouring.core.control import PourController
 from audio_pouring.core.control import PourError
@@ -176,6 +177,31 @@ def test_the_approach_tilts_slower_still_while_the_level_falls_faster_than_appro
     cmd, t = feed(c, t, 3.1, level)
     assert c.state == PourState.POURING
     assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed)
+
+
+@pytest.mark.parametrize(
+    'approach_flow, told, share',
+    [(20.0, True, 20.0 / 28.27), (40.0, True, 1.0), (20.0, False, 1.0), (0.0, True, 1.0)],
+)
+def test_the_approach_tilts_slower_still_while_the_flow_is_above_approach_flow(
+    approach_flow, told, share
+):
+    # 10 mm/s into a 30 mm radius: 28.3 mL/s, slower than approach_rate as H_a goes
+    glass = cylinder('glass', 0.3, 0.03)
+    cfg = PourConfig(
+        **{
+            **CFG.__dict__,
+            'target_air_column': 0.02,
+            'approach_time': 30.0,
+            'approach_flow': approach_flow,
+            'container': glass if told else None,
+        }
+    )
+    assert cfg.approach_rate > 0.01
+    c = started(cfg)
+    cmd, t = feed(c, 0.0, 2.5, lambda t: 0.25 - 0.01 * t)
+    assert c.result.slowed_at is not None
+    assert _tilt_speed(cmd) == pytest.approx(cfg.approach_speed * share, rel=0.01)
 
 
 def test_the_approach_never_tilts_faster_than_the_pour():

@@ -297,6 +297,18 @@ def test_pour_controller_node_takes_the_start_pose_tolerance_as_a_parameter(grap
     node.destroy_node()
 
 
+def test_pour_controller_node_tells_its_controller_the_container_for_the_flow_cap(
+    graph, tiny_model
+):
+    node = _controller(tiny_model)
+    assert node.ctl.cfg.container is None  # (no container: only the rate cap)
+    assert node.set_parameters([Parameter('container', value='wide_jar')])[0].successful
+    assert node.ctl.cfg.container == node.containers['wide_jar']
+    assert node.set_parameters([Parameter('container', value='')])[0].successful
+    assert node.ctl.cfg.container is None
+    node.destroy_node()
+
+
 def test_pour_controller_node_refuses_a_target_air_column_that_a_volume_overrides(
     graph, tiny_model
 ):

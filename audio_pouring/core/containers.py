@@ -66,6 +66,11 @@ class Container:
         pts = np.asarray(self.profile, float)
         return np.interp(h, pts[:, 0], pts[:, 1])
 
+    def cross_section(self, h_a) -> float:
+        """Return the area (m^2) of the liquid's surface under an air column of h_a (m)."""
+        level = min(max(self.height - float(h_a), 0.0), self.height)
+        return float(np.pi * self.radius_at(level) ** 2)
+
     def volume_below(self, h):
         """Liquid volume (m^3) when filled to level h (m above the inside bottom)."""
         pts = np.asarray(self.profile, float)

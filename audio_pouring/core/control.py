@@ -54,6 +54,16 @@ late that the tilt sped up again on a flow already rising (the same pours, lead
 for it, 0.22 s: 1.05 / 4.6, one pour read 3.8 mm high at the stop). The bench's 9
 tall_glass pours: mean / max error 2.15 / 4.1 -> 1.25 / 2.5 mm.
 
+A wide container does the opposite: a high flow, a slow level. The network reads
+high in proportion to the flow (the bench's wide_jar pour to 100 mm: +0.5 mm at 24
+mL/s, +3.4 mm at 57 mL/s at the stop, at 3.6 mm/s of H_a), and the rate cap never
+bites. So when the controller knows the container (`container`), the flow into
+it, the rate times the liquid's surface, caps the approach's tilt in the same way
+at `approach_flow`. The bench's 44 lockstep pours (seeds 1000+), mean / max error:
+1.04 / 3.80 -> 0.87 / 2.16 mm, the wide jar at 100 mm -3.8 -> -1.0 mm (57 -> 34
+mL/s at the stop); with seeds 2000+, 1.02 / 3.02 -> 0.93 / 2.42; 3000+, 0.93 / 2.67
+-> 0.95 / 2.43 mm; the stops come 0.7 s later on average.
+
 The pour counts as heard once readings have come without a break for
 `lock_on_time`: a lone reading (a drop still falling from the last pour, a
 clatter) neither starts the `no_reading_timeout` clock nor stops the pour.
@@ -74,6 +84,8 @@ import math
 from typing import Optional
 
 import numpy as np
+
+from .containers import Container
 
 UR5_JOINTS = (
     'shoulder_pan_joint',
@@ -145,6 +157,11 @@ class PourConfig:
     # measured lead: mean / max error 1.08 / 4.10 -> 1.00 / 3.04 mm; the same pours with
     # other seeds (2000+): 1.13 / 5.28 -> 1.05 / 3.86 mm, the worst of them into tall_glass
     approach_rate: float = 0.015
+    # mL/s: while the flow into the container (H_a's rate times the liquid's surface,
+    # from the container profile) is above this, the approach's tilt slows further, as
+    # for approach_rate; 0, or no container: never (approach, in the module's docstring)
+    approach_flow: float = 15.0
+    container: Optional[Container] = None  # the target container, if known
     return_speed: float = 1.0  # rad/s
     perception_timeout: float = 0.5  # s without a fresh air_column message
     joint_state_timeout: float = 0.2  # s without joint_states
@@ -156,8 +173,9 @@ class PourConfig:
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
     # s of filling after the stop command: the median of the bench's uncompensated
-    # pours (0.365 s without the approach, 0.26 with it at a fixed speed)
-    stop_lead_time: float = 0.22
+    # pours (0.177 s; 0.365 without the approach, 0.26 with it at a fixed speed, 0.238
+    # before approach_flow)
+    stop_lead_time: float = 0.18
     adapt_stop_lead: bool = True  # learn stop_lead_time from each pour that ends DONE
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
     # s of readings for the H_a rate. The model's error wobbles slowly (bias, not frame
@@ -434,16 +452,21 @@ class PourController:
         return _slope(self._readings)
 
     def _approach_speed(self) -> float:
-        """Return the approach's tilt speed: slower while H_a falls faster than approach_rate."""
-        speed = min(self.cfg.approach_speed, self.cfg.tilt_speed)  # it never speeds the tilt up
-        if self.cfg.approach_rate <= 0:
-            return speed
+        """Return the approach's tilt speed: slower while H_a or the flow is above its cap."""
+        cfg = self.cfg
+        speed = min(cfg.approach_speed, cfg.tilt_speed)  # it never speeds the tilt up
         since = self._readings[-1][0] - APPROACH_RATE_WINDOW_S
         recent = [x for x in self._readings if x[0] >= since]
         r = _slope(recent) if len(recent) >= 5 else None
-        if r is None or -r <= self.cfg.approach_rate:
+        if r is None or r >= 0:
             return speed
-        return speed * max(self.cfg.approach_rate / -r, 0.1)
+        share = 1.0
+        if cfg.approach_rate > 0:
+            share = cfg.approach_rate / -r
+        if cfg.approach_flow > 0 and cfg.container is not None:
+            flow_ml = -r * cfg.container.cross_section(self._readings[-1][1]) * 1e6
+            share = min(share, cfg.approach_flow / flow_ml)
+        return speed * min(max(share, 0.1), 1.0)
 
     def _level_now(self, now):
         """(H_a now, rate): the last reading carried on to now at the rate, if any."""

@@ -130,6 +130,7 @@ class PourControllerNode(Node):
         kw = {k: v for k, v in values.items() if k in CONFIG_FIELDS}
         kw['start_pose'] = tuple(float(v) for v in kw['start_pose'])
         kw['target_air_column'], _ = self.target(values)
+        kw['container'] = self.containers[values['container']] if values['container'] else None
         return PourConfig(**kw)
 
     # --- inputs -----------------------------------------------------------
