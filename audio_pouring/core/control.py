@@ -20,7 +20,7 @@ age is how old the last one is at the tick, so a reading that comes late, or
 with others in a bunch from a pipeline that fell behind, neither stops the
 pour late nor skews the rate. The lead time learns from each finished pour,
 once its stream has ended (the arm can be back before): the level heard settling
-after the stop (the median of the last readings before the stream ended,
+after the stop (the median of the last readings but 0.1 s before the stream ended,
 SettledLevel; drops that ring on after it are not the level) against the reading
 and rate at the stop says how long the container really kept filling, on this
 robot with this perception latency; a fading average of what the pours say, each
@@ -59,10 +59,15 @@ high in proportion to the flow (the bench's wide_jar pour to 100 mm: +0.5 mm at 
 mL/s, +3.4 mm at 57 mL/s at the stop, at 3.6 mm/s of H_a), and the rate cap never
 bites. So when the controller knows the container (`container`), the flow into
 it, the rate times the liquid's surface, caps the approach's tilt in the same way
-at `approach_flow`. The bench's 44 lockstep pours (seeds 1000+), mean / max error:
-1.04 / 3.80 -> 0.87 / 2.16 mm, the wide jar at 100 mm -3.8 -> -1.0 mm (57 -> 34
-mL/s at the stop); with seeds 2000+, 1.02 / 3.02 -> 0.93 / 2.42; 3000+, 0.93 / 2.67
--> 0.95 / 2.43 mm; the stops come 0.7 s later on average.
+at `approach_flow`. The bench's 44 lockstep pours (seeds 1000+), mean / max error,
+the lead as it was (0.22 s): 1.04 / 3.80 -> 0.87 / 2.16 mm, the wide jar at 100 mm
+-3.8 -> -1.0 mm (57 -> 34 mL/s at the stop); with seeds 2000+, 1.02 / 3.02 -> 0.93 /
+2.42; 3000+, 0.93 / 2.67 -> 0.95 / 2.43 mm; the stops come 0.7 s later on average. A
+cap of 25 mL/s did less on the bench (0.95 / 2.62 mm), though in DDS it landed the
+glass at 70 mm -0.7 to -1.6 mm, where 15 mL/s lands it -2.2 to -2.7 (3 runs each).
+The slower flow at the stop filled for less time after it: the lead, the bench's
+uncompensated median, went 0.238 -> 0.177 s, and with it 0.87 / 2.16 -> 0.78 / 2.12
+mm (2000+: 0.88 / 2.41, 3000+: 0.89 / 2.73).
 
 The pour counts as heard once readings have come without a break for
 `lock_on_time`: a lone reading (a drop still falling from the last pour, a
@@ -114,6 +119,14 @@ HEARD_GAP_S = 0.1
 # before the stream ended (SettledLevel). Its single last reading was 5-9 mm off in
 # DDS runs whose pours ended in drops, and taught a stop lead 0.15 s too long.
 SETTLE_READINGS = 5
+# ... ending this many readings (0.1 s) before the stream ended. For 0.1-0.2 s after the
+# flow stops, the network's reading carries on falling (the vase's 1.9 mm below the final
+# level, the bench's 44 pours on average), and each pour taught a lead that long. The
+# learned-lead pours, 44 per seed set (1000+, 2000+, 3000+), mean / max error: 1.04 /
+# 2.77, 1.08 / 4.27, 1.03 / 3.37 mm -> 0.94 / 2.60, 1.14 / 2.82, 0.98 / 2.99 mm (ending 4
+# before: 0.97 / 3.10, 1.07 / 2.68). A fast fill is still going there, and learns short:
+# the tall glass lands low, the vase no longer high.
+SETTLE_SKIP = 6
 # The stream has ended at the first 'no reading' after the stop from which at least
 # half of this many frames are 'no reading'. On the real recording in ../shared/data
 # the pour's flickers (73 of its 500 frames, in runs of 1-7) left at most 5 of 16
@@ -667,7 +680,8 @@ class SettledLevel:
     """
     The level heard settling after the stop, from the air_column messages since it.
 
-    The median of the last SETTLE_READINGS readings before the stream ended: at a
+    The median of the SETTLE_READINGS readings that came SETTLE_SKIP readings before
+    the stream ended (or, when fewer came, of the first ones), the stream ending at a
     break (a reading after one is a drop or a clatter), or at the first 'no reading'
     from which at least half of STREAM_END_FRAMES are 'no reading'. The drops that
     ring on after a dribbling end came less than HEARD_GAP_S apart between their own
@@ -678,12 +692,13 @@ class SettledLevel:
 
     def __init__(self):
         self._pending = deque()  # messages not judged yet: (reading or None, after a break)
-        self._heard = deque(maxlen=SETTLE_READINGS)
+        self._heard = deque(maxlen=SETTLE_READINGS + SETTLE_SKIP)
         self.ended = False  # the stream has ended: the level is final
 
     @property
     def level(self) -> Optional[float]:
-        return float(np.median(self._heard)) if self._heard else None
+        heard = list(self._heard)[:SETTLE_READINGS]
+        return float(np.median(heard)) if heard else None
 
     def push(self, reading: Optional[float], after_break: bool) -> None:
         if self.ended:
