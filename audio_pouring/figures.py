@@ -132,7 +132,7 @@ def markdown() -> str:
             f'({", ".join(cl.get("containers", ()))}; wide_jar and tall_vase outside the '
             'training geometry), the same pours with and without stop compensation, without '
             'the approach (the tilt slowing near the stop), and with the approach at its '
-            'fixed speed (`approach_rate: 0`). Each compensated pour starts '
+            'fixed speed (`approach_rate: 0`, `approach_flow: 0`). Each compensated pour starts '
             'from the default lead time, or, where the row says so, from the lead the '
             'earlier pours into that container taught the controller (targets in rising '
             'order), as pour_controller_node learns it from pour to pour.',

@@ -7,11 +7,9 @@ from audio_pouring.core.control import PourConfig
 from audio_pouring.core.control import PourController
 from audio_pouring.core.control import PourError
 from audio_pouring.core.control import PourState
-from audio_pouring.core.control import SETTLE_SKIP
 from audio_pouring.core.control import STALL_SHARE
 from audio_pouring.core.control import StopLead
 from audio_pouring.core.control import validate_target
-import numpy as np
 import pytest
 
 CFG = PourConfig(
@@ -637,17 +635,6 @@ def test_the_settled_level_is_the_end_of_the_pours_own_readings():
     _, t = feed(c, t, t + 0.01, lambda t: 0.040)  # the stream's last frame, misread 8 mm off
     _, t = feed(c, t, t + 0.2, lambda t: None)  # the stream has fallen silent
     _, t = feed(c, t, t + 0.045, lambda t: 0.030)  # a drop rings, read 18 mm off
-    feed(c, t, t + 0.3, lambda t: None)
-    assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
-
-
-def test_the_readings_that_fall_on_past_the_level_as_the_stream_ends_are_not_settled():
-    # For 0.1-0.2 s after the flow stops the network's reading carries on falling: heard
-    # as the level, it taught a lead that long (SETTLE_SKIP)
-    c, level, t = _stopped_at_target(0.048)
-    _, t = feed(c, t, t + 0.4, level)
-    falls = iter(np.linspace(0.0475, 0.045, SETTLE_SKIP))
-    _, t = feed(c, t, t + 0.016 * SETTLE_SKIP - 0.001, lambda t: next(falls))
     feed(c, t, t + 0.3, lambda t: None)
     assert c.result.last_reading_after_stop == pytest.approx(0.048, abs=1e-4)
 

@@ -20,7 +20,7 @@ age is how old the last one is at the tick, so a reading that comes late, or
 with others in a bunch from a pipeline that fell behind, neither stops the
 pour late nor skews the rate. The lead time learns from each finished pour,
 once its stream has ended (the arm can be back before): the level heard settling
-after the stop (the median of the last readings but 0.1 s before the stream ended,
+after the stop (the median of the last readings before the stream ended,
 SettledLevel; drops that ring on after it are not the level) against the reading
 and rate at the stop says how long the container really kept filling, on this
 robot with this perception latency; a fading average of what the pours say, each
@@ -118,15 +118,12 @@ HEARD_GAP_S = 0.1
 # The level heard settling after the stop: the median of the last this many readings
 # before the stream ended (SettledLevel). Its single last reading was 5-9 mm off in
 # DDS runs whose pours ended in drops, and taught a stop lead 0.15 s too long.
+# Taken 0.1 s before the stream's end instead (the network's reading carries on falling
+# for 0.1-0.2 s after the flow stops), the learned-lead pours' max error over 3 lockstep
+# seed sets went 2.77-4.27 -> 2.60-2.99 mm; but a fill still going there teaches a lead
+# too short, which overfills: in a CI run the vase learned 0.11 s and overfilled the
+# next pour by 3.1 mm. A pour stopped short can be topped up; an overfilled one cannot.
 SETTLE_READINGS = 5
-# ... ending this many readings (0.1 s) before the stream ended. For 0.1-0.2 s after the
-# flow stops, the network's reading carries on falling (the vase's 1.9 mm below the final
-# level, the bench's 44 pours on average), and each pour taught a lead that long. The
-# learned-lead pours, 44 per seed set (1000+, 2000+, 3000+), mean / max error: 1.04 /
-# 2.77, 1.08 / 4.27, 1.03 / 3.37 mm -> 0.94 / 2.60, 1.14 / 2.82, 0.98 / 2.99 mm (ending 4
-# before: 0.97 / 3.10, 1.07 / 2.68). A fast fill is still going there, and learns short:
-# the tall glass lands low, the vase no longer high.
-SETTLE_SKIP = 6
 # The stream has ended at the first 'no reading' after the stop from which at least
 # half of this many frames are 'no reading'. On the real recording in ../shared/data
 # the pour's flickers (73 of its 500 frames, in runs of 1-7) left at most 5 of 16
@@ -680,8 +677,7 @@ class SettledLevel:
     """
     The level heard settling after the stop, from the air_column messages since it.
 
-    The median of the SETTLE_READINGS readings that came SETTLE_SKIP readings before
-    the stream ended (or, when fewer came, of the first ones), the stream ending at a
+    The median of the last SETTLE_READINGS readings before the stream ended: at a
     break (a reading after one is a drop or a clatter), or at the first 'no reading'
     from which at least half of STREAM_END_FRAMES are 'no reading'. The drops that
     ring on after a dribbling end came less than HEARD_GAP_S apart between their own
@@ -692,13 +688,12 @@ class SettledLevel:
 
     def __init__(self):
         self._pending = deque()  # messages not judged yet: (reading or None, after a break)
-        self._heard = deque(maxlen=SETTLE_READINGS + SETTLE_SKIP)
+        self._heard = deque(maxlen=SETTLE_READINGS)
         self.ended = False  # the stream has ended: the level is final
 
     @property
     def level(self) -> Optional[float]:
-        heard = list(self._heard)[:SETTLE_READINGS]
-        return float(np.median(heard)) if heard else None
+        return float(np.median(self._heard)) if self._heard else None
 
     def push(self, reading: Optional[float], after_break: bool) -> None:
         if self.ended:
