@@ -64,7 +64,7 @@ the lead as it was (0.22 s): 1.04 / 3.80 -> 0.87 / 2.16 mm, the wide jar at 100 
 -3.8 -> -1.0 mm (57 -> 34 mL/s at the stop); with seeds 2000+, 1.02 / 3.02 -> 0.93 /
 2.42; 3000+, 0.93 / 2.67 -> 0.95 / 2.43 mm; the stops come 0.7 s later on average. A
 cap of 25 mL/s did less on the bench (0.95 / 2.62 mm), though in DDS it landed the
-glass at 70 mm -0.7 to -1.6 mm, where 15 mL/s lands it -2.2 to -2.7 (3 runs each).
+glass at 70 mm -0.7 to -1.6 mm (3 runs), where 15 mL/s lands it -1.5 to -2.7 (5).
 The slower flow at the stop filled for less time after it: the lead, the bench's
 uncompensated median, went 0.238 -> 0.177 s, and with it 0.87 / 2.16 -> 0.78 / 2.12
 mm (2000+: 0.88 / 2.41, 3000+: 0.89 / 2.73).
