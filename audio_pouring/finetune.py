@@ -179,16 +179,16 @@ def finetune(
     rng = np.random.default_rng(seed)
     containers = load_containers(default_containers_file())
     if held_out is not None:
-        test = [load_pour(b) for b in held_out]
         scored = {_resolved(b) for b in held_out}
-        pours = [load_pour(b) for b in bags if _resolved(b) not in scored]
+        bags = [b for b in bags if _resolved(b) not in scored]
+    pours = [load_pour(b) for b in bags]
+    if held_out is not None:
+        test = [load_pour(b) for b in held_out]
     elif hold_out_every is not None:
-        pours = [load_pour(b) for b in bags]
         n = hold_out_every
         test = pours[n - 1::n]
         pours = [p for i, p in enumerate(pours) if i % n != n - 1]
     else:
-        pours = [load_pour(b) for b in bags]
         k = max(1, len(pours) // 4)
         pours, test = pours[:-k], pours[-k:]
     if not pours:
