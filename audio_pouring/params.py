@@ -13,6 +13,7 @@ from .arm.sim_arm import ArmLimits
 from .core.control import HEARD_GAP_S
 from .core.control import MAX_STOP_LEAD_S
 from .core.control import PourConfig
+from .core.control import PRIOR_RATE
 from .core.control import UR5_JOINTS
 from .core.spikes import SPIKE_THRESHOLD_MM
 
@@ -217,8 +218,9 @@ CONTROLLER = (
         _POUR.adapt_stop_lead,
         'learn stop_lead_time from each pour that ends DONE (the level heard after the '
         'stop, once its stream has ended, against the reading and rate at the stop, weighed '
-        f'by that rate squared; a lead beyond 0-{MAX_STOP_LEAD_S:g} s is a misheard level, '
-        'not learned); setting stop_lead_time, even to its value, restarts it',
+        f'by that rate squared, with stop_lead_time kept in the fit as a pour at '
+        f'{PRIOR_RATE * 1e3:g} mm/s; a lead beyond 0-{MAX_STOP_LEAD_S:g} s is a misheard '
+        'level, not learned); setting stop_lead_time, even to its value, restarts it',
     ),
     Param('rate_window', _POUR.rate_window, 'readings used for the H_a rate (s)', (0.05, 5.0)),
     Param(

@@ -571,12 +571,12 @@ def test_an_arm_fault_aborts_halts_and_returns_only_once_the_arm_is_ready():
     assert cmd.kind == 'move' and cmd.positions == HOME
 
 
-def _pour_with_overshoot(c, t0, lead_true, rate=-0.01):
+def _pour_with_overshoot(c, t0, lead_true, rate=-0.01, start=0.08):
     """One pour whose level keeps falling lead_true s after the stop; returns the end time."""
     c.on_air_column(t0, None)
     c.on_joints(t0, HOME, [0.0] * 6)
     c.start(t0)
-    level = lambda t: 0.08 + rate * (t - t0)  # noqa: E731
+    level = lambda t: start + rate * (t - t0)  # noqa: E731
     _, t = feed(c, t0, t0 + 6.0, lambda t: level(t) if c.state == PourState.POURING else ...)
     stop = c.result.stop_time
     assert stop is not None
@@ -590,15 +590,18 @@ def _pour_with_overshoot(c, t0, lead_true, rate=-0.01):
 
 
 def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
+    # fast pours (25 mm/s): each says the lead well, and moves the learned one far
     cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.1})
     c = PourController(cfg)
-    t, lead_true, errors = 0.0, 0.4, []
+    t, lead_true, errors, leads = 0.0, 0.4, [], [c.stop_lead_time]
     for _ in range(4):
-        t, final = _pour_with_overshoot(c, t, lead_true)
+        t, final = _pour_with_overshoot(c, t, lead_true, rate=-0.025, start=0.15)
         errors.append(abs(final - cfg.target_air_column))
+        leads.append(c.stop_lead_time)
         assert c.result.stop_lead_observed == pytest.approx(lead_true, abs=0.05)
-    assert c.stop_lead_time == pytest.approx(lead_true, abs=0.03)
-    assert errors[-1] < 0.3 * errors[0]
+    assert leads == sorted(leads) and leads[-1] < lead_true
+    assert leads[-1] - 0.1 > 0.5 * (lead_true - 0.1)
+    assert errors[-1] < 0.5 * errors[0]
     # with adaptation off the configured value stays
     fixed = PourController(PourConfig(**{**cfg.__dict__, 'adapt_stop_lead': False}))
     _pour_with_overshoot(fixed, 0.0, lead_true)
@@ -611,11 +614,23 @@ def test_a_slow_pour_moves_the_learned_stop_lead_less_than_a_fast_one():
     slow, fast = StopLead(0.4), StopLead(0.4)
     slow.observe(0.003, 1.0)
     fast.observe(0.015, 1.0)
-    assert 0.4 < slow.time < 0.5 < fast.time
-    assert slow.time - 0.4 < 0.25 * (fast.time - 0.4)
-    for _ in range(8):  # pours that agree bring it to what they say
-        slow.observe(0.01, 0.6)
-    assert slow.time == pytest.approx(0.6, abs=0.01)
+    assert 0.4 < slow.time < fast.time
+    assert slow.time - 0.4 < 0.1 * (fast.time - 0.4)
+
+
+def test_one_misheard_pour_cannot_set_the_learned_stop_lead():
+    # A CI-like DDS run's first pour into the tall vase, at 18 mm/s, heard its level
+    # settle 2.1 mm low and said 0.52 s: the lead went 0.18 -> 0.47 s, and the next
+    # pour stopped 6 mm short. The configured lead stays in the fit for good.
+    lead = StopLead(0.18)
+    lead.observe(0.0184, 0.517)
+    assert 0.18 < lead.time < 0.18 + 0.3 * (0.517 - 0.18)
+    for _ in range(20):  # pours that agree, however many, move it part of the way
+        lead.observe(0.01, 0.6)
+    assert 0.18 < lead.time < 0.18 + 0.3 * (0.6 - 0.18)
+    for _ in range(20):  # faster pours that agree, further
+        lead.observe(0.03, 0.6)
+    assert lead.time > 0.18 + 0.6 * (0.6 - 0.18)
 
 
 def _stopped_at_target(settles_at):
@@ -752,9 +767,9 @@ def test_where_the_arm_goes_cannot_change_while_it_moves():
 def test_setting_the_stop_lead_time_to_its_own_value_restarts_the_learning():
     c = PourController(CFG)
     c.stop_lead.observe(0.02, 0.6)
-    assert c.stop_lead_time > CFG.stop_lead_time + 0.2
+    assert c.stop_lead_time > CFG.stop_lead_time + 0.1
     c.configure(CFG)  # another parameter set: the learning stays
-    assert c.stop_lead_time > CFG.stop_lead_time + 0.2
+    assert c.stop_lead_time > CFG.stop_lead_time + 0.1
     c.configure(CFG, lead_set=True)
     assert c.stop_lead_time == pytest.approx(CFG.stop_lead_time)
 

@@ -24,9 +24,10 @@ after the stop (the median of the last readings before the stream ended,
 SettledLevel; drops that ring on after it are not the level) against the reading
 and rate at the stop says how long the container really kept filling, on this
 robot with this perception latency; a fading average of what the pours say, each
-weighted by its rate squared (StopLead), replaces the configured value
-(`adapt_stop_lead`). A pour that says more than MAX_STOP_LEAD_S, or less than
-nothing, misheard its level: it is reported and not learned.
+weighted by its rate squared, and of the configured value, which never fades
+(StopLead), is the lead used (`adapt_stop_lead`). A pour that says more than
+MAX_STOP_LEAD_S, or less than nothing, misheard its level: it is reported and not
+learned.
 
 Approach: the error a late or early stop makes is the rate times its
 lateness, and the rate is highest at the stop, since the flow grows with the
@@ -103,10 +104,10 @@ UR5_JOINTS = (
 
 
 # The learned stop lead time forgets each pour by this factor at the next (so, at
-# equal rates, the newest pour weighs half), and the configured value counts as one
-# pour at PRIOR_RATE.
+# equal rates, the newest pour weighs half); the configured value counts as a pour at
+# PRIOR_RATE that is never forgotten (StopLead).
 LEAD_MEMORY = 0.5
-PRIOR_RATE = 0.01  # m/s: H_a's rate mid-pour in the simulated glass
+PRIOR_RATE = 0.03  # m/s
 # A gap between ticks longer than this share of the shorter of joint_state_timeout and
 # perception_timeout is the controller's own stall, not its inputs' silence.
 STALL_SHARE = 0.5
@@ -239,15 +240,29 @@ class StopLead:
     error in mm is the least-squares slope of f on r: a pour weighs by r^2,
     and a slow pour's misheard level moves it little. Older pours fade by
     LEAD_MEMORY each.
+
+    The configured lead is a measurement too (the bench's, of this loop), and
+    it never fades: it weighs as a pour at PRIOR_RATE. With the prior a pour at
+    10 mm/s that faded like the pours, one misheard pour set the lead: a CI-like
+    DDS run's first pour into the tall vase (18 mm/s) heard its level settle 2.1
+    mm low and said 0.52 s, the lead went 0.18 -> 0.47 s, and the next pour
+    stopped 6.0 mm short (2 of 6 such runs missed by more than 4 mm). Now a pour at
+    18 mm/s moves the lead a quarter of the way to what it says, and pours that
+    agree, at r, move it 2 r^2 / (2 r^2 + PRIOR_RATE^2) of the way: 0.18 at 10 mm/s,
+    0.58 at 25. Lockstep learned-lead pours (the bench's 44, seeds 1000+ / 2000+),
+    mean / max error: 1.04 / 2.77, 1.08 / 4.27 -> 0.77 / 2.12, 0.93 / 2.67 mm, as
+    with the configured lead alone (0.78 / 2.12, 0.88 / 2.41); PRIOR_RATE 0.02:
+    0.83 / 2.67 (1000+); LEAD_MEMORY 0.8: 0.80 / 2.53, 0.95 / 3.49.
     """
 
     def __init__(self, lead_s: float):
-        self._rr = PRIOR_RATE**2
-        self._rf = PRIOR_RATE**2 * lead_s
+        self._configured = lead_s
+        self._rr = self._rf = 0.0  # the pours' sums of r^2 and r^2 x lead, fading
 
     @property
     def time(self) -> float:
-        return self._rf / self._rr
+        w = PRIOR_RATE**2
+        return (w * self._configured + self._rf) / (w + self._rr)
 
     def observe(self, rate: float, lead: float) -> None:
         """Learn from a pour that stopped at rate (m/s, > 0) and said lead (s)."""
