@@ -24,21 +24,21 @@ import pytest
 # glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
 # 240 mm tall) is outside it.
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
-# The acceptance bar is 3 mm (issue 3). With the approach (the tilt slowing near the
+# The acceptance bar, 3 mm (issue 3). With the approach (the tilt slowing near the
 # stop), 35 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
 # 2.3 mm; with its rate cap (approach_rate), 8 more beside a busy core: within 1.9 mm;
-# with its flow cap (approach_flow), 15 more: within 2.7 mm, the 70 mm pours -1.5 to
-# -2.7 (read 0.7-1.4 mm high). The tall vase with the rate cap, 35 pours (15 quiet, 20
-# beside a busy core): all but one within 3.0 mm, one 40 mm pour +3.4 mm beside the busy
-# core; with the flow cap, 6 within 1.8 mm. Its misses come from the stop lead learned
-# on the first pour: the level heard settling is off by up to 2-3 mm in this mouth,
-# outside the training geometry, and at the vase's 18-25 mm/s at the stop a lead off by
-# 0.1 s misses by 2 mm or more (one CI run with the settling read earlier: a lead of
-# 0.11 s, the next pour -3.1 mm). So the vase's bar is 4 mm. Before the approach the
-# vase missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop); a
-# CI run once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s
+# with its flow cap (approach_flow), 15 more: within 2.7 mm. The tall vase's misses came
+# from the stop lead learned on the first pour: its level heard settling is off by up
+# to 2-3 mm in this mouth, outside the training geometry, and at the vase's 18-25 mm/s
+# at the stop a lead off by 0.1 s misses by 2 mm or more. With the first pour's lead
+# taken in whole, 6 runs on 2026-12-18 scored 14 pours from -1.4 to +6.0 mm, 2 runs
+# stopped beyond 4 mm (a first pour that said 0.52 s set the lead to 0.47); with the configured
+# lead kept in the fit (StopLead), 7 runs that day: 21 pours from -2.8 to +2.5 mm
+# (mean |error| 1.0), and the glass 9 from -2.1 to +1.4. Before the approach the vase
+# missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop); a CI
+# run once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s
 # lead).
-TOLERANCE_M = {'glass': 0.003, 'tall_vase': 0.004}
+TOLERANCE_M = 0.003
 # Each pour's stream ends in drops, as a real pour's does (the lip drains): they
 # ring the air column while the arm returns, and must read as no pour, neither
 # as liquid nor into the stop lead the controller learns. In lockstep (glass,
@@ -83,7 +83,7 @@ def test_pours_stop_on_target(container):
                     f'{rec.perception_error_before_stop() * 1e3:+.1f} mm; ' + _stop_line(procs)
                 )
                 assert rec.final_state == 'DONE', rec.states
-                assert abs(err) <= TOLERANCE_M[container]
+                assert abs(err) <= TOLERANCE_M
                 assert rec.spilled_m3 == 0.0
 
 
