@@ -47,15 +47,21 @@ def ros_arg(value) -> str:
     return str(value)
 
 
-def _die_with_parent():
+def _prepare_node_process():
     """
-    Have the kernel SIGTERM a node when the process that started it dies.
+    Have a node die with the process that started it, and take SIGINT.
 
-    Without it a test runner killed mid-test leaves its graph running, and the
-    next runs share the CPU with it.
+    Without the first, a test runner killed mid-test leaves its graph running, and
+    the next runs share the CPU with it. SIGINT is how stop_all ends a node, but a
+    process started from a background job inherits it ignored (bash ignores SIGINT
+    in asynchronous commands without job control), and so did its nodes until their
+    own handler was in place: a local CI run's fake_arm_node lost a SIGINT sent
+    during its imports, spun on, and was killed 5 s later. At its default, such a
+    SIGINT ends the node there (-SIGINT, which stop_all takes as a clean end).
     """
     import ctypes
 
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     pr_set_pdeathsig = 1
     ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
@@ -97,7 +103,7 @@ class NodeProcesses:
                 cwd=SOURCE_ROOT,
                 stdout=log,
                 stderr=subprocess.STDOUT,
-                preexec_fn=_die_with_parent,
+                preexec_fn=_prepare_node_process,
             )
         return self.procs[name]
 

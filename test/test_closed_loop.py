@@ -279,6 +279,20 @@ def test_the_orchestrator_removes_its_logs_after_a_clean_run_and_keeps_them_afte
     shutil.rmtree(kept.workdir)
 
 
+def test_a_node_started_with_sigint_ignored_still_stops_on_an_early_sigint():
+    # A local CI run, started as a background job, ran the tests with SIGINT ignored,
+    # and the nodes inherited it: a SIGINT sent during a node's imports was lost, and
+    # the node spun on until it was killed.
+    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with NodeProcesses() as procs:
+            procs.start('fake_arm_node')  # and stopped at once, mid-import
+    finally:
+        signal.signal(signal.SIGINT, inherited)
+    assert not procs.hung
+    assert not procs.workdir.exists()
+
+
 def test_a_node_that_dies_after_the_last_check_fails_the_block_and_keeps_its_log():
     # it used to end the block cleanly, its log deleted with the folder
     joined = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_LOG_DIR')}

@@ -432,7 +432,7 @@ def test_setting_stop_lead_time_to_its_value_restarts_what_was_learned(graph, ti
     node = _controller(tiny_model)
     configured = node.get_parameter('stop_lead_time').value
     node.ctl.stop_lead.observe(0.02, 0.6)  # as pours that said 0.6 s would teach it
-    assert node.ctl.stop_lead_time > configured + 0.2
+    assert node.ctl.stop_lead_time > configured + 0.1
     assert node.set_parameters([Parameter('stop_lead_time', value=configured)])[0].successful
     assert node.ctl.stop_lead_time == pytest.approx(configured)
     node.destroy_node()

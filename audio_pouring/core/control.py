@@ -107,7 +107,7 @@ UR5_JOINTS = (
 # equal rates, the newest pour weighs half); the configured value counts as a pour at
 # PRIOR_RATE that is never forgotten (StopLead).
 LEAD_MEMORY = 0.5
-PRIOR_RATE = 0.03  # m/s
+PRIOR_RATE = 0.03  # m/s: the configured lead weighs as a pour this fast
 # A gap between ticks longer than this share of the shorter of joint_state_timeout and
 # perception_timeout is the controller's own stall, not its inputs' silence.
 STALL_SHARE = 0.5
@@ -242,8 +242,8 @@ class StopLead:
     LEAD_MEMORY each.
 
     The configured lead is a measurement too (the bench's, of this loop), and
-    it never fades: it weighs as a pour at PRIOR_RATE. With the prior a pour at
-    10 mm/s that faded like the pours, one misheard pour set the lead: a CI-like
+    it never fades: it weighs as a pour at PRIOR_RATE. When it weighed as a pour
+    at 10 mm/s and faded like one, a single misheard pour set the lead: a CI-like
     DDS run's first pour into the tall vase (18 mm/s) heard its level settle 2.1
     mm low and said 0.52 s, the lead went 0.18 -> 0.47 s, and the next pour
     stopped 6.0 mm short (2 of 6 such runs missed by more than 4 mm). Now a pour at
