@@ -33,8 +33,8 @@ TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
 # at the stop a lead off by 0.1 s misses by 2 mm or more. With the first pour's lead
 # taken in whole, 6 runs on 2026-12-18 scored 14 pours from -1.4 to +6.0 mm, 2 runs
 # stopped beyond 4 mm (a first pour that said 0.52 s set the lead to 0.47); with the configured
-# lead kept in the fit (StopLead), 7 runs that day: 21 pours from -2.8 to +2.5 mm
-# (mean |error| 1.0), and the glass 9 from -2.1 to +1.4. Before the approach the vase
+# lead kept in the fit (StopLead), 10 runs that day: 30 pours from -2.8 to +2.5 mm
+# (mean |error| 0.85), and the glass 18 from -2.1 to +1.8. Before the approach the vase
 # missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop); a CI
 # run once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s
 # lead).
