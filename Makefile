@@ -40,7 +40,7 @@ test: setup $(VENV)/.system
 	$(PY) -m pytest -q test
 
 bench: setup $(VENV)/.system
-	$(PY) -m audio_pouring.bench
+	$(PY) -m bench.run
 
 demo: setup
 	$(PY) -m audio_pouring.cli demo

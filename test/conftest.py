@@ -8,8 +8,8 @@ from pathlib import Path  # noqa: E402
 import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
-from audio_pouring.rosenv import apply_to_this_process  # noqa: E402
-from audio_pouring.rosenv import ros_env  # noqa: E402
+from audio_pouring.graph.env import apply_to_this_process  # noqa: E402
+from audio_pouring.graph.env import ros_env  # noqa: E402
 import pytest  # noqa: E402
 
 # One isolated ROS graph for this test run (a distinct domain per run, loopback

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core import ur5
+
 # UR5 (CB3/e-Series) joint speed limit; accelerations are the arm node's choice.
-UR5_MAX_SPEED = (3.15, 3.15, 3.15, 3.2, 3.2, 3.2)
 
 
 @dataclass(frozen=True)
 class ArmLimits:
-    max_speed: tuple = UR5_MAX_SPEED  # rad/s
+    max_speed: tuple = ur5.MAX_SPEED  # rad/s
     acceleration: float = 3.0  # rad/s^2 while following goals
     stop_deceleration: float = 4.0  # rad/s^2 for a stop
     deadman_timeout: float = 0.2  # s

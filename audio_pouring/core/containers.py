@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-
 # Beyond these a profile is not a container a UR5 pours into: most likely millimetres
 MAX_HEIGHT_M, MAX_RADIUS_M = 1.0, 0.3
 

@@ -91,17 +91,8 @@ from typing import Optional
 
 import numpy as np
 
+from . import ur5
 from .containers import Container
-
-UR5_JOINTS = (
-    'shoulder_pan_joint',
-    'shoulder_lift_joint',
-    'elbow_joint',
-    'wrist_1_joint',
-    'wrist_2_joint',
-    'wrist_3_joint',
-)
-
 
 # The learned stop lead time forgets each pour by this factor at the next (so, at
 # equal rates, the newest pour weighs half); the configured value counts as a pour at
@@ -151,8 +142,8 @@ class PourState(str, enum.Enum):
 class PourConfig:
     target_air_column: float = 0.05  # m
     # rad, UR5 order; the source starts tilted 0.8 rad, just short of its spill angle
-    start_pose: tuple = (0.0, -1.571, 1.571, -1.571, -1.571, 0.8)
-    tilt_joint: int = 5  # index into UR5_JOINTS
+    start_pose: tuple = ur5.HOME
+    tilt_joint: int = 5  # index into ur5.JOINTS
     max_tilt: float = 1.0  # rad beyond the start pose
     tilt_speed: float = 0.05  # rad/s
     # s: the tilt slows to approach_speed once the stop is predicted this soon at the

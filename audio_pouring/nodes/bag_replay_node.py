@@ -25,8 +25,8 @@ from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import run
 from .common import WARN
-from ..bags import BagMessages
-from ..params import REPLAY
+from .param_specs import REPLAY
+from ..bags.reader import BagMessages
 
 SETTLE_S = 0.5
 ACK_TIMEOUT_S = 10.0  # at the end, for the subscribers to acknowledge the last messages

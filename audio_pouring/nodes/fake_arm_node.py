@@ -22,12 +22,12 @@ from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
 from .common import WARN
+from .messages import ARM_READY
+from .messages import trajectory_goal
+from .param_specs import FAKE_ARM
 from ..arm.sim_arm import ArmLimits
 from ..arm.sim_arm import SimArm
-from ..arm.sim_arm import UR5_MAX_SPEED
-from ..messages import ARM_READY
-from ..messages import trajectory_goal
-from ..params import FAKE_ARM
+from ..core import ur5
 
 
 class FakeArmNode(Node):
@@ -77,7 +77,7 @@ class FakeArmNode(Node):
     @staticmethod
     def limits(p) -> ArmLimits:
         return ArmLimits(
-            max_speed=tuple(min(v, p['max_speed']) for v in UR5_MAX_SPEED),
+            max_speed=tuple(min(v, p['max_speed']) for v in ur5.MAX_SPEED),
             acceleration=p['acceleration'],
             stop_deceleration=p['stop_deceleration'],
             deadman_timeout=p['deadman_timeout'],

@@ -36,13 +36,13 @@ from .common import run
 from .common import SENSOR_QOS
 from .common import STREAM_QOS
 from .common import WARN
-from ..config_paths import default_containers_file
+from .messages import air_column_range
+from .messages import JointReader
+from .messages import pack_audio
+from .param_specs import FAKE_MIC
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
-from ..messages import air_column_range
-from ..messages import JointReader
-from ..messages import pack_audio
-from ..params import FAKE_MIC
+from ..resources import default_containers_file
 from ..sim.scene import PouringScene
 from ..sim.world import SourceConfig
 

@@ -28,20 +28,20 @@ from .common import run
 from .common import silence
 from .common import stream_qos
 from .common import WARN
-from ..config_paths import default_containers_file
-from ..config_paths import default_model_path
+from .messages import air_column_range
+from .messages import INVALID
+from .messages import NO_READING
+from .messages import seconds
+from .messages import unpack_spectrogram
+from .param_specs import INFERENCE
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.dsp import DspConfig
 from ..core.estimator import ModelReadout
 from ..core.model import load_model
 from ..core.sample_clock import GAP_S
-from ..messages import air_column_range
-from ..messages import INVALID
-from ..messages import NO_READING
-from ..messages import seconds
-from ..messages import unpack_spectrogram
-from ..params import INFERENCE
+from ..resources import default_containers_file
+from ..resources import default_model_path
 
 # A stamp this many hops after the last frame's says frames were lost upstream (a
 # best-effort queue that overflowed, a chunk dropped): the network did not hear them.

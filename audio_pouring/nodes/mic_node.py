@@ -24,10 +24,10 @@ from .common import run
 from .common import stream_qos
 from .common import TROUBLE_WARNS_S
 from .common import WARN
-from ..capture import Capture
-from ..capture import DeviceError
-from ..messages import pack_audio
-from ..params import MIC
+from .messages import pack_audio
+from .param_specs import MIC
+from ..audio.capture import Capture
+from ..audio.capture import DeviceError
 
 FIRST_RETRY_S = 0.5
 

@@ -29,8 +29,12 @@ from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
 from .common import WARN
-from ..config_paths import default_containers_file
-from ..config_paths import default_model_path
+from .messages import ARM_READY
+from .messages import JointReader
+from .messages import reading_of
+from .messages import seconds
+from .param_specs import CONTROLLER
+from ..core import ur5
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.control import MAX_STOP_LEAD_S
@@ -40,13 +44,9 @@ from ..core.control import PourController
 from ..core.control import PourError
 from ..core.control import PourState
 from ..core.control import resolve_target
-from ..core.control import UR5_JOINTS
 from ..core.model_config import read_model_config
-from ..messages import ARM_READY
-from ..messages import JointReader
-from ..messages import reading_of
-from ..messages import seconds
-from ..params import CONTROLLER
+from ..resources import default_containers_file
+from ..resources import default_model_path
 
 CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
 
@@ -88,10 +88,10 @@ class PourControllerNode(Node):
         if reason:
             return reason
         names = values['joint_names']
-        if len(names) != len(UR5_JOINTS) or len(set(names)) != len(names):
-            return f'joint_names needs {len(UR5_JOINTS)} different names, UR5 order'
-        if len(values['start_pose']) != len(UR5_JOINTS):
-            return f'start_pose needs {len(UR5_JOINTS)} joint positions'
+        if len(names) != len(ur5.JOINTS) or len(set(names)) != len(names):
+            return f'joint_names needs {len(ur5.JOINTS)} different names, UR5 order'
+        if len(values['start_pose']) != len(ur5.JOINTS):
+            return f'start_pose needs {len(ur5.JOINTS)} joint positions'
         return None
 
     def validate_update(self, changes):

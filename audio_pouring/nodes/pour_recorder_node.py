@@ -32,11 +32,11 @@ from .common import ERROR
 from .common import LATCHED_QOS
 from .common import OK
 from .common import run
-from ..messages import RECORDED_TOPICS
-from ..params import RECORDER
-from ..recording import LATCHED_OFFER
-from ..recording import RecordError
-from ..recording import SegmentedBagWriter
+from .messages import RECORDED_TOPICS
+from .param_specs import RECORDER
+from ..bags.writer import LATCHED_OFFER
+from ..bags.writer import RecordError
+from ..bags.writer import SegmentedBagWriter
 
 # IDLE: a controller that started afresh (it died mid-pour) ends the bag too
 END_STATES = ('DONE', 'ABORTED', 'IDLE')

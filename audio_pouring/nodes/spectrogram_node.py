@@ -23,16 +23,16 @@ from .common import run
 from .common import silence
 from .common import stream_qos
 from .common import WARN
+from .messages import AudioMessageError
+from .messages import pack_spectrogram
+from .messages import unpack_audio
+from .param_specs import SPECTROGRAM
 from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
 from ..core.dsp import Resampler
 from ..core.dsp import resampling_refusal
 from ..core.dsp import StftFramer
 from ..core.sample_clock import SampleClock
-from ..messages import AudioMessageError
-from ..messages import pack_spectrogram
-from ..messages import unpack_audio
-from ..params import SPECTROGRAM
 
 
 class SpectrogramNode(Node):

@@ -36,10 +36,10 @@ from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
-from ..arm.ur_link import URLink
-from ..messages import ARM_READY
-from ..messages import trajectory_goal
-from ..params import UR5_ARM
+from .messages import ARM_READY
+from .messages import trajectory_goal
+from .param_specs import UR5_ARM
+from ..arm.ur_rtde import URLink
 
 FIRST_RETRY_S = 0.5
 WORKER_TIMEOUT_S = 0.5  # no state from the ur_rtde process this long: it hangs

@@ -1,0 +1,111 @@
+"""
+`audio-pouring estimate REC.wav`: run the streaming pipeline over a recording.
+
+It is how a user checks a recording of their own setup before trusting the
+robot with it: the CSV has one row per 16 ms frame (time, H_a or empty for no
+reading, the physics estimate when a mouth radius is given), and the plot puts
+the H_a track under the spectrogram it came from.
+"""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+
+from ..core.dsp import DspConfig
+from ..core.estimator import StreamingEstimator
+from ..core.model import load_model
+from ..core.spikes import SPIKE_THRESHOLD_MM
+
+CHUNK_S = 0.02  # fed in chunks like a microphone would deliver them
+
+
+def read_mono(path):
+    """(float64 samples, rate): stereo and multichannel files are averaged."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'recording not found: {path}')
+    try:
+        x, rate = sf.read(str(path), dtype='float64', always_2d=True)
+    except RuntimeError as exc:
+        raise ValueError(f'{path}: not a readable audio file ({exc})') from exc
+    if len(x) == 0:
+        raise ValueError(f'{path}: the recording is empty')
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():  # one would leave the network's state NaN, and every reading after it
+        raise ValueError(
+            f'{path}: {bad.sum()} samples are NaN or inf, the first at {bad.argmax() / rate:.3f} s'
+        )
+    return x.mean(axis=1), int(rate)
+
+
+def estimate(recording, model_path, mouth_radius_m=None, spike_mm=SPIKE_THRESHOLD_MM):
+    x, rate = read_mono(recording)
+    model = load_model(model_path, DspConfig())
+    est = StreamingEstimator(model, rate, mouth_radius_m, spike_mm)
+    chunk = max(1, int(CHUNK_S * rate))
+    readings, frames = [], []
+    for i in range(0, len(x), chunk):
+        block = est.framer.push(est.resampler.push(x[i:i + chunk]))
+        frames.extend(block)
+        readings.extend(est.step_frame(f) for f in block)
+    return readings, np.array(frames), model.cfg
+
+
+def write_csv(readings, path):
+    with open(path, 'w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(['time_s', 'air_column_mm', 'pour_probability', 'physics_mm'])
+        for r in readings:
+            w.writerow(
+                [
+                    f'{r.time_s:.4f}',
+                    '' if r.air_column_mm is None else f'{r.air_column_mm:.2f}',
+                    f'{r.presence:.3f}',
+                    '' if r.physics_mm is None else f'{r.physics_mm:.2f}',
+                ]
+            )
+
+
+def show_spectrogram(ax, frames, dsp, t0, t1, top_khz=5.0):
+    """Draw (n_frames, bins) dB frames from t0 to t1 s, 70 dB of range, up to top_khz."""
+    top = int(top_khz * 1e3 / (dsp.sample_rate / dsp.n_fft))
+    vmax = frames.max()
+    ax.imshow(
+        frames[:, :top].T,
+        origin='lower',
+        aspect='auto',
+        cmap='magma',
+        extent=[t0, t1, 0, top_khz],
+        vmin=vmax - 70,
+        vmax=vmax,
+    )
+    ax.set_ylabel('frequency (kHz)')
+
+
+def plot(readings, frames, cfg, path, title=''):
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    t = np.array([r.time_s for r in readings])
+    ha = np.array([np.nan if r.air_column_mm is None else r.air_column_mm for r in readings])
+    phys = np.array([np.nan if r.physics_mm is None else r.physics_mm for r in readings])
+    fig, (ax0, ax1) = plt.subplots(
+        2, 1, figsize=(11, 6.5), sharex=True, gridspec_kw={'height_ratios': [3, 2]}
+    )
+    if len(frames):
+        show_spectrogram(ax0, frames, cfg.dsp, t[0], t[-1])
+    ax0.set_title(title or 'spectrogram and air column')
+    ax1.plot(t, ha, lw=1.5, label='PouringNet H_a')
+    if np.isfinite(phys).any():
+        ax1.plot(t, phys, lw=1, alpha=0.7, label='resonance tracker')
+    ax1.set_ylabel('air column H_a (mm)')
+    ax1.set_xlabel('time (s)')
+    ax1.grid(alpha=0.3)
+    ax1.legend(loc='upper right')
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

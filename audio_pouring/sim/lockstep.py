@@ -1,0 +1,157 @@
+"""
+The simulated pour loop in one process, in lockstep, without DDS.
+
+The same parts as the node graph (PouringScene as fake_mic_node,
+the streaming estimator as spectrogram_node + inference_node, PourController,
+SimArm as fake_arm_node), stepped one audio block at a time, so hundreds of
+pours run faster than real time for the benchmark. The node graph itself is
+exercised as separate processes by the closed-loop tests and `make demo`.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .scene import PouringScene
+from ..arm.sim_arm import ArmLimits
+from ..arm.sim_arm import SimArm
+from ..core.containers import Container
+from ..core.control import PourConfig
+from ..core.control import PourController
+from ..core.control import PourState
+from ..core.control import StopLead
+from ..core.estimator import StreamingEstimator
+from ..core.model import PouringNet
+
+ARM_DT = 0.004  # s, as fake_arm_node's 250 Hz
+SETTLE_S = 1.0  # after the arm is back, let the last drops land
+
+
+@dataclass
+class PourOutcome:
+    container: str
+    target_m: float
+    final_m: float  # true H_a once everything has landed
+    state: str
+    reason: str
+    stop_time_s: float  # from start
+    spilled_m3: float
+    error_m: float
+    error_m3: float  # volume error (+: too much liquid)
+    rate_at_stop: float  # m/s, the controller's H_a rate when it stopped
+    flow_at_stop: float  # m^3/s landing in the target when the controller stopped
+    # m: the level the controller stopped on (its last reading carried on to the stop)
+    # minus the true H_a then; None if it never had one
+    reading_error_at_stop: Optional[float]
+    stop_lead_after: float  # s: the controller's stop lead time, learned from this pour
+    trace: dict  # time series for plots
+
+
+def simulate_pour(
+    model: PouringNet,
+    container: Container,
+    target_m: float,
+    *,
+    compensation=True,
+    pour_cfg: PourConfig = None,
+    stop_lead: StopLead = None,
+    seed=0,
+    max_s=60.0,
+    record=False,
+    **scene_kwargs
+) -> PourOutcome:
+    """
+    One pour; scene_kwargs go to PouringScene (noise, snr_db, gain_db, ...).
+
+    stop_lead: the lead time the controller goes on from and learns into, as
+    pour_controller_node's does across its pours; None: pour_cfg's, afresh.
+    """
+    base = pour_cfg or PourConfig()
+    # (the controller is told the container, as pour_controller_node is by `container`)
+    cfg = PourConfig(
+        **{
+            **base.__dict__,
+            'target_air_column': target_m,
+            'stop_compensation': compensation,
+            'container': container,
+        }
+    )
+    scene = PouringScene(container, seed=seed, **scene_kwargs)
+    world, block_s = scene.world, scene.block_s
+    # the arm's steps fill each audio block exactly: t stays the sound's clock
+    arm_steps = int(round(block_s / ARM_DT))
+    arm_dt = block_s / arm_steps
+    arm = SimArm(cfg.start_pose, ArmLimits())
+    est = StreamingEstimator(model, scene.sample_rate, container.mouth_radius)
+    ctl = PourController(cfg, stop_lead)
+    t = 0.0
+    ctl.on_joints(t, arm.pos, arm.vel)
+    ctl.on_air_column(t, None)  # in lockstep, perception is alive by construction
+    ctl.start(t)
+    est.reset()
+    trace = {k: [] for k in ('t', 'true', 'pred', 'flow', 'tilt')}
+    done_at = flow_at_stop = true_at_stop = None
+    while t < max_s:
+        # the arm, at its own rate, following the controller's latest command
+        for _ in range(arm_steps):
+            arm.step(t, arm_dt)
+            t += arm_dt
+            ctl.on_joints(t, arm.pos, arm.vel)
+        tilt = arm.pos[cfg.tilt_joint]
+        audio = scene.step(tilt)
+        for r in est.push(audio):
+            ha = None if r.air_column_mm is None else r.air_column_mm / 1000.0
+            ctl.on_air_column(t, ha, r.time_s)  # est was reset at t = 0: the same clock
+            _send(ctl.tick(t), arm, t)
+            if record:
+                trace['pred'].append((t, np.nan if ha is None else ha))
+        _send(ctl.tick(t), arm, t)
+        if flow_at_stop is None and ctl.result.stop_time is not None:
+            flow_at_stop, true_at_stop = world.flow_in, world.air_column
+        if record:
+            for k, v in (
+                ('t', t),
+                ('true', world.air_column),
+                ('flow', world.flow_in),
+                ('tilt', tilt),
+            ):
+                trace[k].append(v)
+        if ctl.state in (PourState.DONE, PourState.ABORTED) and not arm.moving:
+            done_at = done_at or t
+            if t - done_at > SETTLE_S and world.flow_in == 0.0:
+                break
+    ctl.conclude()  # (its stream has ended by now, unless it rang on to max_s)
+    r = ctl.result
+    final = world.air_column
+    read_err = None
+    if r.air_column_at_stop is not None and true_at_stop is not None:
+        read_err = r.air_column_at_stop - true_at_stop
+    err_v = float(
+        container.volume_for_air_column(final) - container.volume_for_air_column(target_m)
+    )
+    return PourOutcome(
+        container.name,
+        target_m,
+        final,
+        ctl.state.value,
+        r.reason,
+        (r.stop_time or t) - (r.start_time or 0.0),
+        world.spilled,
+        final - target_m,
+        err_v,
+        r.rate_at_stop,
+        flow_at_stop,
+        read_err,
+        ctl.stop_lead_time,
+        trace,
+    )
+
+
+def _send(cmd, arm, t):
+    if cmd is None:
+        return
+    if cmd.kind == 'stop':
+        arm.stop(t)
+    else:
+        arm.move(t, cmd.positions, cmd.duration)

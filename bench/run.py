@@ -1,0 +1,503 @@
+"""
+`make bench`: the figures the README quotes, each written by this command.
+
+- bench/results/perception.json: the per-hop cost of the streaming path
+  (resample one hop of 44.1 kHz audio + one STFT frame + one model step, one
+  thread) against the paper's loop in the same run (every decision: resample
+  the last 4 s, STFT all of it, run the LSTM over all 251 frames from zero).
+- bench/results/accuracy.json: `audio-pouring evaluate` on the shipped models.
+- bench/results/closed_loop.json: simulated pours (closed_loop.simulate_pour,
+  lockstep, no DDS) to targets of 40-100 mm in 5 containers, 2 of them outside
+  the training geometry, with and without stop compensation, same seeds; and
+  the stop lead time that the uncompensated pours measure.
+- bench/results/latency.json: the node graph as separate processes over DDS:
+  audio chunk published -> air_column published -> stop command published, by
+  the DDS publication times, while pouring (audio_pouring/latency.py names the
+  chunk that completed each frame).
+- bench/results/mic_latency.json: mic_node on a PulseAudio virtual source:
+  capture (ADC time of a block's last sample) -> the block published.
+- bench/results/ur5_loop.json: pours through ur5_arm_node, the real ur_rtde
+  client and the loopback UR stand-in (audio_pouring.arm.ur_standin).
+"""
+
+import json
+from pathlib import Path
+import sys
+import time
+
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.dsp import Resampler
+from audio_pouring.core.dsp import spectrogram_db
+from audio_pouring.core.dsp import StftFramer
+from audio_pouring.core.estimator import ModelReadout
+from audio_pouring.core.model import load_model
+from audio_pouring.core.model import members_of
+from audio_pouring.core.spikes import SPIKE_THRESHOLD_MM
+from audio_pouring.resources import default_model_path
+import numpy as np
+from scipy import signal
+import torch
+
+RESULTS = Path(__file__).resolve().parent / 'results'
+RATE = 44100
+
+
+def _pct(ms):
+    return {'p50': float(np.percentile(ms, 50)), 'p99': float(np.percentile(ms, 99))}
+
+
+def _per_hop_ms(model, audio, n_hops):
+    """Time resample one hop + STFT frame + model step and readout, per hop, on one thread."""
+    resampler, framer, net = Resampler(RATE), StftFramer(model.cfg.dsp), ModelReadout(model)
+    hop_in = model.cfg.dsp.hop * RATE / model.cfg.dsp.sample_rate  # 705.6 samples
+    per_hop, pos = [], 0
+    for k in range(n_hops + 50):
+        end = int(round((k + 1) * hop_in))
+        chunk = audio[pos:end]
+        pos = end
+        t0 = time.perf_counter()
+        for frame in framer.push(resampler.push(chunk)):
+            net.step(frame)
+        dt = (time.perf_counter() - t0) * 1e3
+        if k >= 50:  # the first hops only fill the window
+            per_hop.append(dt)
+    return per_hop
+
+
+def _sim_block_ms(n_blocks=1500):
+    """Time fake_mic_node's work per block: the liquid world and its sound, 44.1 kHz."""
+    from audio_pouring.core.containers import load_containers
+    from audio_pouring.core.control import PourConfig
+    from audio_pouring.resources import default_containers_file
+    from audio_pouring.sim.scene import PouringScene
+
+    scene = PouringScene(load_containers(default_containers_file())['glass'], sample_rate=RATE)
+    cfg = PourConfig()
+    times = []
+    for k in range(n_blocks):  # a pour: the tilt rising at the controller's default speed
+        tilt = cfg.start_pose[cfg.tilt_joint] + cfg.tilt_speed * k * scene.block_s
+        t0 = time.perf_counter()
+        scene.step(tilt)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return times, scene.block_s
+
+
+def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
+    """
+    Time the streaming path against the paper's loop, in one run.
+
+    The paper's loop runs one LSTM (the paper's model); the streaming path runs
+    the shipped model, an ensemble, and one of its members for comparison.
+    """
+    torch.set_num_threads(1)
+    audio = 0.05 * rng.standard_normal(RATE * 60)
+    lstm = members_of(model)[0]
+    per_hop = _per_hop_ms(model, audio, n_hops)
+    one_member = _per_hop_ms(lstm, audio, n_hops)
+    paper = []
+    window = 4 * RATE
+    with torch.no_grad():
+        for k in range(n_paper):
+            start = (k * 7919) % (len(audio) - window)
+            t0 = time.perf_counter()
+            x16 = signal.resample_poly(audio[start:start + window], 160, 441)
+            # centred frames as librosa's default makes them: 4 s -> 251 frames
+            x16 = np.pad(x16, model.cfg.dsp.n_fft // 2)
+            frames = spectrogram_db(x16, model.cfg.dsp)
+            lstm(torch.from_numpy(frames)[None])
+            paper.append((time.perf_counter() - t0) * 1e3)
+    res = {
+        'per_hop_ms': _pct(per_hop),
+        'members': len(members_of(model)),
+        'per_hop_one_member_ms': _pct(one_member),
+        'paper_loop_ms': _pct(paper),
+        'frames_per_paper_decision': int(len(frames)),
+        'hop_ms': 1e3 * model.cfg.dsp.hop_s,
+        'input_rate_hz': RATE,
+        'threads': 1,
+    }
+    res['speedup_p50'] = res['paper_loop_ms']['p50'] / res['per_hop_ms']['p50']
+    sim, block_s = _sim_block_ms()
+    res['sim_block_ms'] = {**_pct(sim), 'block_ms': 1e3 * block_s}
+    return res
+
+
+# wide_jar and tall_vase are outside the model's training geometry
+CLOSED_LOOP_CONTAINERS = ('glass', 'tapered_cup', 'mug', 'tall_glass', 'wide_jar', 'tall_vase')
+CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40 .. 100 mm
+
+
+# s: the median lead of this bench's uncompensated pours without the approach (4aab406)
+# and with it at a fixed speed (e62bf69), as the approach's own is PourConfig's
+# stop_lead_time
+NO_APPROACH_LEAD_S = 0.365
+FIXED_APPROACH_LEAD_S = 0.26
+
+
+def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
+    from audio_pouring.core.control import PourConfig
+    from audio_pouring.core.control import StopLead
+    from audio_pouring.sim.lockstep import simulate_pour
+
+    rows = {
+        'compensated': [],
+        'uncompensated': [],
+        'learned_lead': [],
+        'no_approach': [],
+        'fixed_approach': [],
+    }
+    configs = {
+        'no_approach': PourConfig(approach_time=0.0, stop_lead_time=NO_APPROACH_LEAD_S),
+        'fixed_approach': PourConfig(
+            approach_rate=0.0, approach_flow=0.0, stop_lead_time=FIXED_APPROACH_LEAD_S
+        ),
+    }
+    for name in CLOSED_LOOP_CONTAINERS:
+        c = containers[name]
+        lead = StopLead(PourConfig().stop_lead_time)
+        for j, target in enumerate(targets):
+            if target >= c.height - 0.01 or c.volume_for_air_column(target) > 400e-6:
+                continue  # the source holds 450 mL; keep every pour reachable
+            for mode in rows:
+                # learned_lead: as pour_controller_node pours again and again into one
+                # container, each pour starts from the lead time its earlier pours taught
+                learned = mode == 'learned_lead'
+                lead_before = lead.time
+                o = simulate_pour(
+                    model,
+                    c,
+                    target,
+                    compensation=mode != 'uncompensated',
+                    pour_cfg=configs.get(mode),
+                    stop_lead=lead if learned else None,
+                    seed=1000 + j,
+                )
+                rows[mode].append(o)
+                log(
+                    f'{mode:14s} {name:10s} target {target * 1e3:5.1f} mm: '
+                    f'final {o.final_m * 1e3:6.1f} mm '
+                    f'({o.error_m * 1e3:+5.1f} mm, {o.error_m3 * 1e6:+5.1f} mL) {o.state}, '
+                    f'stop at {o.stop_time_s:.1f} s'
+                    + (f', lead {lead_before:.3f} -> {o.stop_lead_after:.3f} s' if learned else '')
+                )
+
+    def summary(outs):
+        e = np.array([abs(o.error_m) for o in outs]) * 1e3
+        v = np.array([abs(o.error_m3) for o in outs]) * 1e6
+        flows = [1e6 * (o.flow_at_stop or 0.0) for o in outs]
+        read = [o for o in outs if o.reading_error_at_stop is not None]
+        read_mm = np.array([o.reading_error_at_stop for o in read]) * 1e3
+        return {
+            'n': len(outs),
+            'mean_mm': float(e.mean()),
+            'max_mm': float(e.max()),
+            'mean_ml': float(v.mean()),
+            'max_ml': float(v.max()),
+            'done': sum(o.state == 'DONE' for o in outs),
+            'mean_stop_time_s': float(np.mean([o.stop_time_s for o in outs])),
+            'spilled': sum(o.spilled_m3 > 0 for o in outs),
+            'flow_at_stop_ml_s': {
+                'p50': float(np.median(flows)),
+                'max': float(np.max(flows)),
+            },
+            'per_container_mean_mm': {
+                n: float(np.mean([abs(o.error_m) * 1e3 for o in outs if o.container == n]))
+                for n in CLOSED_LOOP_CONTAINERS
+            },
+            'reading_error_at_stop_mm': {
+                'n': len(read),
+                'mean': float(read_mm.mean()),
+                'mean_abs': float(np.abs(read_mm).mean()),
+                'max_abs': float(np.abs(read_mm).max()),
+            },
+        }
+
+    res = {mode: summary(outs) for mode, outs in rows.items()}
+    # What the uncompensated pours say the lead time is: overshoot / rate at the stop.
+    leads = [
+        (o.final_m - o.target_m) / o.rate_at_stop
+        for o in rows['uncompensated']
+        if o.rate_at_stop and o.rate_at_stop < 0
+    ]
+    res['containers'] = list(CLOSED_LOOP_CONTAINERS)
+    res['measured_stop_lead_time_s'] = float(np.median(leads)) if leads else None
+    res['configured_stop_lead_time_s'] = PourConfig().stop_lead_time
+    res['no_approach_stop_lead_time_s'] = NO_APPROACH_LEAD_S
+    res['fixed_approach_stop_lead_time_s'] = FIXED_APPROACH_LEAD_S
+    return res
+
+
+LATENCY_TARGETS = (0.05, 0.06, 0.07, 0.08, 0.09, 0.10)  # m: one stop command each
+
+
+def latency(log=print, targets=LATENCY_TARGETS):
+    from audio_pouring.graph.processes import NodeProcesses
+    from audio_pouring.graph.processes import pour_graph
+    from audio_pouring.graph.processes import Session
+
+    from .dds_floor import HOPS
+
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass')
+        for hop in HOPS:
+            procs.start('dds_floor', {'hop': hop}, name=f'dds_floor_{hop}')
+        with Session(procs) as s:
+            s.wait_connected()
+            s.spin_until(lambda: s.node.floor, 30.0, 'the dds_floor relays')
+            recs = []
+            for target in targets:
+                s.reset_world()
+                recs.append(s.pour(target))
+            # while pouring: not the burst that this monitor's joining the graph sets off
+            windows = [(r.start_t, r.states[-1][0]) for r in recs]
+            frame, agreement = s.node.frame_latencies(windows)
+            frame = frame * 1e3
+            floor = s.node.floor_latencies(windows) * 1e3
+            stop = np.array(s.node.stop_latency) * 1e3
+    res = {
+        'e2e_ms': _pct(stop) if len(stop) else None,
+        'stop_events': len(stop),
+        'audio_to_air_column_ms': _pct(frame),
+        'frames': int(len(frame)),
+        # the same two hops with no work in them, in the same run (dds_floor.py)
+        'dds_floor_ms': _pct(floor),
+        'dds_floor_messages': int(len(floor)),
+        'hop_ms': 16.0,
+        # the share of the frames whose stamps named the chunk that the pairing fitted
+        'pairing_agreement': agreement,
+    }
+    log(
+        'audio published -> air_column published: p50 '
+        f"{res['audio_to_air_column_ms']['p50']:.2f} ms, "
+        f"p99 {res['audio_to_air_column_ms']['p99']:.2f} ms over {len(frame)} frames; "
+        f"the bare two hops: p50 {res['dds_floor_ms']['p50']:.2f} ms, "
+        f"p99 {res['dds_floor_ms']['p99']:.2f} ms; "
+        f"audio -> stop command: {', '.join(f'{x:.2f}' for x in stop)} ms"
+    )
+    return res
+
+
+def mic_latency(log=print, seconds=20.0):
+    """mic_node on the PulseAudio virtual source: ADC time of a block's last sample -> publish."""
+    import tempfile
+
+    from audio_pouring.audio.virtual_mic import VirtualSource
+    from audio_pouring.bags.reader import render_test_pour
+    from audio_pouring.graph.processes import NodeProcesses
+    from audio_pouring.graph.processes import Session
+    import soundfile as sf
+
+    clip, _ = render_test_pour('pour_glass')
+    with VirtualSource(RATE) as vs, NodeProcesses() as procs:
+        wav = Path(tempfile.mkdtemp()) / 'pour.wav'
+        sf.write(wav, clip.audio, RATE, subtype='FLOAT')
+        procs.start(
+            'mic_node', {'device': 'pulse'}, env={'XDG_RUNTIME_DIR': vs.env['XDG_RUNTIME_DIR']}
+        )
+        with Session(procs) as s:
+            diag = s.node.diagnostics
+            s.spin_until(lambda: 'mic_node' in diag and diag['mic_node'][0] == 0, 30.0, 'capture')
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                player = vs.play(wav)
+                s.spin_until(lambda: player.poll() is not None, 30.0, 'playback')
+            first = int(diag['mic_node'][2]['blocks'])
+            s.spin_until(lambda: int(diag['mic_node'][2]['blocks']) > first, 5.0, 'diagnostics')
+            values = diag['mic_node'][2]
+    res = {
+        'capture_to_publish_ms': {
+            'p50': float(values['latency_p50_ms']),
+            'p99': float(values['latency_p99_ms']),
+        },
+        'blocks': int(values['blocks']),
+        'block_ms': 1e3 * 512 / RATE,
+        'lost_time_s': float(values['lost_time_s']),
+    }
+    log(
+        f"mic_node capture -> publish: p50 {res['capture_to_publish_ms']['p50']:.2f} ms, "
+        f"p99 {res['capture_to_publish_ms']['p99']:.2f} ms over {res['blocks']} blocks"
+    )
+    return res
+
+
+UR5_TARGETS = (0.04, 0.06, 0.08, 0.10)
+UR5_WARM_UP_TARGET = 0.07  # unscored, as a user's first pour of the day
+
+
+def ur5_loop(log=print, targets=UR5_TARGETS, host='127.0.0.19'):
+    """Pour through ur5_arm_node, ur_rtde and the loopback UR stand-in."""
+    from audio_pouring.arm.ur_standin import URStandInProcess
+    from audio_pouring.core.control import PourConfig
+    from audio_pouring.graph.processes import NodeProcesses
+    from audio_pouring.graph.processes import pour_graph
+    from audio_pouring.graph.processes import Session
+
+    pours = []
+    with URStandInProcess(host, q0=PourConfig().start_pose) as standin, NodeProcesses() as procs:
+        standin.start()
+        pour_graph(procs, 'glass', arm_node=None)
+        with Session(procs) as s:
+            s.add_ur5_arm(host, {'link_timeout': 0.3})
+            s.reset_world()
+            warm_up = s.pour(UR5_WARM_UP_TARGET)  # the controller learns its stop lead
+            warm_up_mm = (warm_up.final_m - UR5_WARM_UP_TARGET) * 1e3
+            log(f'ur5 stand-in, warm-up pour: {warm_up_mm:+.1f} mm')
+            for target in targets:
+                s.reset_world()
+                rec = s.pour(target)
+                pours.append(
+                    {
+                        'target_mm': target * 1e3,
+                        'final_mm': rec.final_m * 1e3,
+                        'error_mm': (rec.final_m - target) * 1e3,
+                        'state': rec.final_state,
+                        'perception_error_before_stop_mm': rec.perception_error_before_stop()
+                        * 1e3,
+                    }
+                )
+                log(f'ur5 stand-in: {pours[-1]}')
+            diag = s.node.diagnostics
+            lead = float(
+                diag.get('pour_controller_node', (0, '', {}))[2].get('stop_lead_time_s', 'nan')
+            )
+            gap = float(diag.get('ur5_arm_node', (0, '', {}))[2].get('max_clock_gap_ms', 'nan'))
+    errors = np.abs([p['error_mm'] for p in pours])
+    return {
+        'container': 'glass',
+        'pours': pours,
+        'mean_abs_mm': float(errors.mean()),
+        'max_abs_mm': float(errors.max()),
+        'within_3mm': int((errors <= 3.0).sum()),
+        'learned_stop_lead_time_s': lead,
+        'max_robot_clock_gap_ms': gap,
+    }
+
+
+REAL_RECORDING = (
+    Path(__file__).resolve().parent.parent.parent
+    / 'shared'
+    / 'data'
+    / 'real'
+    / 'pouring_water_in_a_glass.wav'
+)
+REAL_POUR_S = (10.7, 19.2)  # from the recording's README
+LOCK_S = 0.5  # judged from this long after the first reading
+
+
+def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
+    """
+    Score the one real pour: a steady fall during it, no reading outside it.
+
+    The jumps are counted as published (spikes filtered) and as the network gives them.
+    """
+    from audio_pouring.analysis.estimate import estimate
+
+    def air_column(spike_mm):
+        readings, _, _ = estimate(path, model_path, mouth_radius_m, spike_mm)
+        ha = [np.nan if r.air_column_mm is None else r.air_column_mm for r in readings]
+        return np.array([r.time_s for r in readings]), np.array(ha)
+
+    t, ha = air_column(SPIKE_THRESHOLD_MM)
+    inside = (t >= REAL_POUR_S[0]) & (t <= REAL_POUR_S[1])
+    read = np.isfinite(ha)
+    first = t[inside & read].min() if (inside & read).any() else np.inf
+    locked = inside & (t >= first + LOCK_S)
+    seq = ha[locked]
+
+    def frame_jumps(seq):  # between consecutive 16 ms frames that both have a reading
+        j = np.abs(np.diff(seq))
+        return j[np.isfinite(j)]
+
+    jumps, raw = frame_jumps(seq), frame_jumps(air_column(0.0)[1][locked])
+    slope = (
+        np.polyfit(t[locked & read], ha[locked & read], 1)[0]
+        if (locked & read).sum() > 2
+        else np.nan
+    )
+    # a margin of 0.5 s at each end: the README's times are "about"
+    outside = (t < REAL_POUR_S[0] - 0.5) | (t > REAL_POUR_S[1] + 0.5)
+    return {
+        'mouth_radius_m': mouth_radius_m,
+        'lock_on_s': float(first - REAL_POUR_S[0]),
+        'judged_after_s': LOCK_S,
+        'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
+        'max_jump_mm': float(jumps.max()) if len(jumps) else None,
+        'jumps_over_10mm': int((jumps > 10).sum()),
+        'jumps_over_5mm': int((jumps > 5).sum()),
+        'raw_max_jump_mm': float(raw.max()) if len(raw) else None,
+        'raw_jumps_over_5mm': int((raw > 5).sum()),
+        'trend_mm_per_s': float(slope),
+        'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
+        'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,
+        'reading_fraction_outside_pour': float(read[outside].mean()),
+    }
+
+
+SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency', 'mic', 'ur5')
+
+
+def main(argv=None):
+    """Run every section, or those named: `python -m bench.run closed_loop`."""
+    argv = sys.argv[1:] if argv is None else argv
+    unknown = set(argv) - set(SECTIONS)
+    if unknown:
+        print(f'unknown sections {sorted(unknown)}; known: {SECTIONS}', file=sys.stderr)
+        return 2
+    todo = argv or SECTIONS
+    torch.set_num_threads(1)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    model_path = default_model_path()
+    model = load_model(model_path, DspConfig())
+
+    def write(name, res):
+        (RESULTS / f'{name}.json').write_text(json.dumps(res, indent=2))
+
+    if 'perception' in todo:  # first, while nothing else runs
+        res = perception(model)
+        write('perception', res)
+        print(
+            f"per hop ({res['members']} members): p50 {res['per_hop_ms']['p50']:.3f} ms, "
+            f"p99 {res['per_hop_ms']['p99']:.3f} ms (one member: "
+            f"{res['per_hop_one_member_ms']['p50']:.3f}, "
+            f"{res['per_hop_one_member_ms']['p99']:.3f} ms); "
+            f"paper loop: p50 {res['paper_loop_ms']['p50']:.2f} ms, "
+            f"p99 {res['paper_loop_ms']['p99']:.2f} ms; "
+            f"speedup (p50) {res['speedup_p50']:.1f}x; fake_mic simulator per "
+            f"{res['sim_block_ms']['block_ms']:.0f} ms block: "
+            f"p50 {res['sim_block_ms']['p50']:.2f} ms, p99 {res['sim_block_ms']['p99']:.2f} ms"
+        )
+    if 'real' in todo and not REAL_RECORDING.is_file():
+        # (it lives in ../shared beside a source checkout, not in the package)
+        print(f'real recording: {REAL_RECORDING} not found; real_audio.json left as it was')
+    elif 'real' in todo:
+        real = real_recording(model_path)
+        write('real_audio', real)
+        print('real recording:', json.dumps(real))
+    if 'accuracy' in todo:
+        from audio_pouring.learn.evaluate import evaluate
+        from tools.model_card import write_card
+
+        models = {'lstm': model_path}
+        for kind, name in (('gru', 'audio_gru.pt'), ('fc', 'audio_fc.pt')):
+            if (model_path.parent / name).is_file():
+                models[kind] = model_path.parent / name
+        evaluate(models, out=RESULTS / 'accuracy.json')
+        print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
+    if 'closed_loop' in todo:
+        from audio_pouring.core.containers import load_containers
+        from audio_pouring.resources import default_containers_file
+
+        cl = closed_loop(model, load_containers(default_containers_file()))
+        write('closed_loop', cl)
+        print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
+    if 'latency' in todo:
+        write('latency', latency())
+    if 'mic' in todo:
+        write('mic_latency', mic_latency())
+    if 'ur5' in todo:
+        write('ur5_loop', ur5_loop())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

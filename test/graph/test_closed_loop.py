@@ -1,0 +1,307 @@
+"""
+The whole loop, every node in its own process, over real DDS (loopback).
+
+fake_arm_node + fake_mic_node (the liquid world) + spectrogram_node +
+inference_node (the shipped model) + pour_controller_node, started by the
+orchestrator; an in-process monitor starts pours and watches the truth.
+"""
+
+import os
+import shutil
+import signal
+import time
+
+from audio_pouring.core import ur5
+from audio_pouring.core.containers import load_containers
+from audio_pouring.core.control import PourConfig
+from audio_pouring.graph.processes import NodeProcesses
+from audio_pouring.graph.processes import pour_graph
+from audio_pouring.graph.processes import Session
+from audio_pouring.resources import default_containers_file
+import numpy as np
+import pytest
+
+# glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
+# 240 mm tall) is outside it.
+TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
+# The acceptance bar, 3 mm (issue 3). With the approach (the tilt slowing near the
+# stop), 35 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
+# 2.3 mm; with its rate cap (approach_rate), 8 more beside a busy core: within 1.9 mm;
+# with its flow cap (approach_flow), 15 more: within 2.7 mm. The tall vase's misses came
+# from the stop lead learned on the first pour: its level heard settling is off by up
+# to 2-3 mm in this mouth, outside the training geometry, and at the vase's 18-25 mm/s
+# at the stop a lead off by 0.1 s misses by 2 mm or more. With the first pour's lead
+# taken in whole, 6 runs on 2026-12-18 scored 14 pours from -1.4 to +6.0 mm, 2 runs
+# stopped beyond 4 mm (a first pour that said 0.52 s set the lead to 0.47); with the configured
+# lead kept in the fit (StopLead), 10 runs that day: 30 pours from -2.8 to +2.5 mm
+# (mean |error| 0.85), and the glass 18 from -2.1 to +1.8. Before the approach the vase
+# missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop); a CI
+# run once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s
+# lead).
+TOLERANCE_M = 0.003
+# Each pour's stream ends in drops, as a real pour's does (the lip drains): they
+# ring the air column while the arm returns, and must read as no pour, neither
+# as liquid nor into the stop lead the controller learns. In lockstep (glass,
+# tall_vase and wide_jar, 30 drops/s decaying over 1.2 s) the pours ended
+# exactly as with a clean end.
+DRIPS = {'drip_rate': 20.0, 'drip_decay': 0.8}
+
+
+def _stop_line(procs) -> str:
+    """Return the controller's account of its last stop: reading, rate, level heard, lead."""
+    lines = [x for x in procs.log('pour_controller_node').splitlines() if 'stopped at' in x]
+    return lines[-1].split(']: ', 1)[-1] if lines else 'no stop logged'
+
+
+@pytest.mark.parametrize('container', sorted(TARGETS))
+def test_pours_stop_on_target(container):
+    containers = load_containers(default_containers_file())
+    with NodeProcesses() as procs:
+        pour_graph(procs, container, mic=DRIPS)
+        with Session(procs) as s:
+            s.wait_connected()
+            # a first pour, not scored: the controller learns its stop lead time
+            # from it (README, "The stop lead time learns")
+            s.reset_world()
+            first = s.pour(0.07)
+            print(
+                f'{container} first pour to 70 mm: {(first.final_m - 0.07) * 1e3:+.1f} mm; '
+                + _stop_line(procs)
+            )
+            for target in TARGETS[container]:
+                s.reset_world()
+                rec = s.pour(target)
+                err = rec.final_m - target
+                ml = (
+                    containers[container].volume_for_air_column(rec.final_m)
+                    - containers[container].volume_for_air_column(target)
+                ) * 1e6
+                print(
+                    f'{container} target {target * 1e3:.0f} mm: final {rec.final_m * 1e3:.1f} mm '
+                    f'({err * 1e3:+.1f} mm, {ml:+.1f} mL), {rec.final_state}; readings - truth '
+                    f'over the last 1 s before the stop '
+                    f'{rec.perception_error_before_stop() * 1e3:+.1f} mm; ' + _stop_line(procs)
+                )
+                assert rec.final_state == 'DONE', rec.states
+                assert abs(err) <= TOLERANCE_M
+                assert rec.spilled_m3 == 0.0
+
+
+def test_killing_the_mic_aborts_within_perception_timeout():
+    timeout = 0.25
+    # One CI run aborted here 174 ms after the kill on 'no joint_states for more
+    # than 0.200 s': the kill had blacked out the arm's shared-memory delivery to
+    # the controller (rosenv; user data now goes over UDP)
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass', controller={'perception_timeout': timeout})
+        with Session(procs) as s:
+            s.wait_connected()
+            s.pour_until_heard()
+            procs.kill('fake_mic_node', signal.SIGKILL)
+            killed = time.monotonic()
+            s.spin_until(lambda: s.node.state.startswith('ABORTED'), 5.0, 'ABORTED')
+            took = time.monotonic() - killed
+            arm = s.node.diagnostics.get('fake_arm_node', (None, '', {}))[2]
+            print(
+                f'aborted {took * 1e3:.0f} ms after the mic died: {s.node.state}; the arm '
+                f"went {arm.get('max_tick_gap_ms', '?')} ms at most without joint_states"
+            )
+            assert 'stale perception' in s.node.state
+            assert took <= timeout + 0.05
+
+
+def test_an_arm_whose_joints_have_other_names_pours_when_the_nodes_are_told_them():
+    names = [f'ur5_{n}' for n in ur5.JOINTS]  # a driver with a tf prefix
+    with NodeProcesses() as procs:
+        told = {'joint_names': names}
+        pour_graph(procs, 'glass', arm=told, controller=told, mic=told)
+        with Session(procs) as s:
+            s.wait_connected()
+            s.pour_until_heard(0.5)  # the stream runs: the arm tilted on the commands
+            assert s.node.joint_log[-1][1] > 0.01
+
+
+def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_meanwhile():
+    # Two CI runs aborted healthy pours on 'no joint_states for more than 0.2 s'
+    # on a slow host: after a stall of its own the controller judged the arm
+    # from a queue it had not read yet.
+    stall_s = 0.8
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass')
+        with Session(procs) as s:
+            s.wait_connected()
+            s.pour_until_heard(0.5)
+            n = s.node
+            arm = n.diagnostics
+            s.spin_until(lambda: 'fake_arm_node' in arm, 10.0, 'the arm diagnostics')
+            deadman_stops = int(arm['fake_arm_node'][2]['deadman_stops'])
+            controller = procs.procs['pour_controller_node']
+            controller.send_signal(signal.SIGSTOP)
+            stopped = n.t()
+            s.spin_for(stall_s)  # the fault injected: the controller process is frozen
+            controller.send_signal(signal.SIGCONT)
+            resumed = n.t()
+            s.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), 60.0, 'the pour to end')
+            assert n.state == 'DONE', n.state
+            # The arm's own count says its deadman stopped it, and its own clock that
+            # it kept publishing meanwhile. Two CI runs' test process heard no
+            # joint_states of the stall's last 0.4 s (best effort, depth 5), by receipt
+            # times or by the arm's stamps; those it heard show the arm still.
+            try:
+                s.spin_until(
+                    lambda: int(arm['fake_arm_node'][2]['deadman_stops']) > deadman_stops,
+                    5.0,
+                    "the deadman's stop in the arm's diagnostics",
+                )
+            except TimeoutError as exc:
+                # A local clean-clone run on 2026-12-17 ended here, most likely on the shared
+                # memory a day of SIGKILLed nodes had left (rosenv; NodeProcesses now cleans
+                # it): keep the evidence (the arm's counters, the joint_states near the stall).
+                near = [j for j in n.joint_log if stopped - 0.5 < j[3] < resumed + 0.5]
+                raise AssertionError(
+                    f"{exc}; before the stall {deadman_stops}; the arm's diagnostics "
+                    f"{arm['fake_arm_node']}; stall {stopped:.3f}-{resumed:.3f}; "
+                    f'{len(near)} joint_states heard near it, fastest '
+                    f'{max((j[1] for j in near), default=0.0):.4f}'
+                ) from exc
+            gap_ms = float(arm['fake_arm_node'][2]['max_tick_gap_ms'])
+            print(f"the arm's longest gap between joint_states while moving: {gap_ms:.0f} ms")
+            assert gap_ms < 1e3 * stall_s / 2
+            during = [v for _, v, _, stamp in n.joint_log if stopped + 0.4 < stamp < resumed]
+            stamps = np.array([j[3] for j in n.joint_log])
+            gaps = np.diff(stamps[(stamps > stopped - 1.0) & (stamps < resumed + 1.0)])
+            print(f'longest gap in the joint_states heard near it: {gaps.max(initial=0):.3f} s')
+            fastest = max(during, default=0.0)
+            print(f'{len(during)} joint_states heard late in the stall, max speed {fastest:.4f}')
+            assert fastest < 1e-4
+
+
+def test_killing_the_controller_lets_the_deadman_stop_the_arm():
+    deadman, decel = 0.2, 4.0
+    with NodeProcesses() as procs:
+        pour_graph(procs, 'glass', arm={'deadman_timeout': deadman, 'stop_deceleration': decel})
+        with Session(procs) as s:
+            s.wait_connected()
+            s.pour_until_heard(0.5)
+            n = s.node
+            assert n.joint_log[-1][1] > 0.01  # it is tilting
+            procs.kill('pour_controller_node', signal.SIGKILL)
+            killed = n.t()
+            s.spin_until(
+                lambda: n.joint_log[-1][0] > killed and n.joint_log[-1][1] < 1e-4,
+                5.0,
+                'the arm to stop',
+            )
+            # on the arm's own stamps (same clock), so that a stall of this process
+            # does not count: a CI run once heard the stop 3 s late here
+            stamps = np.array([j[3] for j in n.joint_log])
+            q = np.array([j[2] for j in n.joint_log])
+            k = int(np.searchsorted(stamps, killed))  # the first state after the kill
+            still = next(i for i in range(k, len(stamps)) if n.joint_log[i][1] < 1e-4)
+            travel = float(np.abs(q[still] - q[max(k - 1, 0)]).max())
+            print(
+                f'arm still {(stamps[still] - killed) * 1e3:.0f} ms and {travel * 1e3:.1f} mrad '
+                'after the controller died (arm stamps)'
+            )
+            # the last command's deadline + braking from the tilt speed, + one message;
+            # and no further than the tilt speed goes in that time
+            allowed_s = deadman + 0.05 / decel + 0.05
+            assert stamps[still] - killed <= allowed_s
+            assert travel <= PourConfig().tilt_speed * allowed_s
+
+
+def _rejected(results):
+    return len(results) == 1 and not results[0].successful and results[0].reason
+
+
+@pytest.mark.parametrize(
+    'value, why', [(-0.02, 'model span'), (0.5, 'container height'), ('0.05', 'type')]
+)
+def test_bad_targets_are_rejected_with_a_reason_and_change_nothing(value, why):
+    with NodeProcesses() as procs:
+        procs.start('pour_controller_node', {'container': 'glass', 'target_air_column': 0.06})
+        with Session(procs) as s:
+            s.spin_until(s.node.param_client.service_is_ready, 30.0, 'the controller')
+            results = s.set_controller_params(target_air_column=value)
+            assert _rejected(results), results
+            print(f'{value!r}: {results[0].reason}')
+            from rcl_interfaces.srv import GetParameters
+
+            cli = s.node.create_client(GetParameters, 'pour_controller_node/get_parameters')
+            s.spin_until(cli.service_is_ready, 10.0, 'get_parameters')
+            got = s.call(cli, GetParameters.Request(names=['target_air_column']))
+            assert got.values[0].double_value == pytest.approx(0.06)
+
+
+@pytest.mark.parametrize('value', ['-0.02', '0.5', 'abc'])
+def test_bad_targets_are_refused_at_start_up(value):
+    with NodeProcesses() as procs:
+        procs.start('pour_controller_node', {'container': 'glass', 'target_air_column': value})
+        assert procs.reap('pour_controller_node') != 0
+        log = procs.log('pour_controller_node')
+        assert 'target_air_column' in log, log[-2000:]
+
+
+def test_a_target_volume_sets_the_air_column_target_through_the_container():
+    glass = load_containers(default_containers_file())['glass']
+    with NodeProcesses() as procs:
+        procs.start('pour_controller_node', {'container': 'glass'})
+        with Session(procs) as s:
+            n = s.node
+            s.spin_until(n.param_client.service_is_ready, 30.0, 'the controller')
+            results = s.set_controller_params(target_volume=10000.0)
+            assert _rejected(results) and 'capacity' in results[0].reason, results
+            assert s.set_controller_params(target_volume=100.0)[0].successful
+            want = float(glass.air_column_for_volume(100e-6))
+
+            def target():
+                d = n.diagnostics.get('pour_controller_node')
+                return float(d[2]['target_air_column']) if d else None
+
+            s.spin_until(
+                lambda: target() is not None and abs(target() - want) < 1e-5, 10.0, 'the target'
+            )
+            print(f'100 mL in the glass -> target H_a {want * 1e3:.1f} mm')
+
+
+def test_the_orchestrator_removes_its_logs_after_a_clean_run_and_keeps_them_after_an_error():
+    with NodeProcesses() as procs:
+        procs.start('fake_arm_node')
+    assert not procs.workdir.exists()
+    with pytest.raises(RuntimeError), NodeProcesses() as failed:
+        failed.start('fake_arm_node')
+        raise RuntimeError('a failing test')
+    assert (failed.workdir / 'fake_arm_node.log').is_file()
+    shutil.rmtree(failed.workdir)
+    with NodeProcesses(keep_logs=True) as kept:
+        pass
+    assert kept.workdir.is_dir()
+    shutil.rmtree(kept.workdir)
+
+
+def test_a_node_started_with_sigint_ignored_still_stops_on_an_early_sigint():
+    # A local CI run, started as a background job, ran the tests with SIGINT ignored,
+    # and the nodes inherited it: a SIGINT sent during a node's imports was lost, and
+    # the node spun on until it was killed.
+    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with NodeProcesses() as procs:
+            procs.start('fake_arm_node')  # and stopped at once, mid-import
+    finally:
+        signal.signal(signal.SIGINT, inherited)
+    assert not procs.hung
+    assert not procs.workdir.exists()
+
+
+def test_a_node_that_dies_after_the_last_check_fails_the_block_and_keeps_its_log():
+    # it used to end the block cleanly, its log deleted with the folder
+    joined = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_LOG_DIR')}
+    with pytest.raises(RuntimeError, match=r"\['fake_arm_node'\]"), NodeProcesses() as procs:
+        arm = procs.start('fake_arm_node')
+        procs.start('fake_mic_node')
+        arm.send_signal(signal.SIGABRT)
+        arm.wait(timeout=10)
+    assert (procs.workdir / 'fake_arm_node.log').is_file()
+    shutil.rmtree(procs.workdir)
+    # the graph's variables do not outlive it (its log folder is gone)
+    assert {k: os.environ.get(k) for k in joined} == joined

@@ -1,0 +1,128 @@
+"""The orchestrator's own care: what a killed node leaves behind on this machine."""
+
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from audio_pouring.graph.env import ros_env
+from audio_pouring.graph.processes import NodeProcesses
+import pytest
+
+SHM = Path('/dev/shm')
+
+
+def segments():
+    # a participant's segment and its lock; the port files are shared by all
+    return {p.name for p in SHM.glob('fastrtps_*') if not p.name.startswith('fastrtps_port')}
+
+
+def test_a_killed_node_leaves_no_shared_memory_behind():
+    before = segments()
+    with NodeProcesses() as procs:
+        procs.start('spectrogram_node')
+        deadline = time.monotonic() + 30.0
+        while not segments() - before:
+            assert time.monotonic() < deadline, 'the node made no shared-memory segment'
+            procs.check_alive()
+            time.sleep(0.05)
+        theirs = segments() - before
+        procs.kill('spectrogram_node', signal.SIGKILL)
+        assert theirs <= segments()  # SIGKILL left them: Fast DDS could not close them
+    assert not theirs & segments()
+
+
+ENDING_NODE = """
+import os
+import signal
+import sys
+import time
+import rclpy
+import rclpy.signals
+from rclpy.node import Node
+from audio_pouring.nodes.common import run
+
+
+class Ends(Node):
+    def __init__(self):
+        super().__init__('ends')
+        self.create_timer(0.01, self.tick)
+
+    def tick(self):
+        if sys.argv[1] == 'in_shutdown':
+            rclpy.try_shutdown()
+        elif sys.argv[1] == 'on_sigint':
+            # The SIGINT lands before rclpy's own handler has shut the context down
+            # (it does that from a thread of its own): here, it never will.
+            rclpy.signals.uninstall_signal_handlers()
+            try:  # as rclpy's pybind11 take turns the interrupt into its RuntimeError
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(1.0)
+            except KeyboardInterrupt:
+                pass
+        raise RuntimeError('a message could not be taken')
+
+
+run(Ends)
+"""
+
+
+@pytest.mark.parametrize('when, code', [('in_shutdown', 0), ('on_sigint', 0), ('running', 1)])
+def test_a_node_that_fails_once_shutdown_began_exits_cleanly_and_not_otherwise(
+    tmp_path, when, code
+):
+    # Under load, a SIGINT landed while rclpy took a message, which raised
+    # (ros/joint_state_publisher#117): three nodes in two CI runs exited 1 on it.
+    done = subprocess.run(
+        [sys.executable, '-c', ENDING_NODE, when],
+        env=ros_env(workdir=tmp_path),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == code, done.stderr[-2000:]
+    assert 'a message could not be taken' in done.stderr
+
+
+HANGING_NODE = """
+import time
+from rclpy.node import Node
+from audio_pouring.nodes.common import run
+
+
+class Hangs(Node):
+    def __init__(self):
+        super().__init__('hangs')
+        print('up', flush=True)
+
+    def destroy_node(self):
+        while True:  # a shutdown that never ends
+            time.sleep(0.05)
+
+
+run(Hangs)
+"""
+
+
+def test_a_node_that_hangs_in_its_shutdown_is_killed_and_its_kept_log_shows_where(capsys):
+    with NodeProcesses() as procs:
+        log = procs.workdir / 'hangs.log'
+        with open(log, 'w') as out:  # started as NodeProcesses.start starts a node
+            procs.procs['hangs'] = subprocess.Popen(
+                [sys.executable, '-c', HANGING_NODE],
+                env=procs.env,
+                cwd=Path(__file__).resolve().parents[2],
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+        deadline = time.monotonic() + 30.0
+        while 'up' not in log.read_text():
+            assert time.monotonic() < deadline, log.read_text()
+            procs.check_alive()
+            time.sleep(0.05)
+    # reported, not failed; the stack faulthandler wrote before the kill is in the log
+    assert 'hangs did not stop within 5 s of SIGINT: killed' in capsys.readouterr().err
+    assert 'in destroy_node' in log.read_text(), log.read_text()
+    shutil.rmtree(procs.workdir)

@@ -1,0 +1,163 @@
+"""Packaging: what `ros2 run`, colcon and a pip install rely on."""
+
+import ast
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+from audio_pouring.graph.processes import NODE_MODULES
+from audio_pouring.graph.processes import pour_graph
+from audio_pouring.nodes.param_specs import NODES
+from audio_pouring.nodes.param_specs import params_yaml
+from audio_pouring.nodes.param_specs import readme_with_tables
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_setup_and_orchestrator_name_the_same_nodes():
+    setup_src = (ROOT / 'setup.py').read_text()
+    listed = re.search(r'NODES = \[(.*?)\]', setup_src, re.S).group(1)
+    assert sorted(re.findall(r"'(\w+)'", listed)) == sorted(NODE_MODULES) == sorted(NODES)
+
+
+def test_setup_cfg_puts_scripts_where_ros2_run_looks():
+    cfg = (ROOT / 'setup.cfg').read_text()
+    assert 'script_dir=$base/lib/audio_pouring' in cfg
+    assert 'install_scripts=$base/lib/audio_pouring' in cfg
+
+
+def test_the_launch_file_starts_the_nodes_the_orchestrator_does_with_their_container():
+    # (no `launch` package here: read the file's Node(...) calls)
+    tree = ast.parse((ROOT / 'launch' / 'pour_sim.launch.py').read_text())
+    launched = {}
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, 'id', '') == 'Node':
+            kw = {k.arg: k.value for k in call.keywords}
+            params = kw.get('parameters', ast.List(elts=[]))
+            launched[kw['executable'].value] = {
+                key.value for d in params.elts for key in d.keys
+            }
+
+    class Started:
+        nodes = {}
+
+        def start(self, exe, params=None):
+            self.nodes[exe] = set(params or {})
+
+    pour_graph(Started(), 'glass')
+    assert set(launched) == set(Started.nodes)
+    for exe, params in Started.nodes.items():
+        if 'container' in params:
+            assert 'container' in launched[exe], exe
+
+
+def test_every_imported_ros_package_is_declared_in_package_xml():
+    declared = {
+        e.text
+        for e in ET.parse(ROOT / 'package.xml').getroot()
+        if e.tag in ('depend', 'exec_depend')
+    }
+    used = set()
+    for path in (ROOT / 'audio_pouring').rglob('*.py'):
+        used |= set(re.findall(r'^\s*from (\w+)\.(?:msg|srv) import', path.read_text(), re.M))
+        used |= set(
+            re.findall(r'^\s*(?:from|import) (rclpy|ament_index_python)\b', path.read_text(), re.M)
+        )
+    assert used <= declared, f'not in package.xml: {sorted(used - declared)}'
+
+
+@pytest.mark.parametrize('node', sorted(NODES))
+def test_params_files_match_the_declared_parameters(node):
+    assert (ROOT / 'config' / f'{node}.yaml').read_text() == params_yaml(
+        node
+    ), 'regenerate with: python -m audio_pouring.nodes.param_specs --write'
+
+
+def test_readme_parameter_tables_match_the_declared_parameters():
+    readme = (ROOT / 'README.md').read_text()
+    assert readme == readme_with_tables(
+        readme
+    ), 'regenerate with: python -m audio_pouring.nodes.param_specs --write'
+
+
+def test_ros2_run_resolution_finds_every_node_in_the_install():
+    from ament_index_python.packages import get_package_prefix
+
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    prefix = Path(get_package_prefix('audio_pouring'))
+    for node in NODES:
+        exe = prefix / 'lib' / 'audio_pouring' / node
+        assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing: run `make setup`'
+
+
+def test_every_shipped_file_is_installed_to_share():
+    # what the nodes load from share/ (config_paths), and the profile that users point
+    # FASTRTPS_DEFAULT_PROFILES_FILE at
+    from ament_index_python.packages import get_package_share_directory
+
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    share = Path(get_package_share_directory('audio_pouring'))
+    shipped = [f for d in ('config', 'models', 'launch') for f in (ROOT / d).glob('*.*')]
+    assert ROOT / 'config' / 'fastdds_loopback.xml' in shipped
+    for f in shipped:
+        installed = share / f.parent.name / f.name
+        assert installed.is_file(), f'{installed} missing: setup.py data_files, `make setup`'
+        assert installed.read_bytes() == f.read_bytes(), f'{installed} is stale: `make setup`'
+
+
+def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly():
+    """What `ros2 run audio_pouring spectrogram_node --ros-args ...` does, minus ros2cli."""
+    from ament_index_python.packages import get_package_prefix
+    from audio_pouring.graph.env import ros_env
+    import rclpy
+
+    env = ros_env()
+    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    exe = Path(get_package_prefix('audio_pouring')) / 'lib' / 'audio_pouring' / 'spectrogram_node'
+    proc = subprocess.Popen(
+        [
+            str(exe),
+            '--ros-args',
+            '--params-file',
+            str(ROOT / 'config' / 'spectrogram_node.yaml'),
+            '-r',
+            '__node:=resolution_probe',
+            '-p',
+            'expected_sample_rate:=48000',
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
+    try:
+        probe = rclpy.create_node('probe', context=ctx)
+        import time
+
+        deadline = time.monotonic() + 30
+        while 'resolution_probe' not in probe.get_node_names():
+            assert proc.poll() is None, proc.stdout.read().decode()
+            assert time.monotonic() < deadline, 'node never appeared'
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+        probe.destroy_node()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_readme_figures_are_the_recorded_bench_results():
+    from tools.figures import readme_with_figures
+
+    readme = (ROOT / 'README.md').read_text()
+    assert readme == readme_with_figures(
+        readme
+    ), 'regenerate with: python -m tools.figures --write'

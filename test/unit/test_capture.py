@@ -1,0 +1,39 @@
+"""Capture's bookkeeping, fed blocks the way PortAudio's callback hands them over."""
+
+import time
+from types import SimpleNamespace
+
+from audio_pouring.audio import capture as capture_module
+from audio_pouring.audio.capture import Capture
+import numpy as np
+import pytest
+
+RATE = 8000
+BLOCK = 400
+
+
+def feed(cap, left, right):
+    """Queue one fresh two-channel block through the stream's callback, then read it."""
+    data = np.stack([np.full(BLOCK, left), np.full(BLOCK, right)], axis=1).astype(np.float32)
+    adc = time.time() - BLOCK / RATE  # (no stream: the capture's clock is time.time())
+    timing, status = SimpleNamespace(inputBufferAdcTime=adc), SimpleNamespace(input_overflow=False)
+    cap._callback(data, BLOCK, timing, status)
+    return cap.read()
+
+
+@pytest.mark.parametrize('channel, clipped', [(0, 0), (1, BLOCK), (-1, BLOCK)])
+def test_clipping_counts_the_channels_that_are_heard(channel, clipped):
+    cap = Capture(sample_rate=RATE, channels=2, channel=channel, block_size=BLOCK)
+    assert len(feed(cap, 0.1, 1.0)) == 1  # the right channel clips
+    assert cap.clipped == clipped
+
+
+def test_the_level_is_of_the_last_second_and_none_once_blocks_stop(monkeypatch):
+    cap = Capture(sample_rate=RATE, channels=2, channel=0, block_size=BLOCK)
+    assert cap.level_dbfs == float('-inf')
+    feed(cap, 0.1, 0.0)
+    assert cap.level_dbfs == pytest.approx(-20.0, abs=0.01)
+    later = time.monotonic() + 1.5
+    clock = SimpleNamespace(monotonic=lambda: later, time=time.time)
+    monkeypatch.setattr(capture_module, 'time', clock)
+    assert cap.level_dbfs == float('-inf')  # a stream that stopped shows no level

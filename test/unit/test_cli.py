@@ -1,0 +1,263 @@
+import csv
+from pathlib import Path
+
+from audio_pouring.cli import main
+from audio_pouring.core.containers import cylinder
+from audio_pouring.core.model import load_model
+from audio_pouring.sim.pour import PourProfile
+from audio_pouring.sim.synth import Acoustics
+from audio_pouring.sim.synth import render_pour
+from audio_pouring.sim.synth import Room
+import numpy as np
+import pytest
+import soundfile as sf
+import torch
+
+
+@pytest.fixture(scope='module')
+def stereo_wav(tmp_path_factory):
+    clip = render_pour(
+        cylinder('glass', 0.12, 0.03),
+        PourProfile(0.5, 1.5, 30e-6, 0.2, 0.2, 0.0),
+        Acoustics(),
+        Room(noise={'broadband': -40.0}),
+        3.0,
+        48000,
+        np.random.default_rng(0),
+    )
+    path = tmp_path_factory.mktemp('rec') / 'pour.wav'
+    sf.write(path, np.stack([clip.audio, 0.5 * clip.audio], axis=1), 48000, subtype='PCM_16')
+    return path
+
+
+def test_estimate_writes_a_row_per_frame_and_a_plot(stereo_wav, tmp_path, tiny_model):
+    out, png = tmp_path / 'o.csv', tmp_path / 'o.png'
+    assert (
+        main(
+            [
+                'estimate',
+                str(stereo_wav),
+                '--csv',
+                str(out),
+                '--plot',
+                str(png),
+                '--model',
+                str(tiny_model),
+                '--mouth-radius',
+                '0.03',
+            ]
+        )
+        == 0
+    )
+    rows = list(csv.DictReader(open(out)))
+    n_frames = 1 + (3 * 16000 - 512) // 256
+    assert len(rows) == n_frames
+    assert list(rows[0]) == ['time_s', 'air_column_mm', 'pour_probability', 'physics_mm']
+    times = [float(r['time_s']) for r in rows]
+    assert times[0] == pytest.approx(0.032, abs=0.002) and np.all(np.diff(times) > 0)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize('rate, warned', [(8000, True), (16000, False), (44100, False)])
+def test_estimate_warns_of_audio_sampled_below_what_the_model_hears(
+    tmp_path, capsys, tiny_model, rate, warned
+):
+    path = tmp_path / 'tel.wav'
+    sf.write(path, np.random.default_rng(0).normal(0, 0.01, rate), rate)
+    assert main(['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model',
+                 str(tiny_model)]) == 0
+    err = capsys.readouterr().err
+    assert ('holds nothing above 4000 Hz' in err) == warned, err
+
+
+@pytest.mark.parametrize('content', [None, b'', b'not audio at all'])
+def test_estimate_explains_a_bad_recording(tmp_path, content, capsys, tiny_model):
+    path = tmp_path / 'bad.wav'
+    if content is not None:
+        path.write_bytes(content)
+    assert (
+        main(['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert 'bad.wav' in err and 'error' in err
+
+
+def test_estimate_refuses_a_recording_with_nan_samples(tmp_path, capsys, tiny_model):
+    # one NaN would leave the network's state NaN: every frame after it 'no reading'
+    x = np.zeros((16000, 1), np.float32)
+    x[8000] = np.nan
+    path = tmp_path / 'nan.wav'
+    sf.write(path, x, 16000, subtype='FLOAT')
+    args = ['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)]
+    assert main(args) == 2
+    assert '1 samples are NaN or inf, the first at 0.500 s' in capsys.readouterr().err
+
+
+def test_a_mouth_radius_in_millimetres_is_refused(stereo_wav, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(['estimate', str(stereo_wav), '--csv', str(tmp_path / 'x.csv'), '--mouth-radius',
+              '30'])
+    assert exit_.value.code == 2
+    assert 'millimetres' in capsys.readouterr().err
+    assert not (tmp_path / 'x.csv').exists()
+
+
+def test_a_missing_model_is_a_clear_error(stereo_wav, tmp_path, capsys):
+    assert (
+        main(
+            [
+                'estimate',
+                str(stereo_wav),
+                '--csv',
+                str(tmp_path / 'x.csv'),
+                '--model',
+                str(tmp_path / 'none.pt'),
+            ]
+        )
+        == 2
+    )
+    assert 'model file not found' in capsys.readouterr().err
+
+
+REAL = (
+    Path(__file__).resolve().parents[3]
+    / 'shared'
+    / 'data'
+    / 'real'
+    / 'pouring_water_in_a_glass.wav'
+)
+
+
+def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
+    """The shipped model on the one real pour (../shared/data/real, in CI too)."""
+    from audio_pouring.resources import default_model_path
+    from bench.run import real_recording
+
+    assert REAL.is_file(), f'{REAL} is missing: CI and developers have ../shared beside the repo'
+    r = real_recording(default_model_path(), REAL)
+    assert r['reading_fraction_outside_pour'] < 0.01
+    assert r['reading_fraction_during_pour'] > 0.5
+    assert r['trend_mm_per_s'] < -3.0 and r['start_mm'] - r['end_mm'] > 30.0
+    assert r['max_jump_mm'] <= 10.0  # between consecutive frames once locked on
+
+
+def test_the_controller_hears_the_real_pour_as_one_and_stops_it_at_its_target():
+    """The real pour's readings, fed to the controller as inference_node publishes them."""
+    from audio_pouring.analysis.estimate import estimate
+    from audio_pouring.core.control import PourConfig
+    from audio_pouring.core.control import PourController
+    from audio_pouring.core.control import PourState
+    from audio_pouring.resources import default_model_path
+
+    readings, _, _ = estimate(REAL, default_model_path(), 0.03)
+    heard = [r for r in readings if r.air_column_mm is not None]
+    target = 0.5 * (heard[30].air_column_mm + heard[-30].air_column_mm) / 1e3
+    # (the recording runs 10.7 s before the pour starts: more than the hear_timeout a
+    # pour started by the controller gets)
+    c = PourController(
+        PourConfig(target_air_column=target, stop_compensation=False, hear_timeout=30.0)
+    )
+    c.on_joints(0.0, c.cfg.start_pose, [0.0] * 6)
+    c.on_air_column(0.0, None)
+    c.start(0.0)
+    for r in readings:
+        c.on_joints(r.time_s, c.cfg.start_pose, [0.1] + [0.0] * 5)
+        c.on_air_column(r.time_s, None if r.air_column_mm is None else r.air_column_mm / 1e3)
+        c.tick(r.time_s)
+        if c.state != PourState.POURING:
+            break
+    # heard (readings in one run, gaps of no reading and all) and stopped on its reading
+    assert c.state == PourState.STOPPING, (c.state, c.result.reason)
+    assert c.result.air_column_at_stop <= target
+
+
+def test_ensemble_combines_model_files_and_refuses_mismatched_ones(tiny_model, tmp_path, capsys):
+    from audio_pouring.core.model import ModelConfig
+    from audio_pouring.core.model import PouringEnsemble
+    from audio_pouring.core.model import PouringNet
+    from audio_pouring.core.model import save_model
+
+    out = tmp_path / 'ens.pt'
+    assert main(['ensemble', str(tiny_model), str(tiny_model), '--out', str(out)]) == 0
+    model = load_model(out)
+    assert isinstance(model, PouringEnsemble) and len(model.members) == 2
+    assert model.cfg.trained['command'] == 'audio-pouring ensemble tiny.pt tiny.pt'
+
+    small = tmp_path / 'small.pt'
+    save_model(PouringNet(ModelConfig(hidden=64, norm_mean=tuple([-60.0] * 257))).eval(), small)
+    capsys.readouterr()
+    assert main(['ensemble', str(tiny_model), str(small), '--out', str(tmp_path / 'x.pt')]) == 2
+    assert 'differ in' in capsys.readouterr().err and not (tmp_path / 'x.pt').exists()
+    assert main(['ensemble', str(tiny_model), '--out', str(tmp_path / 'x.pt')]) == 2
+    assert 'two or more' in capsys.readouterr().err
+
+
+def test_train_goes_on_from_a_model_with_tilting_pours_and_keeps_its_config(tmp_path, tiny_model):
+    from audio_pouring.core.model import ensemble
+    from audio_pouring.core.model import save_model
+    from audio_pouring.learn.train import train
+
+    init = load_model(tiny_model)
+    kw = {
+        'steps': 4,
+        'batch': 2,
+        'train_seeds': range(0, 3),
+        'val_seeds': range(500000, 500002),
+        'cache_dir': tmp_path,
+        'tilting': 2,
+    }
+    out = tmp_path / 'next.pt'
+    train(init=tiny_model, out=out, **kw)
+    model = load_model(out)
+    assert model.cfg.norm_mean == init.cfg.norm_mean and model.cfg.span_mm == init.cfg.span_mm
+    assert not torch.equal(model.encoder.weight_hh_l0, init.encoder.weight_hh_l0)
+    command = model.cfg.trained['command']
+    assert '--tilting 2' in command and command.endswith('--init tiny.pt')
+    both = tmp_path / 'both.pt'
+    save_model(ensemble([init, init], {}), both)
+    with pytest.raises(ValueError, match='ensemble'):
+        train(init=both, **kw)
+
+
+def test_train_passes_on_what_was_given_and_refuses_what_its_job_ignores(monkeypatch, capsys):
+    # `train --bags` once ran 12000 steps (the training default) and dropped --lr and
+    # --batch: the README's fine-tuning command took 15x the time its figures did.
+    import audio_pouring.learn.finetune
+    import audio_pouring.learn.train
+
+    calls = []
+
+    def fake_finetune(init, bags, out, **kw):
+        calls.append(kw)
+        return {'before': {}, 'after': {}}
+
+    monkeypatch.setattr(audio_pouring.learn.finetune, 'finetune', fake_finetune)
+    monkeypatch.setattr(audio_pouring.learn.train, 'train', lambda **kw: calls.append(kw))
+    base = ['train', '--bags', 'b1', 'b2', '--init', 'm.pt', '--out', 'o.pt']
+    assert main(base + ['--lr', '1e-5', '--batch', '4', '--synthetic', '0.25']) == 0
+    assert calls[-1] == {'seed': 0, 'lr': 1e-5, 'batch': 4, 'synthetic': 0.25}  # steps: its own
+    assert main(['train', '--out', 'o.pt', '--lr', '1e-3', '--tilting', '600']) == 0
+    assert calls[-1] == {'seed': 0, 'out': 'o.pt', 'threads': 2, 'init': None, 'lr': 1e-3,
+                         'tilting': 600}
+    capsys.readouterr()
+    n = len(calls)
+    assert main(base + ['--tilting', '600', '--kind', 'gru']) == 2
+    assert '--kind, --tilting: only for training' in capsys.readouterr().err
+    assert main(['train', '--out', 'o.pt', '--hold-out-every', '4']) == 2
+    assert '--hold-out-every: only for fine-tuning' in capsys.readouterr().err
+    assert len(calls) == n
+
+
+@pytest.mark.parametrize(
+    'args, why',
+    [
+        (['--container', 'mug2'], "container 'mug2' is not in"),
+        (['--pours', '0'], 'at least 1'),
+        # its third pour (+50 %) is above the 120 mm glass: said before two pours ran
+        (['--target', '0.1', '--pours', '3'], 'pour 3 of 3, to 0.1500 m: target_air_column'),
+    ],
+)
+def test_demo_refuses_what_it_cannot_pour_before_starting_a_node(args, why, capsys):
+    assert main(['demo'] + args) == 2
+    assert why in capsys.readouterr().err
