@@ -46,19 +46,13 @@ demo: setup
 	$(PY) -m audio_pouring.cli demo
 
 # The shipped models (models/MODEL_CARD.md): PouringNet and the paper's two baselines.
-# PouringNet is an ensemble of LSTMs, one per LSTM_MEMBERS entry "seed:tilting":
-# their mean is more accurate than either. Each member trains from its seed
-# (23-45 min on this 2-core machine, as busy as it is: models/MODEL_CARD.md has
-# each run's time), then goes on for a second, gentler cycle (a quarter of the
-# peak learning rate, sampler seed 10 + seed, ~15 min) with that many tilting
-# pours among its clips. The second cycle was run with 0 and with 600 tilting
-# pours for each seed, and the variant with the lower validation MAE kept
-# (seed 0: 1.32 against 1.35 mm without them; seed 1: 1.40 against 1.42 with).
-# A third cycle (half that learning rate again, sampler seed 20 + seed, ~8 min)
-# adds DRIBBLE pours whose end breaks into drops (labelled "no reading"); it
-# took the validation MAE to 1.28 and 1.35 mm.
-# AudioGRU gets a third of the steps: at 12000 it alone would take ~35 min.
-# AudioFC is cheap (~5 min for 12000).
+# PouringNet is an ensemble of LSTMs, one per LSTM_MEMBERS entry "seed:tilting",
+# their mean more accurate than either. Each member trains from its seed, then a
+# second, gentler cycle (a quarter of the peak learning rate, sampler seed 10 + seed)
+# with that many tilting pours among its clips, then a third (half that rate again,
+# sampler seed 20 + seed) with DRIBBLE pours whose end breaks into drops. AudioGRU
+# gets a third of the steps, for time. Run times and the variants tried:
+# models/MODEL_CARD.md and docs/decisions.md.
 TRAIN_STEPS ?= 12000
 CYCLE2_STEPS ?= 4000
 CYCLE2_LR ?= 5e-4

@@ -12,14 +12,14 @@ is their own work (the DSP, the model and their bookkeeping); the rest is
 rclpy and DDS on this machine.
 """
 
+from audio_pouring.core.contracts import AudioMessageError
+from audio_pouring.core.contracts import NO_READING
+from audio_pouring.core.contracts import unpack_audio
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.nodes.common import run
 from audio_pouring.nodes.common import STREAM_QOS
 from audio_pouring.nodes.messages import air_column_range
-from audio_pouring.nodes.messages import AudioMessageError
-from audio_pouring.nodes.messages import NO_READING
 from audio_pouring.nodes.messages import pack_spectrogram
-from audio_pouring.nodes.messages import unpack_audio
 from audio_pouring.nodes.messages import unpack_spectrogram
 import numpy as np
 from rclpy.node import Node
@@ -31,6 +31,7 @@ from std_msgs.msg import Float32MultiArray
 TOPIC = 'dds_floor/{}'
 HOPS = ('spectrogram', 'air_column')
 OUT_TOPIC = TOPIC.format(HOPS[-1])  # what the bench's monitor times
+MODULE = 'bench.dds_floor'  # for NodeProcesses.start(module=): not an installed node
 
 
 class Relay(Node):
@@ -58,6 +59,12 @@ class Relay(Node):
     def on_frame(self, msg):
         unpack_spectrogram(msg, self.n_bins)
         self.pub.publish(air_column_range(msg.header.stamp, NO_READING, (0.0, 0.25)))
+
+
+def start_relays(procs):
+    """Start the two relays, dds_floor_spectrogram and dds_floor_air_column, on procs' graph."""
+    for hop in HOPS:
+        procs.start(f'dds_floor_{hop}', {'hop': hop}, module=MODULE)
 
 
 def main(args=None):

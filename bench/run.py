@@ -12,7 +12,7 @@
   the stop lead time that the uncompensated pours measure.
 - bench/results/latency.json: the node graph as separate processes over DDS:
   audio chunk published -> air_column published -> stop command published, by
-  the DDS publication times, while pouring (audio_pouring/latency.py names the
+  the DDS publication times, while pouring (bench/latency.py names the
   chunk that completed each frame).
 - bench/results/mic_latency.json: mic_node on a PulseAudio virtual source:
   capture (ADC time of a block's last sample) -> the block published.
@@ -25,6 +25,7 @@ from pathlib import Path
 import sys
 import time
 
+from audio_pouring.analysis.estimate import score_known_pour
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.dsp import Resampler
 from audio_pouring.core.dsp import spectrogram_db
@@ -32,7 +33,6 @@ from audio_pouring.core.dsp import StftFramer
 from audio_pouring.core.estimator import ModelReadout
 from audio_pouring.core.model import load_model
 from audio_pouring.core.model import members_of
-from audio_pouring.core.spikes import SPIKE_THRESHOLD_MM
 from audio_pouring.resources import default_model_path
 import numpy as np
 from scipy import signal
@@ -127,16 +127,15 @@ CLOSED_LOOP_CONTAINERS = ('glass', 'tapered_cup', 'mug', 'tall_glass', 'wide_jar
 CLOSED_LOOP_TARGETS = tuple(round(0.04 + 0.0075 * k, 4) for k in range(9))  # 40 .. 100 mm
 
 
-# s: the median lead of this bench's uncompensated pours without the approach (4aab406)
-# and with it at a fixed speed (e62bf69), as the approach's own is PourConfig's
-# stop_lead_time
+# s: this bench's median uncompensated leads without the approach and with it at a fixed
+# speed, as PourConfig's stop_lead_time is the full approach's (docs/decisions.md)
 NO_APPROACH_LEAD_S = 0.365
 FIXED_APPROACH_LEAD_S = 0.26
 
 
 def closed_loop(model, containers, targets=CLOSED_LOOP_TARGETS, log=print):
     from audio_pouring.core.control import PourConfig
-    from audio_pouring.core.control import StopLead
+    from audio_pouring.core.stop_lead import StopLead
     from audio_pouring.sim.lockstep import simulate_pour
 
     rows = {
@@ -231,17 +230,17 @@ LATENCY_TARGETS = (0.05, 0.06, 0.07, 0.08, 0.09, 0.10)  # m: one stop command ea
 
 
 def latency(log=print, targets=LATENCY_TARGETS):
+    from audio_pouring.graph.monitor import Session
     from audio_pouring.graph.processes import NodeProcesses
     from audio_pouring.graph.processes import pour_graph
-    from audio_pouring.graph.processes import Session
 
-    from .dds_floor import HOPS
+    from .dds_floor import start_relays
+    from .latency import LatencyMonitor
 
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass')
-        for hop in HOPS:
-            procs.start('dds_floor', {'hop': hop}, name=f'dds_floor_{hop}')
-        with Session(procs) as s:
+        start_relays(procs)
+        with Session(procs, monitor_class=LatencyMonitor) as s:
             s.wait_connected()
             s.spin_until(lambda: s.node.floor, 30.0, 'the dds_floor relays')
             recs = []
@@ -282,9 +281,9 @@ def mic_latency(log=print, seconds=20.0):
     import tempfile
 
     from audio_pouring.audio.virtual_mic import VirtualSource
-    from audio_pouring.bags.reader import render_test_pour
+    from tools.make_test_bags import render_test_pour
+    from audio_pouring.graph.monitor import Session
     from audio_pouring.graph.processes import NodeProcesses
-    from audio_pouring.graph.processes import Session
     import soundfile as sf
 
     clip, _ = render_test_pour('pour_glass')
@@ -328,9 +327,9 @@ def ur5_loop(log=print, targets=UR5_TARGETS, host='127.0.0.19'):
     """Pour through ur5_arm_node, ur_rtde and the loopback UR stand-in."""
     from audio_pouring.arm.ur_standin import URStandInProcess
     from audio_pouring.core.control import PourConfig
+    from audio_pouring.graph.monitor import Session
     from audio_pouring.graph.processes import NodeProcesses
     from audio_pouring.graph.processes import pour_graph
-    from audio_pouring.graph.processes import Session
 
     pours = []
     with URStandInProcess(host, q0=PourConfig().start_pose) as standin, NodeProcesses() as procs:
@@ -381,56 +380,6 @@ REAL_RECORDING = (
     / 'pouring_water_in_a_glass.wav'
 )
 REAL_POUR_S = (10.7, 19.2)  # from the recording's README
-LOCK_S = 0.5  # judged from this long after the first reading
-
-
-def real_recording(model_path, path=REAL_RECORDING, mouth_radius_m=0.03):
-    """
-    Score the one real pour: a steady fall during it, no reading outside it.
-
-    The jumps are counted as published (spikes filtered) and as the network gives them.
-    """
-    from audio_pouring.analysis.estimate import estimate
-
-    def air_column(spike_mm):
-        readings, _, _ = estimate(path, model_path, mouth_radius_m, spike_mm)
-        ha = [np.nan if r.air_column_mm is None else r.air_column_mm for r in readings]
-        return np.array([r.time_s for r in readings]), np.array(ha)
-
-    t, ha = air_column(SPIKE_THRESHOLD_MM)
-    inside = (t >= REAL_POUR_S[0]) & (t <= REAL_POUR_S[1])
-    read = np.isfinite(ha)
-    first = t[inside & read].min() if (inside & read).any() else np.inf
-    locked = inside & (t >= first + LOCK_S)
-    seq = ha[locked]
-
-    def frame_jumps(seq):  # between consecutive 16 ms frames that both have a reading
-        j = np.abs(np.diff(seq))
-        return j[np.isfinite(j)]
-
-    jumps, raw = frame_jumps(seq), frame_jumps(air_column(0.0)[1][locked])
-    slope = (
-        np.polyfit(t[locked & read], ha[locked & read], 1)[0]
-        if (locked & read).sum() > 2
-        else np.nan
-    )
-    # a margin of 0.5 s at each end: the README's times are "about"
-    outside = (t < REAL_POUR_S[0] - 0.5) | (t > REAL_POUR_S[1] + 0.5)
-    return {
-        'mouth_radius_m': mouth_radius_m,
-        'lock_on_s': float(first - REAL_POUR_S[0]),
-        'judged_after_s': LOCK_S,
-        'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
-        'max_jump_mm': float(jumps.max()) if len(jumps) else None,
-        'jumps_over_10mm': int((jumps > 10).sum()),
-        'jumps_over_5mm': int((jumps > 5).sum()),
-        'raw_max_jump_mm': float(raw.max()) if len(raw) else None,
-        'raw_jumps_over_5mm': int((raw > 5).sum()),
-        'trend_mm_per_s': float(slope),
-        'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
-        'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,
-        'reading_fraction_outside_pour': float(read[outside].mean()),
-    }
 
 
 SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency', 'mic', 'ur5')
@@ -470,7 +419,7 @@ def main(argv=None):
         # (it lives in ../shared beside a source checkout, not in the package)
         print(f'real recording: {REAL_RECORDING} not found; real_audio.json left as it was')
     elif 'real' in todo:
-        real = real_recording(model_path)
+        real = score_known_pour(REAL_RECORDING, REAL_POUR_S, model_path)
         write('real_audio', real)
         print('real recording:', json.dumps(real))
     if 'accuracy' in todo:

@@ -18,6 +18,17 @@ WORKDIR = Path(tempfile.mkdtemp(prefix='audio_pouring_test_'))
 apply_to_this_process(ros_env(workdir=WORKDIR))
 
 
+TIERS = ('unit', 'node', 'graph', 'hardware', 'lint')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark each test with its tier, its folder's name: `pytest -m unit` runs in seconds."""
+    for item in items:
+        tier = item.path.parent.name
+        if tier in TIERS:
+            item.add_marker(tier)
+
+
 def pytest_sessionfinish(session, exitstatus):
     """Remove this run's ROS logs when every test passed; keep them to read when not."""
     if exitstatus == 0:

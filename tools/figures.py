@@ -126,7 +126,7 @@ def markdown() -> str:
     cl = _load('closed_loop.json')
     if cl:
         out += [
-            '### Closed loop (lockstep simulation, `closed_loop.py`)',
+            '### Closed loop (lockstep simulation, `sim/lockstep.py`)',
             '',
             f'Targets 40-100 mm in {len(cl.get("containers", ()))} containers '
             f'({", ".join(cl.get("containers", ()))}; wide_jar and tall_vase outside the '
@@ -207,7 +207,7 @@ def markdown() -> str:
         floor = lat.get('dds_floor_ms')
         if floor:
             out.append(
-                '- the same two hops with no work in them (`dds_floor.py`: relays that '
+                '- the same two hops with no work in them (`bench/dds_floor.py`: relays that '
                 'unpack and publish the same messages), in the same run: p50 '
                 f'{_f(floor["p50"])} ms, p99 {_f(floor["p99"])} ms over '
                 f'{lat["dds_floor_messages"]} chunks'
@@ -277,7 +277,7 @@ def markdown() -> str:
 
 
 def readme_with_figures(readme: str) -> str:
-    from audio_pouring.nodes.param_specs import replace_section
+    from .params_docs import replace_section
 
     return replace_section(readme, START, END, markdown() + '\n')
 

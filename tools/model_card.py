@@ -35,7 +35,7 @@ def write_card(models_dir: Path, accuracy_json: Path = None) -> Path:
     lines = [
         '# Model card: the shipped models',
         '',
-        'Written by `make bench` (audio_pouring/model_card.py) from the model files and '
+        'Written by `make bench` (tools/model_card.py) from the model files and '
         '`bench/results/accuracy.json`.',
         '',
     ]

@@ -109,3 +109,57 @@ def plot(readings, frames, cfg, path, title=''):
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+LOCK_S = 0.5  # a known pour is judged from this long after its first reading
+
+
+def score_known_pour(path, pour_s, model_path, mouth_radius_m=0.03):
+    """
+    Score a recording with one pour at a known time pour_s (start, end), in s.
+
+    What counts: a steady fall during the pour, no reading outside it.
+
+    The jumps are counted as published (spikes filtered) and as the network gives them.
+    """
+    from audio_pouring.analysis.estimate import estimate
+
+    def air_column(spike_mm):
+        readings, _, _ = estimate(path, model_path, mouth_radius_m, spike_mm)
+        ha = [np.nan if r.air_column_mm is None else r.air_column_mm for r in readings]
+        return np.array([r.time_s for r in readings]), np.array(ha)
+
+    t, ha = air_column(SPIKE_THRESHOLD_MM)
+    inside = (t >= pour_s[0]) & (t <= pour_s[1])
+    read = np.isfinite(ha)
+    first = t[inside & read].min() if (inside & read).any() else np.inf
+    locked = inside & (t >= first + LOCK_S)
+    seq = ha[locked]
+
+    def frame_jumps(seq):  # between consecutive 16 ms frames that both have a reading
+        j = np.abs(np.diff(seq))
+        return j[np.isfinite(j)]
+
+    jumps, raw = frame_jumps(seq), frame_jumps(air_column(0.0)[1][locked])
+    slope = (
+        np.polyfit(t[locked & read], ha[locked & read], 1)[0]
+        if (locked & read).sum() > 2
+        else np.nan
+    )
+    # a margin of 0.5 s at each end: the README's times are "about"
+    outside = (t < pour_s[0] - 0.5) | (t > pour_s[1] + 0.5)
+    return {
+        'mouth_radius_m': mouth_radius_m,
+        'lock_on_s': float(first - pour_s[0]),
+        'judged_after_s': LOCK_S,
+        'reading_fraction_during_pour': float(read[locked].mean()) if locked.any() else 0.0,
+        'max_jump_mm': float(jumps.max()) if len(jumps) else None,
+        'jumps_over_10mm': int((jumps > 10).sum()),
+        'jumps_over_5mm': int((jumps > 5).sum()),
+        'raw_max_jump_mm': float(raw.max()) if len(raw) else None,
+        'raw_jumps_over_5mm': int((raw > 5).sum()),
+        'trend_mm_per_s': float(slope),
+        'start_mm': float(np.nanmedian(seq[:30])) if len(seq) else None,
+        'end_mm': float(np.nanmedian(seq[-30:])) if len(seq) else None,
+        'reading_fraction_outside_pour': float(read[outside].mean()),
+    }

@@ -4,13 +4,15 @@ A simulated UR5-like arm: joint speed and acceleration limits and a deadman.
 It executes the same two commands as the real arm node: move to a goal,
 arriving after a duration (re-sent every control tick as a heartbeat), and
 stop with a set deceleration. Without a fresh command for `deadman_timeout`
-while it moves, it stops on its own; at a joint limit it halts.
+while it moves, it stops on its own; at a joint limit it halts. It implements
+arm.Arm; step() also takes the step length, so that a loop's fixed steps stay exact.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import ArmStatus
 from ..core import ur5
 
 # UR5 (CB3/e-Series) joint speed limit; accelerations are the arm node's choice.
@@ -34,6 +36,7 @@ class SimArm:
         self._goal = None
         self._deadline = None
         self._last_command = None
+        self._stepped_at = None
         self.deadman_stops = 0
         self.limit_stops = 0  # protective stops at a joint limit
 
@@ -55,7 +58,11 @@ class SimArm:
         self._goal = None
         self._last_command = now
 
-    def step(self, now, dt) -> None:
+    def step(self, now, dt=None) -> ArmStatus:
+        """Move the arm on by a step of dt s (None: the time since the last step; 0 at first)."""
+        if dt is None:
+            dt = 0.0 if self._stepped_at is None else now - self._stepped_at
+        self._stepped_at = now
         lim = self.limits
         if self._goal is not None and now - self._last_command > lim.deadman_timeout:
             self._goal = None
@@ -64,7 +71,7 @@ class SimArm:
         if self._goal is None:
             want, accel = np.zeros_like(self.vel), lim.stop_deceleration
         else:
-            remaining = max(self._deadline - now, dt)
+            remaining = max(self._deadline - now, dt, 1e-9)
             want = np.clip(
                 (self._goal - self.pos) / remaining, -np.asarray(lim.max_speed), lim.max_speed
             )
@@ -91,3 +98,4 @@ class SimArm:
             self.vel[:] = 0.0
             self._goal = None
             self.limit_stops += 1
+        return ArmStatus(tuple(self.pos.tolist()), tuple(self.vel.tolist()), self.moving)

@@ -1,5 +1,7 @@
 """
-ur_rtde in a child process, so that nothing it does can freeze the node.
+The UR5 through ur_rtde: URLink runs ur_rtde in a child process, URArm drives it.
+
+URLink: ur_rtde in a child process, so that nothing it does can freeze the node.
 
 The ur_rtde constructors hold the GIL while they connect and can block for
 minutes or forever (../shared/reference/ur-rtde-facts.md). In a child process
@@ -16,9 +18,13 @@ Messages down: ('move', q, speed, acceleration, deadman_timeout, deceleration),
 ('leg', ...the same): the next leg of a move (not a sign of life: a node that
 kept sending legs after its commands stopped must not defeat the deadman),
 ('beat',) the command stream is alive, ('stop', deceleration).
+
+URArm: the arm interface (arm.Arm) over a URLink, without ROS. It cuts moves
+into bounded legs, ranks faults, tells a lost link, and reconnects with back-off.
 """
 
 from dataclasses import dataclass
+import logging
 import multiprocessing
 import select
 import signal
@@ -27,7 +33,19 @@ import sys
 import threading
 import time
 
+import numpy as np
+
+from . import ArmStatus
 from ..core import ur5
+from ..core.backoff import Backoff
+
+WORKER_TIMEOUT_S = 0.5  # no state from the ur_rtde process this long: it hangs
+STREAM_START_GRACE_S = 1.0  # for the robot clock to start after connecting
+LEG_START_TIMEOUT_S = 0.3  # a leg not started after this long is sent again
+# ur_rtde restarts its control script by itself after a hiccup; a script that
+# stays stopped this long was stopped (the pendant, a URScript error)
+SCRIPT_GRACE_S = 0.5
+FAULT_RANK = {'emergency stop': 3, 'protective stop': 2, 'the control script is not running': 1}
 
 
 @dataclass
@@ -185,3 +203,272 @@ class URLink:
             reap()
         else:
             threading.Thread(target=reap, daemon=True).start()
+
+
+@dataclass(frozen=True)
+class URConfig:
+    """URArm's settings (ur5_arm_node's parameters); retry_max_interval is read once."""
+
+    host: str
+    acceleration: float  # rad/s^2 while following goals
+    stop_deceleration: float  # rad/s^2
+    deadman_timeout: float  # s without a command before the child stops a move
+    max_speed: float  # rad/s, the cap of every move
+    move_horizon: float  # s of travel: the robot is never sent further ahead
+    link_timeout: float  # s the robot clock may stand still before the link counts as lost
+    connect_timeout: float  # s for a connection attempt
+    retry_max_interval: float  # s, the longest wait between connection attempts
+    rtde_frequency: float  # Hz; 0: the controller's own rate
+    stream_hz: float  # robot states up the link per second
+
+
+class URArm:
+    """
+    A UR5 behind the Arm interface, over a URLink; `now` is time.monotonic().
+
+    A protective stop, an emergency stop or a lost link is a fault: reported,
+    and no motion until reset() (after the robot itself is cleared). A lost
+    link also drops the connection and reconnects with back-off. A robot
+    sample is reported fresh once, so while the robot's clock does not advance
+    no positions look fresh. Moves are cut into legs of move_horizon of travel:
+    a UR finishes its last move even when the link to it is gone.
+    """
+
+    def __init__(self, config: URConfig, link=URLink, log=None):
+        self.config = config
+        self._new_link = link  # (host, frequency, stream_hz) -> a URLink
+        self.log = log or logging.getLogger(__name__)
+        self.link = None
+        self._closing = None  # the link dropped last, while its child winds down
+        self.connected = False
+        self.state = None  # the last RobotState
+        self.fault = ''
+        self.error = ''  # why the last connection attempt failed
+        self.goal = None  # (q, speed) of the move running, None when stopped
+        self.counts = {
+            'deadman_stops': 0,
+            'faults': 0,
+            'max_clock_gap_ms': 0.0,  # longest the robot clock stood still (link quality)
+            'deadman_silence_ms': 0.0,  # how long the last deadman stop had heard nothing
+        }
+        self._retry = Backoff(config.retry_max_interval)
+        self._published_timestamp = None  # robot clock of the last sample reported fresh
+        self._clock_advanced_at = None  # time.monotonic() the robot clock last moved
+        self._moved_since_stop = False  # a move or leg was sent after the last stop
+        self._segment = None  # the goal of the leg the robot was last sent
+        self._segment_sent_at = 0.0
+        self._script_stopped_at = None  # time.monotonic() the control script was seen stopped
+
+    # --- the Arm interface --------------------------------------------------
+    def move(self, now, goal, duration) -> None:
+        goal, duration = np.array(goal, float), max(duration, 1e-3)
+        if goal.shape != (len(ur5.JOINTS),) or not np.all(np.isfinite(goal)):
+            raise ValueError(f'goal must be {len(ur5.JOINTS)} finite joint positions')
+        reason = self.refusal()
+        if reason:
+            raise ValueError(reason)
+        if self.goal is not None:
+            self.link.send('beat')
+        here = np.array(self.state.q)
+        speed = float(np.clip(np.abs(goal - here).max() / duration, 1e-3, self.config.max_speed))
+        if self.goal is not None:
+            q0, s0 = self.goal
+            if np.abs(goal - q0).max() < 1e-4 and abs(speed - s0) <= 0.05 * s0:
+                return  # the heartbeat of the same move
+        self.goal, self._segment = (goal, speed), None
+        self._advance(now, here, 'move')
+
+    def stop(self, now) -> None:
+        # Forwarded unless the child has had a stop since its last move: the goal
+        # cannot tell, as a deadman report still in the pipe may have cleared the goal
+        # of a move that started after it.
+        if self.link is not None and self.connected and self._moved_since_stop:
+            self.link.send('stop', self.config.stop_deceleration)
+        self._moved_since_stop = False
+        self.goal = None
+
+    def step(self, now) -> ArmStatus:
+        fresh = False
+        if self.link is None:
+            # A UR refuses the RTDE input registers to a second client (IN_USE) while
+            # the old child still holds them, stopping the arm and disconnecting.
+            if self._retry.due(now) and not (self._closing and self._closing.alive):
+                self._connect()
+        else:
+            fresh = self._poll(now)
+        if self.connected and self.goal is not None and self.state is not None:
+            self._advance(now, np.array(self.state.q))
+        s = self.state
+        return ArmStatus(
+            tuple(s.q) if s else (),
+            tuple(s.qd) if s else (),
+            bool(s and max(map(abs, s.qd)) > 1e-4),
+            fresh,
+            self.fault,
+            '' if self.connected else (self.error or self.config.host),
+        )
+
+    # --- beyond it ----------------------------------------------------------
+    def refusal(self) -> str:
+        """Why no move can be sent now, or ''."""
+        if self.fault:
+            return f'the arm is in fault ({self.fault}); call ~/reset'
+        if not self.connected or self.state is None:
+            return 'not connected to the robot'
+        return ''
+
+    def reset(self, now) -> tuple:
+        """Clear a fault once the robot is connected and cleared: (done, why)."""
+        if self.fault and not (self.connected and self.state is not None):
+            # cleared now, the fault would let the arm move whenever the link returns
+            return False, 'not connected to the robot: reset once it is reachable again'
+        s = self.state
+        if s is not None and (s.protective_stop or s.emergency_stop):
+            return False, 'the robot is still stopped: clear it on the teach pendant first'
+        was, self.fault = self.fault, ''
+        if self.link is not None and self.connected and s is not None and not s.program_running:
+            # the control script died with the stop: a new connection uploads it again
+            self._drop('reconnecting to restart the control script', now)
+            self._retry.next_try = 0.0
+        return True, f'cleared: {was}' if was else 'no fault'
+
+    def close(self) -> None:
+        if self.link is not None:
+            self.link.close(wait=True)  # the child stops the arm as it goes
+
+    # --- the link -----------------------------------------------------------
+    def _connect(self):
+        # (ur_rtde takes -1 for the controller's own rate)
+        cfg = self.config
+        self.link = self._new_link(cfg.host, cfg.rtde_frequency or -1.0, cfg.stream_hz)
+        self.connected, self.state, self._clock_advanced_at = False, None, None
+        self._script_stopped_at = None
+
+    def _drop(self, reason, now):
+        """Give up the connection; try again after a doubling back-off."""
+        if self.link is not None:
+            self.link.close()
+        self._closing = self.link
+        self.link, self.connected, self.goal = None, False, None
+        self.error = reason
+        wait = self._retry.failed(now)
+        self.log.error(f'{reason} (next try in {wait:.1f} s)')
+
+    def _set_fault(self, reason):
+        if not self.fault:
+            self.counts['faults'] += 1
+        # a protective stop also ends the control script, and one sample can show
+        # the second before the first: the more specific reason wins
+        if not self.fault or FAULT_RANK.get(reason, 0) > FAULT_RANK.get(self.fault, 0):
+            self.fault = reason
+            self.log.error(f'fault: {reason}; no motion until ~/reset')
+        if self.link is not None and self.connected:
+            self.link.send('stop', self.config.stop_deceleration)
+        self.goal, self._moved_since_stop = None, False
+
+    def _poll(self, now) -> bool:
+        """Read what came up the link; whether a robot sample not reported before came."""
+        cfg = self.config
+        for kind, *body in self.link.receive():
+            if kind == 'error':
+                if self.connected:  # it failed under a running arm: a fault, as a lost link
+                    self._set_fault(body[0])
+                self._drop(body[0], now)
+                return False
+            if kind == 'connected':
+                self.connected, self.error = True, ''
+                self._retry.succeeded()
+                self._clock_advanced_at = now + STREAM_START_GRACE_S
+                self.log.info(f'connected to {body[0]}')
+            elif kind == 'state':
+                self._on_state(body[0])
+            elif kind == 'deadman':
+                self.goal = None
+                self.counts['deadman_stops'] += 1
+                self.counts['deadman_silence_ms'] = 1e3 * body[0]
+                self.log.warning(
+                    f'no command for {body[0]:.3f} s (deadman_timeout '
+                    f'{cfg.deadman_timeout:.3f} s): stopped'
+                )
+        if not self.connected:
+            if not self.link.alive:
+                self._drop('the ur_rtde process ended', now)
+            elif now - self.link.started_at > cfg.connect_timeout:
+                self._drop(
+                    f'no answer from {cfg.host} within connect_timeout '
+                    f'{cfg.connect_timeout:.1f} s',
+                    now,
+                )
+            return False
+        # judged on the child's sample times, so a stall of this node (or of the
+        # pipe) is not taken for a stall of the robot
+        s = self.state
+        if s is None and now <= self._clock_advanced_at:
+            return False  # connected; the first state is on its way
+        stale = s is None or s.sent_at - self._clock_advanced_at > cfg.link_timeout
+        hung = s is None or now - s.sent_at > WORKER_TIMEOUT_S
+        lost = not self.link.alive or (s is not None and not s.connected)
+        if lost or stale or hung:
+            self._set_fault(f'link to {cfg.host} lost')
+            self._drop(f'link to {cfg.host} lost', now)
+            return False
+        if s.protective_stop:
+            self._set_fault('protective stop')
+        elif s.emergency_stop:
+            self._set_fault('emergency stop')
+        elif s.program_running:
+            self._script_stopped_at = None
+        elif self._script_stopped_at is None:
+            self._script_stopped_at = now
+        elif now - self._script_stopped_at > SCRIPT_GRACE_S:
+            self._set_fault('the control script is not running')
+        if s.timestamp == self._published_timestamp:
+            return False  # a sample repeated is not fresh
+        self._published_timestamp = s.timestamp
+        return True
+
+    def _on_state(self, s):
+        previous = self.state.timestamp if self.state is not None else None
+        if s.timestamp > 0.0 and s.timestamp != previous:
+            if previous is not None:
+                gap = s.sent_at - self._clock_advanced_at
+                self.counts['max_clock_gap_ms'] = max(self.counts['max_clock_gap_ms'], 1e3 * gap)
+            self._clock_advanced_at = s.sent_at
+        self.state = s
+
+    def _advance(self, now, here, kind='leg'):
+        """
+        Send the next leg of the move when the current one is half done.
+
+        A UR finishes an asynchronous moveJ even when the link to it is gone,
+        so the arm is never sent further than move_horizon seconds of travel
+        ahead: that bounds how far it can go on without us. (Re-sending every
+        heartbeat instead would restart the move each time: a UR does.)
+        """
+        goal, speed = self.goal
+        cfg = self.config
+        reach = speed * cfg.move_horizon
+        if self._segment is not None:
+            left = np.abs(self._segment - here).max()
+            # a leg the robot never started (ur_rtde restarting its script drops
+            # commands) is sent again
+            ignored = (
+                now - self._segment_sent_at > LEG_START_TIMEOUT_S
+                and left > 1e-3
+                and np.abs(self.state.qd).max() < 1e-3
+            )
+            if not ignored and (left > 0.5 * reach or np.abs(self._segment - goal).max() < 1e-9):
+                return
+        self._segment_sent_at = now
+        step = goal - here
+        scale = min(1.0, reach / max(np.abs(step).max(), 1e-12))
+        self._segment = here + step * scale
+        self._moved_since_stop = True
+        self.link.send(
+            kind,
+            tuple(self._segment),
+            speed,
+            cfg.acceleration,
+            cfg.deadman_timeout,
+            cfg.stop_deceleration,
+        )

@@ -17,7 +17,7 @@ from rosbags.rosbag2 import Writer
 from rosbags.typesys import get_typestore
 from rosbags.typesys import Stores
 
-from ..nodes.messages import AUDIO_LABEL
+from ..core.contracts import AUDIO_LABEL
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 AUDIO_TYPE = 'std_msgs/msg/Float32MultiArray'
@@ -135,47 +135,3 @@ def deserialize(raw, msgtype):
         return TYPESTORE.deserialize_cdr(raw, msgtype)
     except Exception as exc:  # rosbags' SerdeError, or an overflow on garbage lengths
         raise ValueError(f'not a {msgtype} message: {type(exc).__name__}: {exc}') from exc
-
-
-# The recorded pours under test/data: (file, container, seed). One container
-# inside the training geometry, one outside it.
-TEST_BAGS = (('pour_glass', 'glass', 11), ('pour_tall_vase', 'tall_vase', 12))
-
-
-def render_test_pour(name):
-    """Render one of TEST_BAGS' pours: (sim.synth.Clip, container name)."""
-    from ..core.containers import load_containers
-    from ..resources import default_containers_file
-    from ..sim.dataset import random_acoustics
-    from ..sim.pour import ML
-    from ..sim.pour import PourProfile
-    from ..sim.synth import render_pour
-    from ..sim.synth import Room
-
-    _, cname, seed = next(b for b in TEST_BAGS if b[0] == name)
-    c = load_containers(default_containers_file())[cname]
-    rng = np.random.default_rng(seed)
-    profile = PourProfile(0.6, 3.5, 30 * ML, 0.3, 0.3, 0.1, initial_volume_m3=0.2 * c.capacity)
-    room = Room(noise={'fan': -35.0, 'hum': -40.0})
-    return render_pour(c, profile, random_acoustics(rng), room, 5.5, 44100, rng), cname
-
-
-def write_test_bags(folder):
-    """Render and record the pours the replay tests play back."""
-    import shutil
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, _, _ in TEST_BAGS:
-        clip, _ = render_test_pour(name)
-        out = folder / name
-        if out.exists():
-            shutil.rmtree(out)
-        write_sim_bag(out, clip)
-        print(f'wrote {out}')
-
-
-if __name__ == '__main__':
-    import sys
-
-    write_test_bags(sys.argv[1] if len(sys.argv) > 1 else 'test/data')

@@ -18,18 +18,19 @@ import numpy as np
 
 from .reader import deserialize
 from .reader import read_messages
+from ..core.contracts import AudioMessageError
+from ..core.contracts import RECORDED_TOPICS
+from ..core.contracts import unpack_audio
 from ..core.dsp import DspConfig
+from ..core.dsp import frame_end_s
 from ..core.dsp import Resampler
 from ..core.dsp import StftFramer
-from ..nodes.messages import AudioMessageError
-from ..nodes.messages import RECORDED_TOPICS
-from ..nodes.messages import unpack_audio
+from ..core.physics import G
 
-G = 9.80665  # m/s^2: a force in N on the scale -> grams
 # what a recorded pour is read from, with the types the graph gives them; the bag's
 # other topics are left alone
 TOPIC_TYPES = {
-    '/' + topic: RECORDED_TOPICS[topic][1]
+    '/' + topic: RECORDED_TOPICS[topic]
     for topic in (
         'audio',
         'air_column',
@@ -120,9 +121,7 @@ def load_pour(path, dsp: DspConfig = DspConfig()) -> RecordedPour:
     # a chunk is received just after its last sample; mapping samples to time
     # chunk by chunk follows a source whose clock is not the recorder's (the
     # simulator runs a little slower than real time under load)
-    end_sample = (
-        (np.arange(len(frames)) * dsp.hop + dsp.n_fft) / dsp.sample_rate + resampler.delay_s
-    ) * rate
+    end_sample = frame_end_s(np.arange(len(frames)), dsp, resampler.delay_s) * rate
     frame_t = np.interp(end_sample, ends, [c[0] for c in chunks])
     target = meta.get('target_air_column')
     return RecordedPour(

@@ -1,10 +1,10 @@
 """
-`make demo` / `audio-pouring demo`: the simulated closed-loop pour.
+The simulated closed-loop pour (`make demo`, `audio-pouring demo`).
 
 Starts the five nodes as separate processes, waits for them to connect, pours
-to the target, prints target vs final true H_a (mm and mL), the stop time and
-the latency from audio to stop command, writes a PNG of the pour, and stops
-everything.
+to the target, prints target vs final true H_a (mm and mL) and the stop time,
+writes a PNG of the pour, and stops everything. (The latency from audio to
+stop command is the latency bench's: `make bench`.)
 """
 
 from pathlib import Path
@@ -13,11 +13,8 @@ import numpy as np
 
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
-from ..core.control import resolve_target
 from ..core.model_config import read_model_config
-from ..graph.processes import NodeProcesses
-from ..graph.processes import pour_graph
-from ..graph.processes import Session
+from ..core.targets import resolve_target
 from ..resources import default_containers_file
 from ..resources import default_model_path
 
@@ -31,6 +28,10 @@ def run_demo(
     record: a folder for pour_recorder_node to put each pour's bag in (how the
     fine-tuning data of README "Fine-tuning" was made). Returns each pour's record.
     """
+    from ..graph.monitor import Session
+    from ..graph.processes import NodeProcesses
+    from ..graph.processes import pour_graph
+
     containers = load_containers(default_containers_file())
     reason = unknown_container(containers, container)
     if reason:
@@ -76,11 +77,7 @@ def run_demo(
         f'target H_a {target_m * 1e3:.1f} mm, final true H_a {final * 1e3:.1f} mm: '
         f'error {(final - target_m) * 1e3:+.1f} mm = {err_ml:+.1f} mL'
     )
-    if rec.stop_latency is not None:
-        log(
-            f'stop command {stop_t:.2f} s after start, {rec.stop_latency * 1e3:.1f} ms after the '
-            'audio chunk that completed the deciding frame was published'
-        )
+    log(f'stop command {stop_t:.2f} s after start')
     if png:
         plot_record(rec, c, png)
         log(f'plot -> {Path(png).resolve()}')
@@ -136,3 +133,30 @@ def plot_record(rec, container, path):
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+HELP = 'the simulated closed-loop pour, every node its own process'
+
+
+def add_arguments(p):
+    p.add_argument('--container', default='glass')
+    p.add_argument('--target', type=float, default=0.05, help='target air column H_a (m)')
+    p.add_argument('--png', default='pour_demo.png')
+    p.add_argument('--record', metavar='FOLDER', help='record each pour to a bag in FOLDER')
+    p.add_argument(
+        '--pours', type=int, default=1, help='pour N times, to targets spread +-50 %% around'
+    )
+
+
+def main(args):
+    from ._args import set_threads
+
+    set_threads(1)
+    records = run_demo(args.container, args.target, args.png, record=args.record, pours=args.pours)
+    failed = [
+        f'{i}: {r.final_state}'
+        for i, r in enumerate(records, 1)
+        if not r.final_state.startswith('DONE')
+    ]
+    if failed:
+        raise RuntimeError(f'{len(failed)} of {len(records)} pours did not end DONE ({failed})')

@@ -1,129 +1,42 @@
 """
-The pour state machine.
+The pour state machine, ROS-free.
 
-IDLE -> POURING -> STOPPING -> RETURNING -> DONE, or ABORTED (and tilted
-back) on stale perception, a timeout, "no reading" during a pour, or an arm
-fault. ROS-free: the node feeds it readings and
-joint states with their times and sends the commands it returns.
+IDLE -> POURING -> STOPPING -> RETURNING -> DONE, or ABORTED (and tilted back) on stale
+perception, a timeout, "no reading" during a pour, or an arm fault. The node feeds it readings
+and joint states with their times; tick() returns a fresh Move or Stop each tick while the arm
+moves (the arm's deadman stops it when they stop coming).
 
-Every tick while the arm moves, the controller emits a fresh command (the
-arm's deadman stops it when they stop coming): a move toward the goal at the
-configured speed, or a stop.
-
-Stop compensation: liquid in flight and the arm's deceleration keep filling
-after the stop command, and perception lags the sound. The controller measures
-the rate of H_a (a least-squares slope over the last `rate_window` s) and stops
-when H_a + rate * (age + stop_lead_time) reaches the target, so that the final
-H_a lands on it; the paper just stops at the target and overshoots. Readings
-count at the time their sound was heard (their stamp), not when they came:
-age is how old the last one is at the tick, so a reading that comes late, or
-with others in a bunch from a pipeline that fell behind, neither stops the
-pour late nor skews the rate. The lead time learns from each finished pour,
-once its stream has ended (the arm can be back before): the level heard settling
-after the stop (the median of the last readings before the stream ended,
-SettledLevel; drops that ring on after it are not the level) against the reading
-and rate at the stop says how long the container really kept filling, on this
-robot with this perception latency; a fading average of what the pours say, each
-weighted by its rate squared, and of the configured value, which never fades
-(StopLead), is the lead used (`adapt_stop_lead`). A pour that says more than
-MAX_STOP_LEAD_S, or less than nothing, misheard its level: it is reported and not
-learned.
-
-Approach: the error a late or early stop makes is the rate times its
-lateness, and the rate is highest at the stop, since the flow grows with the
-tilt (its quasi-steady value, for the simulated source, as sec^2 of the tilt
-times the tilt speed). So once the stop is predicted within `approach_time` at
-the measured rate, the tilt slows to `approach_speed` for the rest of the pour:
-the flow falls to about that share before the stop, and a flow no longer
-rising is also one that the 1.5 s rate window and the network's reading follow
-without the lag they have on a rising flow. 12 DDS pours into the tall vase
-(targets 40-100 mm, a quiet host): rate at the stop 33-48 mm/s, the
-controller's 13-21 % under the true one, the last reading -0.9 to +3.2 mm off
-the level; 9 with the approach (a host with both cores busy): 19-29 mm/s,
-2-14 %, -1.4 to +0.3 mm.
-
-Even at approach_speed the flow keeps rising as the tilt steepens, and a narrow
-container turns it into a fast level: tall_glass (240 mm tall, radius 24 mm,
-inside the training geometry) filled to 40 mm at 50 mm/s at the stop, the
-network's reading 60-140 ms behind the level, and 24 lockstep pours into it
-(seeds 0-7, 40/70/100 mm) missed by up to 6.3 mm (mean 2.5). So while H_a falls
-faster than `approach_rate`, the approach's tilt slows further, by
-approach_rate / |rate| (never below a tenth of approach_speed), the rate taken
-over the last APPROACH_RATE_WINDOW_S: with the 1.5 s rate the slowing came so
-late that the tilt sped up again on a flow already rising (the same pours, lead
-0.26 s: mean / max 1.03 / 5.1 mm; with 0.5 s, 0.72 / 2.1; with the lead measured
-for it, 0.22 s: 1.05 / 4.6, one pour read 3.8 mm high at the stop). The bench's 9
-tall_glass pours: mean / max error 2.15 / 4.1 -> 1.25 / 2.5 mm.
-
-A wide container does the opposite: a high flow, a slow level. The network reads
-high in proportion to the flow (the bench's wide_jar pour to 100 mm: +0.5 mm at 24
-mL/s, +3.4 mm at 57 mL/s at the stop, at 3.6 mm/s of H_a), and the rate cap never
-bites. So when the controller knows the container (`container`), the flow into
-it, the rate times the liquid's surface, caps the approach's tilt in the same way
-at `approach_flow`. The bench's 44 lockstep pours (seeds 1000+), mean / max error,
-the lead as it was (0.22 s): 1.04 / 3.80 -> 0.87 / 2.16 mm, the wide jar at 100 mm
--3.8 -> -1.0 mm (57 -> 34 mL/s at the stop); with seeds 2000+, 1.02 / 3.02 -> 0.93 /
-2.42; 3000+, 0.93 / 2.67 -> 0.95 / 2.43 mm; the stops come 0.7 s later on average. A
-cap of 25 mL/s did less on the bench (0.95 / 2.62 mm), though in DDS it landed the
-glass at 70 mm -0.7 to -1.6 mm (3 runs), where 15 mL/s lands it -1.5 to -2.7 (5).
-The slower flow at the stop filled for less time after it: the lead, the bench's
-uncompensated median, went 0.238 -> 0.177 s, and with it 0.87 / 2.16 -> 0.78 / 2.12
-mm (2000+: 0.88 / 2.41, 3000+: 0.89 / 2.73).
-
-The pour counts as heard once readings have come without a break for
-`lock_on_time`: a lone reading (a drop still falling from the last pour, a
-clatter) neither starts the `no_reading_timeout` clock nor stops the pour.
-Readings from that first `lock_on_time` are not used for the stop or the rate
-either: the network is still locking on, and a swing there would read as a
-huge rate. Nor is a rate used before the readings span a whole `rate_window`:
-a slope over the first few tenths of a second of a pour swung between -12 and
-+5 mm/s while the level fell at 1-2.5 mm/s, and times a learned lead near 1 s
-that stopped a CI pour to 100 mm in a 120 mm glass with 1 mm poured. Until
-then only H_a <= target stops.
+Readings count at the time their sound was heard (their stamp). The pour is heard once they
+have come without a HEARD_GAP_S break for `lock_on_time`, and only later ones count. The rate
+is the least-squares slope of H_a over `rate_window`, once the readings span it. The pour stops
+when H_a + rate * (age of the last reading + stop lead) reaches the target, or H_a does. Once
+the stop is due within `approach_time` the tilt slows to `approach_speed`, and further under
+the `approach_rate` and `approach_flow` caps. The stop lead is learned from each DONE pour
+(stop_lead.py). Why each rule, and the runs behind it: docs/decisions.md.
 """
 
 from collections import deque
 from dataclasses import dataclass
 import enum
-import itertools
 import math
 from typing import Optional
+from typing import Union
 
 import numpy as np
 
 from . import ur5
 from .containers import Container
+from .stop_lead import MAX_STOP_LEAD_S
+from .stop_lead import plausible_lead
+from .stop_lead import SettledLevel
+from .stop_lead import StopLead
 
-# The learned stop lead time forgets each pour by this factor at the next (so, at
-# equal rates, the newest pour weighs half); the configured value counts as a pour at
-# PRIOR_RATE that is never forgotten (StopLead).
-LEAD_MEMORY = 0.5
-PRIOR_RATE = 0.03  # m/s: the configured lead weighs as a pour this fast
 # A gap between ticks longer than this share of the shorter of joint_state_timeout and
 # perception_timeout is the controller's own stall, not its inputs' silence.
 STALL_SHARE = 0.5
-# s between readings that breaks a run of them (6 frames), before the pour is heard
-# and after the stop. A CI pour was aborted for "no reading" 1.1 s after its start:
-# a reading of the last pour's drops, in flight at the start, had counted as the
-# pour heard.
+# s between readings that breaks a run of them (6 frames), before the pour is heard and
+# after the stop: a lone drop or clatter is not the pour.
 HEARD_GAP_S = 0.1
-# The level heard settling after the stop: the median of the last this many readings
-# before the stream ended (SettledLevel). Its single last reading was 5-9 mm off in
-# DDS runs whose pours ended in drops, and taught a stop lead 0.15 s too long.
-# Taken 0.1 s before the stream's end instead (the network's reading carries on falling
-# for 0.1-0.2 s after the flow stops), the learned-lead pours' max error over 3 lockstep
-# seed sets went 2.77-4.27 -> 2.60-2.99 mm; but a fill still going there teaches a lead
-# too short, which overfills: in a CI run the vase learned 0.11 s and overfilled the
-# next pour by 3.1 mm. A pour stopped short can be topped up; an overfilled one cannot.
-SETTLE_READINGS = 5
-# The stream has ended at the first 'no reading' after the stop from which at least
-# half of this many frames are 'no reading'. On the real recording in ../shared/data
-# the pour's flickers (73 of its 500 frames, in runs of 1-7) left at most 5 of 16
-# frames without a reading until its last 2 s; the drops after 30 DDS pours' streams,
-# at least 10 of 16. Ending at the first 'no reading' would have cut the real pour
-# short every 0.3 s.
-STREAM_END_FRAMES = 16
-MAX_STOP_LEAD_S = 2.0  # s: an observation beyond this is a misreading, not a lead
 # what moves the arm: while it pours or returns, these stay as they were at the start
 MOTION_FIELDS = ('start_pose', 'tilt_joint', 'max_tilt')
 APPROACH_RATE_WINDOW_S = 0.5  # s of readings for the rate that steers the approach's tilt
@@ -138,6 +51,16 @@ class PourState(str, enum.Enum):
     ABORTED = 'ABORTED'
 
 
+class MotionPhase(enum.Enum):
+    """What the arm is doing; the pour's state outlives it (a DONE pour may still settle)."""
+
+    TILT = 'tilt'
+    STOP = 'stop'
+    RETURN = 'return'
+    REST = 'rest'
+    HALTED = 'halted'  # the arm faulted: no motion until it is ready, then stop and return
+
+
 @dataclass(frozen=True)
 class PourConfig:
     target_air_column: float = 0.05  # m
@@ -146,57 +69,44 @@ class PourConfig:
     tilt_joint: int = 5  # index into ur5.JOINTS
     max_tilt: float = 1.0  # rad beyond the start pose
     tilt_speed: float = 0.05  # rad/s
-    # s: the tilt slows to approach_speed once the stop is predicted this soon at the
-    # measured rate (approach, in the module's docstring); 0: never. The lockstep
-    # bench's 35 pours then (e62bf69), each with its measured lead: mean / max error
-    # 1.14 / 3.17 -> 0.81 / 2.16 mm, 0.9 s longer to the stop; the same pours with other
-    # seeds (lead 0.38 s without): 1.00 / 2.93 -> 0.90 / 2.65 mm. At 0.02 rad/s: 1.44 /
-    # 3.66 mm (the network reads a flow that falls for long ahead of the level).
+    # s: the tilt slows to approach_speed once the stop is predicted this soon; 0: never
     approach_time: float = 3.5
     approach_speed: float = 0.03  # rad/s
-    # m/s: while H_a falls faster than this, the approach's tilt slows further (approach,
-    # in the module's docstring); 0: never. The bench's 44 pours at 010287f, each with its
-    # measured lead: mean / max error 1.08 / 4.10 -> 1.00 / 3.04 mm; the same pours with
-    # other seeds (2000+): 1.13 / 5.28 -> 1.05 / 3.86 mm, the worst of them into tall_glass
+    # m/s: while H_a falls faster than this, the approach's tilt slows further; 0: never
     approach_rate: float = 0.015
-    # mL/s: while the flow into the container (H_a's rate times the liquid's surface,
-    # from the container profile) is above this, the approach's tilt slows further, as
-    # for approach_rate; 0, or no container: never (approach, in the module's docstring)
+    # mL/s: the same cap on the flow into the container (rate x surface); 0 or none: never
     approach_flow: float = 15.0
     container: Optional[Container] = None  # the target container, if known
     return_speed: float = 1.0  # rad/s
     perception_timeout: float = 0.5  # s without a fresh air_column message
     joint_state_timeout: float = 0.2  # s without joint_states
     max_pour_duration: float = 40.0  # s from start
-    # s from start until the pour must be heard. The simulated 450 mL source pours
-    # 2.8 s into the tilt; at 10 s, 0.5 rad into it, one with 260 mL left. Full tilt is
-    # 20 s: a dead microphone must not let the whole tilt pour unheard.
-    hear_timeout: float = 10.0
+    hear_timeout: float = 10.0  # s from start until the pour must be heard (full tilt: 20 s)
     no_reading_timeout: float = 1.0  # s of "no reading" tolerated once heard
     stop_compensation: bool = True
-    # s of filling after the stop command: the median of the bench's uncompensated
-    # pours (0.177 s; 0.365 without the approach, 0.26 with it at a fixed speed, 0.238
-    # before approach_flow)
-    stop_lead_time: float = 0.18
+    stop_lead_time: float = 0.18  # s of filling after the stop: the bench's measured median
     adapt_stop_lead: bool = True  # learn stop_lead_time from each pour that ends DONE
     lock_on_time: float = 0.5  # s after the pour is first heard before readings count
-    # s of readings for the H_a rate. The model's error wobbles slowly (bias, not frame
-    # noise), so a 0.5 s slope was off by up to half the rate; 1.5 s averages the wobble
-    # out, and the lag it adds to a rising flow is the same from pour to pour, so the
-    # stop lead absorbs it (0.30 -> 0.38 s). Lockstep bench, same 35 pours, before the
-    # approach: mean error 1.31 -> 1.21 mm, within 3 mm 89 -> 97 %.
+    # s of readings for the H_a rate: long enough to average the model's slow bias wobble
     rate_window: float = 1.5
     settled_velocity: float = 0.01  # rad/s: the arm counts as stopped
     position_tolerance: float = 0.005  # rad: the arm is back at the start pose
 
 
 @dataclass(frozen=True)
-class Command:
-    """'move': go to positions, arriving after duration s; 'stop': stop now."""
+class Move:
+    """Go to positions (rad, UR5 order), arriving after duration s."""
 
-    kind: str
-    positions: tuple = ()
-    duration: float = 0.0
+    positions: tuple
+    duration: float
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Stop now."""
+
+
+Command = Union[Move, Stop]
 
 
 @dataclass
@@ -214,51 +124,43 @@ class PourResult:
     stop_lead_observed: Optional[float] = None  # s: what this pour says the lead is
     settled: bool = False  # the settled level is final, and the lead learned from it
 
+    def summary(self, target_m: float, stop_lead_s: float, container=None) -> list:
+        """
+        Return the log lines of a pour's end: the level heard settling, then the stop.
+
+        target_m: the H_a target, m; stop_lead_s: the lead now, s; container: gives mL too.
+        """
+        lines = []
+        h = self.last_reading_after_stop
+        if h is not None:
+            level = f'H_a {h * 1e3:.1f} mm ({(h - target_m) * 1e3:+.1f} mm)'
+            if container is not None:
+                v = container.volume_for_air_column(h) * 1e6
+                vt = container.volume_for_air_column(target_m) * 1e6
+                level += f', {v:.0f} mL ({v - vt:+.1f} mL)'
+            lines.append(f'done: heard settling at {level}')
+        if self.stop_lead_observed is not None:
+            slowed = (
+                ''
+                if self.slowed_at is None
+                else f', {self.stop_time - self.slowed_at:.1f} s after slowing at '
+                f'{self.air_column_at_slowing * 1e3:.1f} mm'
+            )
+            learned = (
+                f'stop_lead_time now {stop_lead_s:.3f} s'
+                if plausible_lead(self.stop_lead_observed)
+                else f'not learned (beyond 0-{MAX_STOP_LEAD_S:g} s: a misheard level)'
+            )
+            lines.append(
+                f'stopped at {self.air_column_at_stop * 1e3:.1f} mm '
+                f'({self.rate_at_stop * 1e3:+.1f} mm/s){slowed}, heard settling at '
+                f'{h * 1e3:.1f} mm: lead {self.stop_lead_observed:.3f} s, {learned}'
+            )
+        return lines
+
 
 class PourError(RuntimeError):
     """A request the controller cannot honour in its current state."""
-
-
-class StopLead:
-    """
-    The stop lead time, learned from finished pours.
-
-    A pour that stops at rate r and keeps filling by f says lead = f / r, but
-    that is a ratio of a settled level misheard by a millimetre or two to the
-    rate: at 2.7-4.9 mm/s (a target near the start of the pour) five DDS pours
-    said 0.0 to 0.83 s, at 17-19 mm/s five said 0.41 to 0.55 s. The final error the lead makes is
-    r x (the true lead - the lead), so the lead that minimises the squared
-    error in mm is the least-squares slope of f on r: a pour weighs by r^2,
-    and a slow pour's misheard level moves it little. Older pours fade by
-    LEAD_MEMORY each.
-
-    The configured lead is a measurement too (the bench's, of this loop), and
-    it never fades: it weighs as a pour at PRIOR_RATE. When it weighed as a pour
-    at 10 mm/s and faded like one, a single misheard pour set the lead: a CI-like
-    DDS run's first pour into the tall vase (18 mm/s) heard its level settle 2.1
-    mm low and said 0.52 s, the lead went 0.18 -> 0.47 s, and the next pour
-    stopped 6.0 mm short (2 of 6 such runs missed by more than 4 mm). Now a pour at
-    18 mm/s moves the lead a quarter of the way to what it says, and pours that
-    agree, at r, move it 2 r^2 / (2 r^2 + PRIOR_RATE^2) of the way: 0.18 at 10 mm/s,
-    0.58 at 25. Lockstep learned-lead pours (the bench's 44, seeds 1000+ / 2000+),
-    mean / max error: 1.04 / 2.77, 1.08 / 4.27 -> 0.77 / 2.12, 0.93 / 2.67 mm, as
-    with the configured lead alone (0.78 / 2.12, 0.88 / 2.41); PRIOR_RATE 0.02:
-    0.83 / 2.67 (1000+); LEAD_MEMORY 0.8: 0.80 / 2.53, 0.95 / 3.49.
-    """
-
-    def __init__(self, lead_s: float):
-        self._configured = lead_s
-        self._rr = self._rf = 0.0  # the pours' sums of r^2 and r^2 x lead, fading
-
-    @property
-    def time(self) -> float:
-        w = PRIOR_RATE**2
-        return (w * self._configured + self._rf) / (w + self._rr)
-
-    def observe(self, rate: float, lead: float) -> None:
-        """Learn from a pour that stopped at rate (m/s, > 0) and said lead (s)."""
-        self._rr = LEAD_MEMORY * self._rr + rate**2
-        self._rf = LEAD_MEMORY * self._rf + rate**2 * lead
 
 
 class PourController:
@@ -268,7 +170,8 @@ class PourController:
         self.state = PourState.IDLE
         self.result = PourResult(PourState.IDLE)
         self._readings = deque()
-        self._rate = None  # (rate(),) of the readings as they are; None: not computed yet
+        self._rate = None  # rate() of the readings, valid unless _rate_dirty
+        self._rate_dirty = True  # the readings or the rate window changed since it was fit
         self._joints = None  # (time, positions, velocities)
         self._last_message = None
         self._heard_at = None  # when the run of readings that made the pour heard began
@@ -277,10 +180,9 @@ class PourController:
         self._last_reading_at = None  # the newest stamp of a reading
         self._newest_heard = None  # the newest stamp of any air_column message
         self._settling = SettledLevel()  # the level heard since the stop
-        self._phase = 'rest'  # motion: 'tilt', 'stop', 'return', 'rest', 'halted'
+        self._phase = MotionPhase.REST
         self._last_tick = None
-        # (tick, s): the controller's own last stalls, each ending at that tick, with how
-        # much longer than STALL_SHARE of the shorter input timeout it was
+        # (tick, s): the last stalls, ending at that tick, and how far beyond STALL_SHARE
         self._stalls = deque(maxlen=8)
         self._arm_fault = None  # why the arm cannot move, as it reported; None: ready
         self.stale_readings = 0  # readings dropped for coming too late after their sound
@@ -302,12 +204,12 @@ class PourController:
         if lead_set or cfg.stop_lead_time != self.cfg.stop_lead_time:
             self.stop_lead = StopLead(cfg.stop_lead_time)
         self.cfg = cfg
-        self._rate = None  # (rate_window may have changed)
+        self._rate_dirty = True  # (rate_window may have changed)
 
     def refusal(self, cfg: PourConfig) -> Optional[str]:
         """Say why cfg cannot apply now, if it cannot: where the arm goes stays while it moves."""
         changed = [f for f in MOTION_FIELDS if getattr(cfg, f) != getattr(self.cfg, f)]
-        if changed and self._phase != 'rest':
+        if changed and self._phase is not MotionPhase.REST:
             return (
                 f'{", ".join(changed)} cannot change while the arm moves '
                 f'({self.state.value}): it would swing the source elsewhere mid-motion'
@@ -360,8 +262,7 @@ class PourController:
         if self._newest_heard is None or heard_at > self._newest_heard:
             self._newest_heard = heard_at
         if self.state == PourState.POURING and heard_at < self.result.start_time:
-            # sound from before the start (a queue drained late, the network not reset
-            # yet): none of this pour's
+            # sound from before the start (a queue drained late): none of this pour's
             return
         settling = self.result.stop_time is not None and self.state != PourState.ABORTED
         if air_column is None:
@@ -388,19 +289,18 @@ class PourController:
         self._readings.append((heard_at, air_column))
         while self._readings and self._readings[0][0] < heard_at - self.cfg.rate_window:
             self._readings.popleft()
-        self._rate = None
+        self._rate_dirty = True
 
     def start(self, now) -> None:
         if self.state in (PourState.POURING, PourState.STOPPING, PourState.RETURNING):
             raise PourError(f'a pour is already running ({self.state.value})')
         if self._arm_fault:
             raise PourError(f'the arm is not ready: {self._arm_fault}')
-        if self._phase != 'rest':
+        if self._phase is not MotionPhase.REST:
             raise PourError('the arm is still returning from the last pour')
         if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
             raise PourError('no fresh joint_states from the arm')
-        # The tilt's goal is start_pose with the tilt joint turned: from anywhere else
-        # every joint would travel toward it while the source pours.
+        # the tilt turns one joint from start_pose: from elsewhere every joint would travel
         off = [abs(q - s) for q, s in zip(self._joints[1], self.cfg.start_pose)]
         joint = int(np.argmax(off))
         if off[joint] > self.cfg.position_tolerance:
@@ -414,13 +314,13 @@ class PourController:
             )
         self.conclude()  # the last pour, with what was heard of its settling
         self._readings.clear()
-        self._rate = None
+        self._rate_dirty = True
         self._settling = SettledLevel()
         self._heard_at = self._run_since = self._last_reading_at = self._counted_since = None
         self._newest_heard = None
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
-        self._phase = 'tilt'
+        self._phase = MotionPhase.TILT
 
     def _settle(self, air_column, after_break) -> None:
         if self.result.settled:
@@ -433,13 +333,12 @@ class PourController:
     def abort(self, now, reason: str) -> None:
         if (
             self.state in (PourState.IDLE, PourState.DONE, PourState.ABORTED)
-            and self._phase == 'rest'
+            and self._phase is MotionPhase.REST
         ):
             return
         if self.state == PourState.ABORTED:
-            # The first reason is the cause: a fault on the way back (joint_states lost
-            # while returning) follows it, never takes its place; only the latest such
-            # fault is kept, as an arm that keeps reconnecting reports ever new errors.
+            # The first reason is the cause: a fault on the way back follows it, the latest
+            # only (an arm that keeps reconnecting reports ever new errors).
             cause = self.result.reason.partition('; then ')[0]
             if reason != cause:
                 self.result.reason = f'{cause}; then {reason}'
@@ -449,16 +348,17 @@ class PourController:
         self.result.reason = reason
         if self.result.stop_time is None:
             self.result.stop_time = now
-        if self._phase == 'tilt':
-            self._phase = 'stop'
+        if self._phase is MotionPhase.TILT:
+            self._phase = MotionPhase.STOP
 
     # --- the loop ---------------------------------------------------------
     def rate(self) -> Optional[float]:
         """dH_a/dt (m/s) over the rate window, or None before the readings span it."""
         # once per reading: the stop, the approach and the result ask for it every tick
-        if self._rate is None:
-            self._rate = (self._fit_rate(),)
-        return self._rate[0]
+        if self._rate_dirty:
+            self._rate = self._fit_rate()
+            self._rate_dirty = False
+        return self._rate
 
     def _fit_rate(self) -> Optional[float]:
         if len(self._readings) < 5 or self._readings[-1][0] - self._counted_since < (
@@ -515,11 +415,8 @@ class PourController:
         return to_go < self.cfg.approach_time
 
     def _silent_for(self, now, last) -> float:
-        # The controller's own stalls since the input was last heard do not count: the
-        # messages of a stall wait unread in its queue, and the executor drains them
-        # over several callbacks (each of which ticks). Only what a stall took beyond
-        # STALL_SHARE of the timeout is excused, so that a controller ticking that
-        # slowly all along still sees its inputs fall silent.
+        # The controller's own stalls are excused (their inputs wait unread in its queue),
+        # but only beyond STALL_SHARE of the timeout: one that slow all along still times out.
         if last is None:
             return math.inf
         return now - last - sum(self._stalls_since(last))
@@ -584,21 +481,22 @@ class PourController:
         self._last_tick = now
         # (the tick the clock went back on has aborted for it: inputs not heard again yet
         # are no fault of their own)
-        fault = self._fault(now) if self._phase != 'rest' and not went_back else None
+        resting = self._phase is MotionPhase.REST
+        fault = self._fault(now) if not resting and not went_back else None
         if fault:
             self.abort(now, fault)
-        if self._arm_fault and self._phase != 'rest':
+        if self._arm_fault and not resting:
             # a faulted arm takes no motion; once it is reset, stop and go back
-            self._phase = 'halted'
+            self._phase = MotionPhase.HALTED
             return None
-        if self._phase == 'halted':
-            self._phase = 'stop'
+        if self._phase is MotionPhase.HALTED:
+            self._phase = MotionPhase.STOP
         if self.state == PourState.POURING and self._should_stop(now):
             self.state = self.result.state = PourState.STOPPING
             self.result.stop_time = now
             self.result.air_column_at_stop, self.result.rate_at_stop = self._level_now(now)
-            self._phase = 'stop'
-        if self._phase == 'tilt':
+            self._phase = MotionPhase.STOP
+        if self._phase is MotionPhase.TILT:
             if self.result.slowed_at is None and self._stop_is_near(now):
                 self.result.slowed_at = now
                 self.result.air_column_at_slowing = self._level_now(now)[0]
@@ -607,33 +505,32 @@ class PourController:
         # After the stop, the arm moves only on joint_states heard now: on old ones it
         # would be steered by where it was, and the commands would feed its deadman.
         fresh = self._joints_fresh(now)
-        if self._phase == 'stop':
+        if self._phase is MotionPhase.STOP:
             if fresh and max(map(abs, self._joints[2])) < cfg.settled_velocity:
-                self._phase = 'return'
+                self._phase = MotionPhase.RETURN
                 if self.state == PourState.STOPPING:
                     self.state = self.result.state = PourState.RETURNING
             else:
-                return Command('stop')
-        if self._phase == 'return':
+                return Stop()
+        if self._phase is MotionPhase.RETURN:
             if not fresh:
-                return Command('stop')  # held until the arm is heard again
+                return Stop()  # held until the arm is heard again
             err = max(abs(a - b) for a, b in zip(self._joints[1], cfg.start_pose))
             if (
                 err <= cfg.position_tolerance
                 and max(map(abs, self._joints[2])) < cfg.settled_velocity
             ):
-                self._phase = 'rest'
+                self._phase = MotionPhase.REST
                 if self.state == PourState.RETURNING:
                     self.state = self.result.state = PourState.DONE
                     self._conclude_if_settled()
-                return Command('stop')
+                return Stop()
             return self._move_toward(cfg.start_pose, cfg.return_speed)
         return None
 
     def _clock_went_back(self, now, by) -> None:
-        # The inputs timed after now came on the old clock: none can say how old they
-        # are. So they are forgotten (the arm is held until it is heard again), and a
-        # pour on the move aborts. Those already heard on the new clock stay.
+        # Inputs timed after now came on the old clock, so none can say how old it is: they
+        # are forgotten (the arm is held until heard again), and a pour on the move aborts.
         if self._joints is not None and self._joints[0] > now:
             self._joints = None
         if self._last_message is not None and self._last_message > now:
@@ -676,56 +573,7 @@ class PourController:
     def _move_toward(self, goal, speed) -> Command:
         here = self._joints[1] if self._joints else goal
         dist = max(abs(a - b) for a, b in zip(goal, here))
-        return Command('move', tuple(goal), max(dist / speed, 0.05))
-
-
-class SettledLevel:
-    """
-    The level heard settling after the stop, from the air_column messages since it.
-
-    The median of the last SETTLE_READINGS readings before the stream ended: at a
-    break (a reading after one is a drop or a clatter), or at the first 'no reading'
-    from which at least half of STREAM_END_FRAMES are 'no reading'. The drops that
-    ring on after a dribbling end came less than HEARD_GAP_S apart between their own
-    silences, and a DDS pour read them up to 19 mm off the level: heard as settling,
-    they taught a 2 s stop lead. A 'no reading' waits for the frames after it to be
-    judged, and the readings after it with it.
-    """
-
-    def __init__(self):
-        self._pending = deque()  # messages not judged yet: (reading or None, after a break)
-        self._heard = deque(maxlen=SETTLE_READINGS)
-        self.ended = False  # the stream has ended: the level is final
-
-    @property
-    def level(self) -> Optional[float]:
-        return float(np.median(self._heard)) if self._heard else None
-
-    def push(self, reading: Optional[float], after_break: bool) -> None:
-        if self.ended:
-            return
-        self._pending.append((reading, after_break))
-        while self._pending:
-            h, broken = self._pending[0]
-            if self._heard and broken:
-                self.ended = True
-                return
-            if h is None and self._heard:
-                ahead = itertools.islice(self._pending, STREAM_END_FRAMES)
-                if 2 * sum(x is None for x, _ in ahead) >= STREAM_END_FRAMES:
-                    self.ended = True
-                    return
-                if len(self._pending) < STREAM_END_FRAMES:
-                    return  # judged once the frames after it have come
-            elif h is not None:
-                self._heard.append(h)
-            self._pending.popleft()
-
-
-def plausible_lead(observed: float) -> bool:
-    """Whether a pour's observed stop lead (s) can be one, not a misheard level."""
-    # (a negative one: the level heard settling above the level at the stop)
-    return 0.0 <= observed <= MAX_STOP_LEAD_S
+        return Move(tuple(goal), max(dist / speed, 0.05))
 
 
 def _slope(readings) -> Optional[float]:
@@ -734,45 +582,3 @@ def _slope(readings) -> Optional[float]:
     t = t - t.mean()
     denom = float(np.dot(t, t))
     return float(np.dot(t, h - h.mean()) / denom) if denom > 0 else None
-
-
-def validate_target(target_m, span_m, container_height_m=None) -> Optional[str]:
-    """None if the target is usable, else the reason it is not."""
-    if not isinstance(target_m, float) or not np.isfinite(target_m):
-        return f'target_air_column must be a finite number of metres, got {target_m!r}'
-    lo, hi = span_m
-    if not lo <= target_m <= hi:
-        return (
-            f'target_air_column {target_m:.4f} m is outside the model span [{lo:.3f}, {hi:.3f}] m'
-        )
-    if container_height_m is not None and target_m >= container_height_m:
-        return (
-            f'target_air_column {target_m:.4f} m is not below the container height '
-            f'{container_height_m:.3f} m'
-        )
-    return None
-
-
-def resolve_target(target_air_column, target_volume_ml, container, span_m):
-    """
-    Return (the H_a target in m, None) or (None, the reason it is unusable).
-
-    A target volume (mL, when > 0) wins over target_air_column and needs the
-    container profile, which turns it into H_a.
-    """
-    if target_volume_ml > 0:
-        if container is None:
-            return None, 'target_volume needs `container`: its profile turns mL into H_a'
-        capacity_ml = container.capacity * 1e6
-        if target_volume_ml >= capacity_ml:
-            return None, (
-                f'target_volume {target_volume_ml:.1f} mL is not below the capacity of '
-                f'{container.name} ({capacity_ml:.1f} mL)'
-            )
-        target_air_column = float(container.air_column_for_volume(target_volume_ml * 1e-6))
-    reason = validate_target(target_air_column, span_m, container.height if container else None)
-    if reason and target_volume_ml > 0:
-        reason = (
-            f'target_volume {target_volume_ml:.1f} mL is H_a {target_air_column:.4f} m: {reason}'
-        )
-    return (None, reason) if reason else (target_air_column, None)

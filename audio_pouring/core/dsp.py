@@ -48,6 +48,15 @@ def spectrogram_db(samples: np.ndarray, cfg: DspConfig = DspConfig()) -> np.ndar
     return frames_to_db(samples[idx], cfg)
 
 
+def frame_end_s(k, cfg: DspConfig, delay_s: float = 0.0):
+    """
+    Input time of frame k's last sample, s after the stream's first sample.
+
+    delay_s: the resampler's group delay (`Resampler.delay_s`); its output lags the sound.
+    """
+    return (np.asarray(k) * cfg.hop + cfg.n_fft) / cfg.sample_rate - delay_s
+
+
 class StftFramer:
     """Chunks of 16 kHz samples in, dB frames out as soon as each is complete."""
 
@@ -77,9 +86,7 @@ def _rate_ratio(rate_in: int, rate_out: int) -> tuple:
 
 
 # A rate whose ratio to the output rate has a term above this is refused: the filter is
-# 20 x max(up, down) taps long (44101 Hz to 16 kHz, 16000/44101: 882k taps, 0.14 s to
-# design; 383999 Hz: 7.7M taps, 1.4 s and 440 MB). Device rates stay within it (44.1
-# kHz: 160/441; 44056 Hz: 2000/5507; the old Macs' 11127 Hz: 16000/11127).
+# 20 x max(up, down) taps long. Device rates stay within it (44.1 kHz: 160/441).
 MAX_RATIO_TERM = 16000
 # Output samples x taps per phase that one slice of Resampler.push gathers (16 bytes each)
 GATHER_BUDGET = 1_000_000
@@ -103,7 +110,7 @@ def band_limit_warning(rate_in: int, rate_out: int) -> Optional[str]:
     if rate_in >= rate_out:
         return None
     # PouringNet was trained on 16 kHz and up (sim/dataset.py RANGES): below it the top
-    # of the band it listens to is empty (the README's real pour at 8 kHz: no reading)
+    # of the band it listens to is empty
     return (
         f'audio at {rate_in} Hz holds nothing above {rate_in / 2:.0f} Hz, and PouringNet '
         f'(trained at 16 kHz and up) listens up to {rate_out / 2:.0f} Hz: expect fewer or '
@@ -156,8 +163,7 @@ class Resampler:
             # phase p uses taps p, p + up, p + 2 up, ... against x[i0], x[i0 - 1], ...
             self._phases = padded.reshape(self._n_taps_per_phase, self.up).T.copy()
             self.delay_s = (len(taps) - 1) / 2 / (self.up * self.rate_in)
-            # In slices of GATHER_BUDGET: the gather takes 16 bytes per tap per output
-            # sample (one 60 s chunk at 44.1 kHz took 1.3 GB at once)
+            # in slices of GATHER_BUDGET: the gather takes 16 bytes per tap per output sample
             self._slice = (
                 max(1, GATHER_BUDGET // self._n_taps_per_phase) * self.down // self.up + 1
             )

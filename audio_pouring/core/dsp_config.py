@@ -2,8 +2,7 @@
 The DSP's configuration, apart from the DSP.
 
 A model file stores it, and what reads only a model's config
-(pour_controller_node, for the span) need not load scipy.signal for it: 1.0 s
-of the controller's 1.3 s import.
+(pour_controller_node, for the span) need not load scipy.signal for it.
 """
 
 from dataclasses import asdict

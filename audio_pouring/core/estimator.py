@@ -11,6 +11,7 @@ from typing import Optional
 
 import numpy as np
 
+from .dsp import frame_end_s
 from .dsp import Resampler
 from .dsp import StftFramer
 from .model import PouringNet
@@ -60,13 +61,20 @@ class StreamingEstimator:
         sample_rate: int,
         mouth_radius_m: float = None,
         spike_mm: float = SPIKE_THRESHOLD_MM,
+        container=None,
     ):
+        """container: a core.containers.Container; its mouth, height and taper steer both."""
         self.cfg = model.cfg
         dsp = self.cfg.dsp
+        if container is not None:
+            mouth_radius_m = container.mouth_radius
         self.resampler = Resampler(sample_rate, dsp.sample_rate)
         self.framer = StftFramer(dsp)
         self.readout = ModelReadout(model, mouth_radius_m, spike_mm)
-        self.physics = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
+        if container is not None:
+            self.physics = ResonanceTracker.for_container(container, dsp)
+        else:
+            self.physics = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
         self._frames_out = 0
 
     def reset(self) -> None:
@@ -76,9 +84,7 @@ class StreamingEstimator:
             self.physics.reset()
 
     def frame_time(self, k: int) -> float:
-        # the causal resampler's output lags the sound by its group delay
-        dsp = self.cfg.dsp
-        return (k * dsp.hop + dsp.n_fft) / dsp.sample_rate - self.resampler.delay_s
+        return float(frame_end_s(k, self.cfg.dsp, self.resampler.delay_s))
 
     def step_frame(self, frame_db: np.ndarray) -> Reading:
         ha, presence = self.readout.step(frame_db)

@@ -10,18 +10,13 @@ speech or a pour that has ended, instead of inventing a number (the paper's
 model says -5 mm on silence).
 
 Our second addition: the encoder also gets the container's mouth radius when
-it is known (two extra inputs: the scaled radius and a "known" flag). The sound
-measures the effective column H_a + 0.62 R, so without R a model can only
-guess R from the resonances' damping: over mouths of 20-45 mm that guess costs
-millimetres, and the robot always knows which container it pours into. With
-the flag at 0 the model still works, on its own guess of R.
+it is known (the scaled radius and a "known" flag): the sound measures the
+effective column H_a + 0.62 R. With the flag at 0 the model guesses R itself.
 
-The batch forward (torch) is for training and evaluation. `StreamingModel` is
-the per-hop path: one frame in, H_a out, state kept, in numpy with BatchNorm
-folded into the linear layers, because a single LSTM step is ~50 us of BLAS
-and torch's per-op dispatch would cost more than the maths. Tests hold the two
-equal. `PouringEnsemble` averages several PouringNets trained from different
-seeds; the shipped PouringNet is one (models/MODEL_CARD.md).
+The batch forward (torch) is for training and evaluation; `StreamingModel` is
+the per-hop path in numpy, BatchNorm folded in (torch's per-op dispatch would
+cost more than one step's maths). Tests hold the two equal.
+`PouringEnsemble` averages several PouringNets trained from different seeds.
 """
 
 from dataclasses import replace
@@ -97,11 +92,9 @@ class PouringEnsemble(nn.Module):
     """
     PouringNets of one config trained from different seeds, read as their mean.
 
-    Each member's error is partly its own (where its training run happened to
-    land), so their mean is more accurate than any one of them (the accuracy
-    bench's `lstm_member` against `lstm`). The output
-    is the mean H_a and the mean P(pour audible), as a logit, so an ensemble
-    drops in wherever a PouringNet goes.
+    Each member's error is partly its own, so their mean is more accurate than any one.
+    The output is the mean H_a and the mean P(pour audible), as a logit: an ensemble drops
+    in wherever a PouringNet goes.
     """
 
     def __init__(self, members):
@@ -267,9 +260,8 @@ class StreamingModel:
     """
     One spectrogram frame in, (H_a mm, presence probability) out; state kept.
 
-    For an ensemble, each member steps on its own and the outputs are averaged
-    as PouringEnsemble.forward does (a batched matrix product over the stacked
-    members measured slower than the members one after another).
+    For an ensemble, each member steps on its own (faster here than one batched product)
+    and the outputs are averaged as PouringEnsemble.forward does.
     """
 
     def __init__(self, model, mouth_radius_m=None):

@@ -2,12 +2,10 @@
 A model's configuration, and reading it from a model file without torch.
 
 pour_controller_node needs only the span of H_a the model was trained on, to
-validate its target: loading torch and the whole model for that took 2.5 s and
-290 MB in a bare process, against 1.0 s and 100 MB without them (and 0.3 s
-since DspConfig came apart from scipy.signal). A model file is torch.save's
-zip archive, whose data.pkl holds the config as plain Python values beside
-references to the tensors; `read_model_config` unpickles it with the tensors
-left out, and refuses anything else a pickle could name.
+validate its target, not torch. A model file is torch.save's zip archive, whose
+data.pkl holds the config as plain Python values beside references to the
+tensors; `read_model_config` unpickles it with the tensors left out, and
+refuses anything else a pickle could name.
 """
 
 import collections
@@ -36,9 +34,8 @@ class ModelConfig:
     dsp: DspConfig = DspConfig()
     norm_mean: tuple = ()  # per-bin dB mean of the training set
     norm_std: tuple = ()  # per-bin dB std
-    # Output unit 0 is (H_a - offset) / scale. A 10 mm scale keeps the H_a loss
-    # comparable to the presence loss when errors are ~1 mm (a 75 mm scale let
-    # the presence term dominate the shared LSTM's gradients late in training).
+    # Output unit 0 is (H_a - offset) / scale: 10 mm keeps the H_a loss comparable to
+    # the presence loss when errors are ~1 mm.
     ha_offset_mm: float = 125.0
     ha_scale_mm: float = 10.0
     span_mm: tuple = (5.0, 260.0)  # H_a range the model was trained on

@@ -2,7 +2,7 @@
 Resonance relations and a resonance-tracking estimator.
 
 The relations are DESIGN.md section 1; the estimator reads H_a from the
-spectrogram, given the mouth radius.
+spectrogram, given the mouth radius (better: and the height and wall taper).
 
 The estimator is a second opinion beside the network: it needs no training,
 only the mouth radius, and it is exactly as good as the quarter-wave model of
@@ -10,12 +10,14 @@ the container (cylinders: good; necks and strong tapers: biased).
 """
 
 import numpy as np
+from scipy import sparse
 from scipy.ndimage import median_filter
 
 from .dsp import DspConfig
 
 END_CORRECTION = 0.62  # x mouth radius (open, unflanged end)
 SPEED_OF_SOUND = 343.0  # m/s at 20 C
+G = 9.80665  # m/s^2, standard gravity
 
 
 def speed_of_sound(temp_c: float) -> float:
@@ -32,69 +34,265 @@ def air_column_m(freq_hz, mouth_radius_m, k=1, c=SPEED_OF_SOUND):
     return (2 * k - 1) * c / (4.0 * np.asarray(freq_hz)) - END_CORRECTION * mouth_radius_m
 
 
+def _cone_roots(a, k):
+    """theta_k of sin(theta) + a theta cos(theta) = 0 (tan theta = -a theta), per a."""
+    a = np.asarray(a, float)
+    lo = np.where(a >= 0, (2 * k - 1) * np.pi / 2, (k - 1) * np.pi + 1e-9)
+    hi = np.where(a >= 0, k * np.pi, (2 * k - 1) * np.pi / 2)
+
+    def g(th):
+        return np.sin(th) + a * th * np.cos(th)
+
+    g_lo = g(lo)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        g_mid = g(mid)
+        same = np.sign(g_mid) == np.sign(g_lo)
+        lo, g_lo = np.where(same, mid, lo), np.where(same, g_mid, g_lo)
+        hi = np.where(same, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def frustum_resonance_hz(air_column_m, mouth_radius_m, taper=0.0, k=1, c=SPEED_OF_SOUND):
+    """
+    k-th resonance of a conical air column closed at the liquid, open at the mouth.
+
+    taper: d(radius)/d(height) of the container wall (> 0: wider at the mouth, a
+    tapered cup; 0: a cylinder, where this is resonance_hz). The mouth's end
+    correction lengthens the cone; the spherical-wave condition at the closed
+    end is tan(k L) = -k x1, x1 the distance from the cone's apex to the liquid.
+    """
+    h = np.asarray(air_column_m, float)
+    length = h + END_CORRECTION * mouth_radius_m
+    if abs(taper) < 1e-6:
+        return resonance_hz(h, mouth_radius_m, k, c)
+    r_surface = np.maximum(mouth_radius_m - taper * h, 1e-4)
+    x1 = r_surface / taper  # signed: < 0 when the mouth is the narrow end
+    theta = _cone_roots(x1 / length, k)
+    return c * theta / (2 * np.pi * length)
+
+
 class ResonanceTracker:
     """
-    Harmonic-comb search for the air column, evidence smoothed over time.
+    Harmonic-comb search for the air column, tracked along a falling level.
 
-    Each frame's dB spectrum is whitened (minus its median over ~0.5 kHz), so
-    only peaks count; the score of a candidate H_a is the mean whitened level
-    at its odd harmonics below `max_hz`. Scores are averaged exponentially over
-    frames (the column moves < 1 mm per frame) and the best candidate is refined
-    by a parabola. It returns None only for frames too quiet to hold anything;
-    whether a pour is audible at all is the network's pour detector's call
-    (a comb always finds some best candidate in room noise or speech).
+    An online Viterbi pass over the candidates, read out by an alpha-beta
+    filter. Streaming: one frame in, one reading out, state bounded (a few
+    vectors over the candidate grid).
+
+    Per frame: the dB spectrum is whitened twice, across frequency (minus its
+    median over `freq_whiten_hz`: wide, for the real resonance has Q ~ 3-4, so a
+    2 kHz peak is ~0.6 kHz wide) and across time (minus each bin's slow running
+    mean, so steady lines, a hum, a wall mode or a phone's response, do not
+    count); the score of a candidate H_a is the weighted sum of the soft-clipped
+    whitened level at its resonances (the odd harmonics of a cylinder, the
+    shifted ones of a cone when `taper` is given) between `min_hz` and `max_hz`,
+    z-scored across candidates. The evidence is accumulated along paths on
+    which H_a only falls (at most `fall_mm` a frame, rising at most `rise_mm`),
+    with a leak, so the state is one vector over the grid.
+
+    The reading follows the best candidate near the last reading (within
+    `window_mm` below it and `rise_tol_mm` above), through an alpha-beta
+    filter whose rate is kept <= 0 (the level only rises); a candidate far from
+    it must win by `jump_margin` for `jump_frames` frames to be taken, upwards
+    `jump_up_frames` once `settle_s` have passed. Frames whose evidence is weak
+    (confidence below `min_confidence`, a frame `quiet_db` quieter than the pour
+    so far, or near-digital silence below `silence_dbfs` rms: a phone's noise
+    gate) do not update it: the reading coasts along the fill rate. It returns
+    None before any sound (frames below `min_level_db` or `silence_dbfs`),
+    during the first `warmup` frames, and after coasting for more than
+    `max_coast_s`. `span_mm` (the container's height, where known) and `taper`
+    (dr/dz of its wall, > 0 wider at the mouth) make it markedly better on
+    real pours (docs/real_vs_sim.md).
     """
 
     def __init__(
         self,
         mouth_radius_m: float,
         dsp: DspConfig = DspConfig(),
-        span_mm=(3.0, 300.0),
-        step_mm=0.25,
-        max_hz=7000.0,
-        memory=0.7,
+        span_mm=(0.0, 300.0),
+        step_mm=0.5,
+        min_hz=300.0,
+        max_hz=6000.0,
+        weights=(0.5, 0.3, 0.2),
+        fall_mm=1.0,
+        rise_mm=0.25,
+        leak=0.97,
+        time_whiten_s=2.0,
+        freq_whiten_hz=1000.0,
+        clip_db=15.0,
+        window_mm=6.0,
+        rise_tol_mm=4.0,
+        jump_margin=1.0,
+        jump_frames=15,
+        jump_up_frames=120,
+        max_rate_mm_s=60.0,
+        settle_s=3.0,
+        rate_cap=1.5,
+        alpha=0.1,
+        beta=0.0005,
+        min_confidence=1.5,
+        quiet_db=20.0,
+        max_coast_s=5.0,
+        warmup=10,
         min_level_db=-80.0,
+        silence_dbfs=-80.0,
+        taper=0.0,
         c=SPEED_OF_SOUND,
     ):
         if not 0.001 <= mouth_radius_m <= 0.5:
             raise ValueError(f'mouth radius {mouth_radius_m} m is outside 1 mm..0.5 m')
-        self.grid_mm = np.arange(span_mm[0], span_mm[1] + step_mm, step_mm)
-        self.step_mm, self.memory, self.min_level_db = step_mm, memory, min_level_db
+        grid = np.arange(span_mm[0], span_mm[1] + step_mm / 2, step_mm)
+        f1 = frustum_resonance_hz(grid / 1000.0, mouth_radius_m, taper, 1, c)
+        grid = grid[f1 >= min_hz]  # a fundamental below min_hz is not searched for
+        self.grid_mm = grid
+        self.step_mm, self.min_level_db = step_mm, min_level_db
+        # frame power (dB of the sum over bins) of white noise at silence_dbfs rms:
+        # sum |X|^2 = n_fft / 2 * sum(w^2) * sigma^2 for the periodic Hann window
+        w2 = 0.375 * dsp.n_fft
+        self._silence_db = silence_dbfs + 10.0 * np.log10(dsp.n_fft / 2 * w2)
+        self.leak, self.min_confidence, self.warmup = leak, min_confidence, int(warmup)
+        self.clip_db, self.quiet_db = clip_db, quiet_db
+        self.window_mm, self.rise_tol_mm = window_mm, rise_tol_mm
+        self.jump_margin, self.jump_frames = jump_margin, int(jump_frames)
+        self.jump_up_frames = int(jump_up_frames)
+        self.max_rate = max_rate_mm_s * dsp.hop_s
+        self.settle = settle_s / dsp.hop_s
+        self.rate_cap = rate_cap
+        self.alpha, self.beta = alpha, beta
+        self.max_coast = max_coast_s / dsp.hop_s
         bin_hz = dsp.sample_rate / dsp.n_fft
         n_bins = dsp.n_bins
-        comb = np.zeros((len(self.grid_mm), n_bins))
-        # The first three odd harmonics, the fundamental weighted most. A missing
-        # harmonic (above max_hz) scores zero, so a short candidate column cannot
-        # win on one stray peak.
-        for k, weight in ((1, 0.5), (2, 0.3), (3, 0.2)):
-            f = resonance_hz(self.grid_mm / 1000.0, mouth_radius_m, k, c)
-            rows = np.flatnonzero((f >= 150.0) & (f <= max_hz))
+        comb = np.zeros((len(grid), n_bins))
+        # A missing harmonic (above max_hz) scores zero, so a short candidate
+        # column cannot win on one stray peak.
+        for k, weight in enumerate(weights, start=1):
+            f = frustum_resonance_hz(grid / 1000.0, mouth_radius_m, taper, k, c)
+            rows = np.flatnonzero((f >= min_hz) & (f <= max_hz))
             pos = f[rows] / bin_hz
             lo = np.floor(pos).astype(int)
             frac = pos - lo
             np.add.at(comb, (rows, lo), weight * (1 - frac))
             np.add.at(comb, (rows, np.minimum(lo + 1, n_bins - 1)), weight * frac)
-        self._comb = comb
-        self._width = max(3, int(round(500.0 / bin_hz)) | 1)
+        self._comb = sparse.csr_matrix(comb)  # <= 2 bins per harmonic per candidate
+        self._width = max(3, int(round(freq_whiten_hz / bin_hz)) | 1)
+        self._alpha_t = 1.0 - np.exp(-dsp.hop_s / time_whiten_s) if time_whiten_s else 0.0
+        self._alpha_lv = 1.0 - np.exp(-dsp.hop_s / 3.0)
+        # Path moves per frame, in grid cells: H_a may fall up to fall_mm, rise up to rise_mm
+        self._fall = max(0, int(round(fall_mm / step_mm)))
+        self._rise = max(0, int(round(rise_mm / step_mm)))
         self.reset()
 
+    @classmethod
+    def for_container(cls, container, dsp: DspConfig = DspConfig(), **kwargs):
+        """Build a tracker for a core.containers.Container: its mouth, height and mean taper."""
+        height = container.height
+        r_mouth, r_bottom = container.mouth_radius, float(container.profile[0][1])
+        kwargs.setdefault('span_mm', (0.0, 1000.0 * height + 10.0))
+        kwargs.setdefault('taper', (r_mouth - r_bottom) / height)
+        return cls(r_mouth, dsp, **kwargs)
+
     def reset(self) -> None:
-        self._score = None
+        self._acc = None  # accumulated path score per candidate
+        self._mean = None  # slow per-bin mean of the frequency-whitened spectrum
+        self._level = None  # slow running level of the pour (dB)
+        self._frames = 0
+        self._h = None  # reading (mm) and its rate (mm per frame)
+        self._h0, self._n = None, 0  # first reading, frames since it
+        self._v = 0.0
+        self._away = 0  # frames in a row that a far candidate has won
+        self._coast = 0
+        self.confidence = 0.0
+
+    def _moves(self, acc):
+        # best predecessor of each candidate i among i - rise .. i + fall
+        # (i + j: a longer column a frame ago, the level has risen since)
+        best = acc.copy()
+        n = len(acc)
+        for j in range(1, self._fall + 1):
+            np.maximum(best[: n - j], acc[j:], out=best[: n - j])
+        for j in range(1, self._rise + 1):
+            np.maximum(best[j:], acc[: n - j], out=best[j:])
+        return best
+
+    def _peak(self, acc, lo, hi):
+        i = lo + int(np.argmax(acc[lo:hi]))
+        if 0 < i < len(acc) - 1:
+            d = acc[i - 1] - 2 * acc[i] + acc[i + 1]
+            shift = 0.5 * (acc[i - 1] - acc[i + 1]) / d if d < 0 else 0.0
+        else:
+            shift = 0.0
+        return i, float(self.grid_mm[i] + np.clip(shift, -0.5, 0.5) * self.step_mm)
 
     def step(self, frame_db: np.ndarray):
         frame_db = np.asarray(frame_db, float)
-        white = frame_db - median_filter(frame_db, self._width, mode='nearest')
         if np.max(frame_db) < self.min_level_db:
             return None
-        score = self._comb @ np.maximum(white, 0.0)
-        self._score = (
-            score if self._score is None else self.memory * self._score + (1 - self.memory) * score
-        )
-        s = self._score
-        i = int(np.argmax(s))
-        if 0 < i < len(s) - 1:
-            d = s[i - 1] - 2 * s[i] + s[i + 1]
-            shift = 0.5 * (s[i - 1] - s[i + 1]) / d if d < 0 else 0.0
+        level = 10.0 * np.log10(np.sum(10.0 ** (frame_db / 10.0)) + 1e-30)
+        if level < self._silence_db:
+            # (near-)digital silence: a recorder not on yet, or a phone's noise gate shut
+            # mid-pour; no evidence: coast, once tracking
+            if self._h is None:
+                return None
+            self._coast += 1
+            self._h = max(self._h + self._v, float(self.grid_mm[0]))
+            return None if self._coast > self.max_coast else self._h
+        if self._level is None:
+            self._level = level
+        quiet = level < self._level - self.quiet_db
+        if not quiet:
+            self._level += self._alpha_lv * (level - self._level)
+        white = frame_db - median_filter(frame_db, self._width, mode='nearest')
+        if self._alpha_t:
+            if self._mean is None:
+                self._mean = np.zeros_like(white)
+            if not quiet:
+                self._mean += self._alpha_t * (white - self._mean)
+            white = white - self._mean
+        if quiet:
+            score = np.zeros(len(self.grid_mm))
         else:
-            shift = 0.0
-        return float(self.grid_mm[i] + shift * self.step_mm)
+            # soft clip: a loud transient counts little more than clip_db, a peak's top stays round
+            score = self._comb @ (self.clip_db * np.tanh(np.maximum(white, 0.0) / self.clip_db))
+            sd = score.std()
+            score = (score - score.mean()) / (sd if sd > 1e-9 else 1.0)
+        acc = score if self._acc is None else self.leak * self._moves(self._acc) + score
+        self._acc = acc
+        self._frames += 1
+        sd = acc.std()
+        sd = sd if sd > 1e-9 else 1.0
+        med = np.median(acc)
+        g, h_glob = self._peak(acc, 0, len(acc))
+        if self._h is None:
+            if self._frames < self.warmup:
+                return None
+            self._h, self._v = h_glob, 0.0
+            self._h0, self._n = h_glob, 0
+            return self._h
+        self._n += 1
+        if self.rate_cap and self._n > 1:
+            # coast no faster than rate_cap x the mean rate since the first reading
+            self._v = max(self._v, self.rate_cap * min(0.0, (self._h - self._h0) / self._n))
+        pred = max(self._h + self._v, float(self.grid_mm[0]))
+        lo = int(np.searchsorted(self.grid_mm, pred - self.window_mm))
+        hi = max(lo + 1, int(np.searchsorted(self.grid_mm, pred + self.rise_tol_mm, 'right')))
+        i, z = self._peak(acc, lo, hi)
+        self.confidence = float((acc[i] - med) / sd)
+        far = not lo <= g < hi
+        self._away = self._away + 1 if far and (acc[g] - acc[i]) / sd > self.jump_margin else 0
+        need = self.jump_up_frames if g >= hi and self._n > self.settle else self.jump_frames
+        if self._away >= need:  # lost: take the far candidate
+            if g >= hi and self._n <= self.settle:
+                self._h0, self._n = h_glob, 0  # still settling: start afresh up there
+            self._h, self._v, self._away, self._coast = h_glob, 0.0, 0, 0
+            return self._h
+        if quiet or self.confidence < self.min_confidence:
+            self._coast += 1
+            self._h = pred
+        else:
+            self._coast = 0
+            r = z - pred
+            self._h = pred + self.alpha * r
+            self._v = min(0.0, max(-self.max_rate, self._v + self.beta * r))
+        self._h = max(self._h, float(self.grid_mm[0]))
+        return None if self._coast > self.max_coast else self._h

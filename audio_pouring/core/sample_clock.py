@@ -2,22 +2,15 @@
 When a stream's samples were heard, from when its chunks came.
 
 The audio topic carries no stamp, so spectrogram_node dates its frames by the
-chunks' arrival. Taken chunk by chunk, arrival squeezes a burst (a
-descheduled node reading its queue, a sound server catching up after a stall)
-into a few milliseconds: 20 chunks of 512 samples handed over back to back
-were 192 ms of sound stamped within 2 ms, with steps backwards. A sample
-counter keeps the spacing the sound had.
+chunks' arrival; a sample count keeps the spacing the sound had where arrival
+squeezes a burst of chunks into a few milliseconds.
 """
 
 from collections import deque
 
-# s: a lag behind the count that every chunk this long had is the clock's (a source
-# clock slower than its nominal rate, a chunk lost), not a burst's: a burst's last
-# chunks come on time
+# s: a lag every chunk this long had is the source clock's, not a burst's
 FOLLOW_WINDOW_S = 1.0
-# s: a chunk that comes this much later than the count says follows a gap (a source
-# that stopped, many chunks lost): the clock starts over from its arrival. Half a
-# second of sound unread is also when pour_controller_node gives up on the readings.
+# s: a chunk this far off the count follows a gap: the clock starts over at its arrival
 GAP_S = 0.5
 
 
@@ -25,10 +18,8 @@ class SampleClock:
     """
     The time the newest sample of each chunk was heard.
 
-    From chunk to chunk the time goes on by the chunk's samples at the stream's
-    rate. It is never later than the chunk's arrival (a sample cannot have been
-    heard after it came: the count runs on from there); it moves on by the lag
-    that every chunk of the last FOLLOW_WINDOW_S had, and starts over at a gap.
+    The time goes on by each chunk's samples, never later than the chunk's arrival; it
+    moves on by the lag every chunk of the last FOLLOW_WINDOW_S had, and starts over at a gap.
     """
 
     def __init__(self, rate: float):

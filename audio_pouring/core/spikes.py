@@ -4,9 +4,7 @@ from collections import deque
 import statistics
 from typing import Optional
 
-# The level cannot move this far in one 16 ms frame (190 mm/s; the fastest true
-# change in the synthetic test set is 1.3 mm per frame), so a reading this far
-# from its neighbours' median is a spike of the network, not of the pour.
+# mm: the level cannot move this far in one 16 ms frame (190 mm/s): a spike of the network
 SPIKE_THRESHOLD_MM = 3.0
 
 
@@ -14,16 +12,9 @@ class SpikeFilter:
     """
     Replace each reading that is a spike by the median of its neighbourhood.
 
-    A reading further than `threshold_mm` from the median of itself and the two
-    readings before it reads as that median; None (no reading) starts afresh.
-
-    The network's output on the real recording in ../shared/data/real jumps by
-    more than 5 mm between consecutive frames 10 times during the pour (once
-    by 10.4 mm), where the synthetic test set's frame-to-frame steps have a p99
-    of 1.3 mm; one such spike below the target would stop a pour early. Unlike
-    a plain 3-frame median, which lags every trend by a frame (synthetic test
-    set MAE 0.86 -> 0.90 mm), readings that follow the trend pass untouched.
-    A threshold of 0 passes every reading.
+    A reading further than `threshold_mm` from the median of itself and the two before
+    it reads as that median, so a trend passes untouched (a plain median lags it); None
+    (no reading) starts afresh; a threshold of 0 passes every reading.
     """
 
     def __init__(self, threshold_mm: float = SPIKE_THRESHOLD_MM):

@@ -6,35 +6,23 @@ Fast DDS profile config/fastdds_loopback.xml, which announces a new
 participant 20 times in its first 2 s, so two fresh processes find each other
 in < 1 s instead of ~2.5 s a third of the time (ros2-wheels-facts.md).
 
-User data goes over UDPv4 on 127.0.0.1 (the profile's default unicast
-locator); discovery keeps what ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST gives
-it (rmw_fastrtps sets shared memory + UDPv4 for it whatever the XML says).
-Why: over shared memory, a SIGKILLed subscriber can black out a writer's
-delivery to all its other readers for about a second (about as long as Fast
-DDS's SHM port health check waits, healthy_check_timeout_ms: an inference).
-Killing fake_mic_node mid-pour with one core kept busy, the controller lost
-the arm's joint_states for 969-1004 ms, beginning ~40 ms after the kill, in
-2 of 15 runs, and aborted on 'no joint_states', while the arm's own timer
-kept ticking (at most 15-18 ms between ticks in those runs); CI saw it once.
-With user data on UDP: 0 of 10. A SIGKILLed node still leaves its discovery
-segments in /dev/shm; NodeProcesses cleans up after a graph in which a
-process was killed (`fastdds shm clean`).
+User data goes over UDPv4 on 127.0.0.1, not shared memory: there a SIGKILLed
+subscriber can black out a writer's delivery to its other readers for about a
+second (docs/decisions.md). Discovery keeps what
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST gives it (shared memory + UDPv4, whatever
+the XML says), so NodeProcesses cleans the segments a killed process leaves in
+/dev/shm (`fastdds shm clean`).
 """
 
 import itertools
 import os
 from pathlib import Path
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 
 from ..resources import fastdds_loopback_profile
-
-# A node's run() dumps its threads' stacks on it; the orchestrator sends it to a node
-# that does not stop on SIGINT, before killing it.
-DUMP_STACKS_SIGNAL = signal.SIGUSR1
 
 # Each graph of a run gets its own domain: a process left over by one test
 # cannot talk to the next one's nodes. 1..230 are valid on any host.

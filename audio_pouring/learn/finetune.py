@@ -11,6 +11,7 @@ against the scale labels, and against the simulator's truth when the bag has
 it (`evaluate --bags`).
 """
 
+from dataclasses import replace
 import datetime
 from pathlib import Path
 
@@ -31,7 +32,6 @@ from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.model import load_model
 from ..core.model import members_of
-from ..core.model import ModelConfig
 from ..core.model import save_model
 from ..resources import default_containers_file
 
@@ -230,24 +230,22 @@ def finetune(
         opt.step()
     after, per_bag = score(model, test, containers, container)
     log(f'after: mean |H_a error| {after}')
-    model.cfg = ModelConfig(
-        **{
-            **model.cfg.__dict__,
-            'trained': {
-                **(model.cfg.trained or {}),
-                'fine_tuned': {
-                    'from': str(init),
-                    'bags': len(pours),
-                    'held_out': len(test),
-                    'steps': steps,
-                    'synthetic_share': synthetic,
-                    'synthetic_clips': synthetic_clips if n_syn else 0,
-                    'date': datetime.date.today().isoformat(),
-                    'held_out_before': before,
-                    'held_out_after': after,
-                },
+    model.cfg = replace(
+        model.cfg,
+        trained={
+            **(model.cfg.trained or {}),
+            'fine_tuned': {
+                'from': str(init),
+                'bags': len(pours),
+                'held_out': len(test),
+                'steps': steps,
+                'synthetic_share': synthetic,
+                'synthetic_clips': synthetic_clips if n_syn else 0,
+                'date': datetime.date.today().isoformat(),
+                'held_out_before': before,
+                'held_out_after': after,
             },
-        }
+        },
     )
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     save_model(model.eval(), out)

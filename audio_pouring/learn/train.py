@@ -10,6 +10,7 @@ a random gain shift in dB, which is what makes the model gain-invariant, and
 is told the container's mouth radius three times in four (core.model).
 """
 
+from dataclasses import replace
 import datetime
 from pathlib import Path
 import time
@@ -204,22 +205,20 @@ def train(
 
 def _save(model, out, command, fs, train_seeds, t0, val, init_trained, at_step, log=None):
     mae, w2, acc = validate(model, val)
-    model.cfg = ModelConfig(
-        **{
-            **model.cfg.__dict__,
-            'trained': {
-                'command': command,
-                **({'init': init_trained} if init_trained else {}),
-                'at_step': at_step,
-                'date': datetime.date.today().isoformat(),
-                'train_clips': len(fs),
-                'train_seeds': [train_seeds[0], train_seeds[-1]],
-                'minutes': round((time.time() - t0) / 60, 1),
-                'val_mae_mm': round(mae, 3),
-                'val_within_2mm': round(w2, 4),
-                'val_presence_acc': round(acc, 4),
-            },
-        }
+    model.cfg = replace(
+        model.cfg,
+        trained={
+            'command': command,
+            **({'init': init_trained} if init_trained else {}),
+            'at_step': at_step,
+            'date': datetime.date.today().isoformat(),
+            'train_clips': len(fs),
+            'train_seeds': [train_seeds[0], train_seeds[-1]],
+            'minutes': round((time.time() - t0) / 60, 1),
+            'val_mae_mm': round(mae, 3),
+            'val_within_2mm': round(w2, 4),
+            'val_presence_acc': round(acc, 4),
+        },
     )
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 
-from ..graph.env import DUMP_STACKS_SIGNAL
+from ..core.contracts import DUMP_STACKS_SIGNAL
 
 # QoS per topic (README "Topics"): streams are sensor data, best effort, so a
 # slow subscriber drops old chunks instead of stalling the publisher; readings

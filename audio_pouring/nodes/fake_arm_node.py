@@ -22,12 +22,12 @@ from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
 from .common import WARN
-from .messages import ARM_READY
 from .messages import trajectory_goal
 from .param_specs import FAKE_ARM
 from ..arm.sim_arm import ArmLimits
 from ..arm.sim_arm import SimArm
 from ..core import ur5
+from ..core.contracts import ARM_READY
 
 
 class FakeArmNode(Node):
@@ -115,16 +115,16 @@ class FakeArmNode(Node):
             self.max_tick_gap = max(self.max_tick_gap, now - self.last_tick)
         self.last_tick = now
         halted = self.arm.limit_stops
-        self.arm.step(now, self.dt)
+        status = self.arm.step(now, self.dt)
         if self.arm.limit_stops > halted:
             self.last_error = 'protective stop: a joint reached its limit'
             self.get_logger().error(self.last_error)
-        self.was_moving = self.arm.moving
+        self.was_moving = status.moving
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = self.names
-        msg.position = self.arm.pos.tolist()
-        msg.velocity = self.arm.vel.tolist()
+        msg.position = list(status.positions)
+        msg.velocity = list(status.velocities)
         self.pub.publish(msg)
 
     def diagnostics(self):

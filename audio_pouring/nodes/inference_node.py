@@ -29,13 +29,13 @@ from .common import silence
 from .common import stream_qos
 from .common import WARN
 from .messages import air_column_range
-from .messages import INVALID
-from .messages import NO_READING
 from .messages import seconds
 from .messages import unpack_spectrogram
 from .param_specs import INFERENCE
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
+from ..core.contracts import INVALID
+from ..core.contracts import NO_READING
 from ..core.dsp import DspConfig
 from ..core.estimator import ModelReadout
 from ..core.model import load_model

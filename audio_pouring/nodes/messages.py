@@ -1,71 +1,30 @@
 """
-The message contracts of DESIGN.md section 3, in one place.
+The ROS side of the message contracts (DESIGN.md section 3): pack and read messages.
 
-Every node packs and unpacks through these functions, so the encoding of the
-sample rate, the spectrogram layout and the REP 117 "no reading" values are
-written down once.
+Every node packs and unpacks through these functions; the ROS-free half of the
+contract (the rate label, REP 117 values, the audio checks) is core/contracts.py.
 """
 
 import array
+import importlib
 import math
-import re
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from sensor_msgs.msg import Image
 from sensor_msgs.msg import JointState
 from sensor_msgs.msg import Range
-from std_msgs.msg import Float32
 from std_msgs.msg import Float32MultiArray
-from std_msgs.msg import Float64
 from std_msgs.msg import MultiArrayDimension
-from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
-AUDIO_LABEL = 'mono@{rate}Hz'
-_AUDIO_LABEL_RE = re.compile(r'^mono@(\d+)Hz$')
-SPECTROGRAM_ENCODING = '32FC1'
-# REP 117: +inf = nothing detected (no pour audible), nan = the input was invalid.
-NO_READING = math.inf
-INVALID = math.nan
-# arm_state (std_msgs/String, latched): READY, or why the arm cannot move now
-# ('CONNECTING: ...', 'FAULT: ...').
-ARM_READY = 'READY'
+from ..core.contracts import AUDIO_LABEL
+from ..core.contracts import SPECTROGRAM_ENCODING
 
 
-def _entry(cls):
-    return cls, cls.__module__.split('.')[0] + '/msg/' + cls.__name__
-
-
-# What each topic of the graph carries (README, Topics): for the recorder,
-# which subscribes to them as raw bytes and writes their type into the bag.
-RECORDED_TOPICS = {
-    'audio': _entry(Float32MultiArray),
-    'spectrogram': _entry(Image),
-    'air_column': _entry(Range),
-    'joint_states': _entry(JointState),
-    'joint_trajectory': _entry(JointTrajectory),
-    'pour_state': _entry(String),
-    'arm_state': _entry(String),
-    'sim/air_column': _entry(Range),
-    'sim/flow': _entry(Float64),
-    'sim/volume': _entry(Float64),
-    'sim/spilled': _entry(Float64),
-    'diagnostics': _entry(DiagnosticArray),  # the controller's target, every node's health
-    'scale/weight': _entry(Float32),  # grams on the scale
-    'scale/wrench': _entry(WrenchStamped),  # force.z in N, as the paper's scale
-}
-
-
-# |sample| above which an audio chunk is refused: float audio is in [-1, 1], and integer
-# PCM sent unscaled (int16: up to 32767) read 90 dB too loud, so PouringNet heard a pour
-# in nearly every frame of silence. The margin lets a float chain's overs through.
-MAX_SAMPLE = 2.0
-
-
-class AudioMessageError(ValueError):
-    """An audio message that cannot be used; the reason says why."""
+def message_class(type_name: str):
+    """Return the rclpy class of a rosbag2 type name ('std_msgs/msg/String')."""
+    package, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 def pack_audio(samples: np.ndarray, rate: int) -> Float32MultiArray:
@@ -78,44 +37,6 @@ def pack_audio(samples: np.ndarray, rate: int) -> Float32MultiArray:
     ]
     msg.data = array.array('f', samples.tobytes())
     return msg
-
-
-def unpack_audio(msg: Float32MultiArray):
-    """Return (samples float32, rate), or raise AudioMessageError with the reason."""
-    if len(msg.layout.dim) != 1:
-        raise AudioMessageError(
-            f'expected one layout dimension labelled like '
-            f'{AUDIO_LABEL.format(rate=44100)!r}, got {len(msg.layout.dim)}'
-        )
-    m = _AUDIO_LABEL_RE.match(msg.layout.dim[0].label)
-    if not m:
-        raise AudioMessageError(
-            f'layout label {msg.layout.dim[0].label!r} does not carry the '
-            f'sample rate (expected e.g. {AUDIO_LABEL.format(rate=44100)!r})'
-        )
-    rate = int(m.group(1))
-    if not 4000 <= rate <= 384000:
-        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
-    samples = (
-        np.frombuffer(msg.data, np.float32)
-        if isinstance(msg.data, array.array)
-        else np.asarray(msg.data, np.float32)
-    )
-    if len(samples) == 0:
-        raise AudioMessageError('empty audio message')
-    if len(samples) != msg.layout.dim[0].size:
-        raise AudioMessageError(
-            f'layout says {msg.layout.dim[0].size} samples, data has {len(samples)}'
-        )
-    if not np.all(np.isfinite(samples)):
-        raise AudioMessageError('audio contains NaN or inf')
-    peak = float(np.max(np.abs(samples)))
-    if peak > MAX_SAMPLE:
-        raise AudioMessageError(
-            f'samples reach {peak:.6g}, beyond the [-1, 1] of float audio '
-            '(integer PCM must be scaled: int16 / 32768)'
-        )
-    return samples, rate
 
 
 def pack_spectrogram(frames_db: np.ndarray, stamp, frame_id='microphone') -> Image:

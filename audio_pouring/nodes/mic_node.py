@@ -28,8 +28,7 @@ from .messages import pack_audio
 from .param_specs import MIC
 from ..audio.capture import Capture
 from ..audio.capture import DeviceError
-
-FIRST_RETRY_S = 0.5
+from ..core.backoff import Backoff
 
 
 class MicNode(Node):
@@ -48,8 +47,7 @@ class MicNode(Node):
         self.pub = self.create_publisher(Float32MultiArray, 'audio', stream_qos(p['lossless']))
         self.wake = self.create_guard_condition(self.publish_blocks)
         self.error = ''
-        self.retry_s = FIRST_RETRY_S
-        self.next_try = 0.0  # time.monotonic()
+        self.retry = Backoff(p['retry_max_interval'])  # on time.monotonic()
         self.create_timer(0.1, self.watch)
         # the first tick opens the device: blocks queued before the executor
         # spins would count as lost
@@ -67,14 +65,15 @@ class MicNode(Node):
             if not cap.stream.active or now - cap.last_block_at > self.p['stall_timeout']:
                 self.fail(f'input {cap.device_name!r} stopped delivering audio; reopening')
             return
-        if now < self.next_try:
+        if not self.retry.due(now):
             return
         try:
             cap.start()
         except DeviceError as exc:
             self.fail(str(exc))
             return
-        self.error, self.retry_s = '', FIRST_RETRY_S
+        self.error = ''
+        self.retry.succeeded()
         self.get_logger().info(
             f'capturing from {cap.device_name!r} at {cap.rate} Hz, '
             f'{cap.channels} ch, blocks of {cap.block_size}'
@@ -83,9 +82,8 @@ class MicNode(Node):
     def fail(self, reason: str):
         self.capture.stop()
         self.error = reason
-        self.get_logger().error(f'{reason} (next try in {self.retry_s:.1f} s)')
-        self.next_try = time.monotonic() + self.retry_s
-        self.retry_s = min(2 * self.retry_s, self.p['retry_max_interval'])
+        wait = self.retry.failed(time.monotonic())
+        self.get_logger().error(f'{reason} (next try in {wait:.1f} s)')
 
     def diagnostics(self):
         cap = self.capture

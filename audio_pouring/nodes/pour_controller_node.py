@@ -29,7 +29,6 @@ from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
 from .common import WARN
-from .messages import ARM_READY
 from .messages import JointReader
 from .messages import reading_of
 from .messages import seconds
@@ -37,14 +36,14 @@ from .param_specs import CONTROLLER
 from ..core import ur5
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
-from ..core.control import MAX_STOP_LEAD_S
-from ..core.control import plausible_lead
+from ..core.contracts import ARM_READY
+from ..core.control import Move
 from ..core.control import PourConfig
 from ..core.control import PourController
 from ..core.control import PourError
 from ..core.control import PourState
-from ..core.control import resolve_target
 from ..core.model_config import read_model_config
+from ..core.targets import resolve_target
 from ..resources import default_containers_file
 from ..resources import default_model_path
 
@@ -204,7 +203,7 @@ class PourControllerNode(Node):
         msg = JointTrajectory()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.joint_names = list(self.p['joint_names'])
-        if cmd.kind == 'move':
+        if isinstance(cmd, Move):
             secs = int(cmd.duration)
             pt = JointTrajectoryPoint(
                 positions=list(cmd.positions),
@@ -231,37 +230,9 @@ class PourControllerNode(Node):
         if not r.settled or r is self.reported:
             return
         self.reported = r
-        if r.last_reading_after_stop is not None:
-            self.get_logger().info(f'done: heard settling at {self.level_text(r)}')
-        if r.stop_lead_observed is not None:
-            slowed = (
-                ''
-                if r.slowed_at is None
-                else f', {r.stop_time - r.slowed_at:.1f} s after slowing at '
-                f'{r.air_column_at_slowing * 1e3:.1f} mm'
-            )
-            learned = (
-                f'stop_lead_time now {self.ctl.stop_lead_time:.3f} s'
-                if plausible_lead(r.stop_lead_observed)
-                else f'not learned (beyond 0-{MAX_STOP_LEAD_S:g} s: a misheard level)'
-            )
-            self.get_logger().info(
-                f'stopped at {r.air_column_at_stop * 1e3:.1f} mm '
-                f'({r.rate_at_stop * 1e3:+.1f} mm/s){slowed}, heard settling at '
-                f'{r.last_reading_after_stop * 1e3:.1f} mm: '
-                f'lead {r.stop_lead_observed:.3f} s, {learned}'
-            )
-
-    def level_text(self, r) -> str:
-        """Describe the heard final level and its error: mm of H_a and, with a container, mL."""
-        h, target = r.last_reading_after_stop, self.ctl.cfg.target_air_column
-        text = f'H_a {h * 1e3:.1f} mm ({(h - target) * 1e3:+.1f} mm)'
-        name = self.p['container']
-        if name:
-            c = self.containers[name]
-            v, vt = c.volume_for_air_column(h) * 1e6, c.volume_for_air_column(target) * 1e6
-            text += f', {v:.0f} mL ({v - vt:+.1f} mL)'
-        return text
+        cfg = self.ctl.cfg
+        for line in r.summary(cfg.target_air_column, self.ctl.stop_lead_time, cfg.container):
+            self.get_logger().info(line)
 
     def diagnostics(self):
         r = self.ctl.result

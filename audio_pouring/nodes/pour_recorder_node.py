@@ -32,11 +32,12 @@ from .common import ERROR
 from .common import LATCHED_QOS
 from .common import OK
 from .common import run
-from .messages import RECORDED_TOPICS
+from .messages import message_class
 from .param_specs import RECORDER
 from ..bags.writer import LATCHED_OFFER
 from ..bags.writer import RecordError
 from ..bags.writer import SegmentedBagWriter
+from ..core.contracts import RECORDED_TOPICS
 
 # IDLE: a controller that started afresh (it died mid-pour) ends the bag too
 END_STATES = ('DONE', 'ABORTED', 'IDLE')
@@ -82,7 +83,8 @@ class PourRecorderNode(Node):
         self.last_counts = {}
         self.bag_pub = self.create_publisher(String, 'recorder/bag', LATCHED_QOS)
         for topic in self.topics:
-            msg_cls, msgtype = RECORDED_TOPICS[topic]
+            msgtype = RECORDED_TOPICS[topic]
+            msg_cls = message_class(msgtype)
             self.create_subscription(
                 msg_cls,
                 DIAGNOSTICS_TOPIC if topic == 'diagnostics' else topic,
@@ -125,7 +127,7 @@ class PourRecorderNode(Node):
             return
         for topic in self.topics:
             offered = [LATCHED_OFFER] if topic in STATE_TOPICS else []
-            self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic][1], offered)
+            self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic], offered)
         self.close_at = None
         self.opened_at = time.monotonic()
         self.get_logger().info(f'recording the pour to {path}')

@@ -23,10 +23,10 @@ from .common import run
 from .common import silence
 from .common import stream_qos
 from .common import WARN
-from .messages import AudioMessageError
 from .messages import pack_spectrogram
-from .messages import unpack_audio
 from .param_specs import SPECTROGRAM
+from ..core.contracts import AudioMessageError
+from ..core.contracts import unpack_audio
 from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
 from ..core.dsp import Resampler

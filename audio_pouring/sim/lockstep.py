@@ -9,20 +9,23 @@ exercised as separate processes by the closed-loop tests and `make demo`.
 """
 
 from dataclasses import dataclass
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
 
 from .scene import PouringScene
+from ..arm import Arm
 from ..arm.sim_arm import ArmLimits
 from ..arm.sim_arm import SimArm
 from ..core.containers import Container
 from ..core.control import PourConfig
 from ..core.control import PourController
 from ..core.control import PourState
-from ..core.control import StopLead
+from ..core.control import Stop
 from ..core.estimator import StreamingEstimator
 from ..core.model import PouringNet
+from ..core.stop_lead import StopLead
 
 ARM_DT = 0.004  # s, as fake_arm_node's 250 Hz
 SETTLE_S = 1.0  # after the arm is back, let the last drops land
@@ -69,13 +72,8 @@ def simulate_pour(
     """
     base = pour_cfg or PourConfig()
     # (the controller is told the container, as pour_controller_node is by `container`)
-    cfg = PourConfig(
-        **{
-            **base.__dict__,
-            'target_air_column': target_m,
-            'stop_compensation': compensation,
-            'container': container,
-        }
+    cfg = replace(
+        base, target_air_column=target_m, stop_compensation=compensation, container=container
     )
     scene = PouringScene(container, seed=seed, **scene_kwargs)
     world, block_s = scene.world, scene.block_s
@@ -95,10 +93,10 @@ def simulate_pour(
     while t < max_s:
         # the arm, at its own rate, following the controller's latest command
         for _ in range(arm_steps):
-            arm.step(t, arm_dt)
+            status = arm.step(t, arm_dt)
             t += arm_dt
-            ctl.on_joints(t, arm.pos, arm.vel)
-        tilt = arm.pos[cfg.tilt_joint]
+            ctl.on_joints(t, status.positions, status.velocities)
+        tilt = status.positions[cfg.tilt_joint]
         audio = scene.step(tilt)
         for r in est.push(audio):
             ha = None if r.air_column_mm is None else r.air_column_mm / 1000.0
@@ -117,7 +115,7 @@ def simulate_pour(
                 ('tilt', tilt),
             ):
                 trace[k].append(v)
-        if ctl.state in (PourState.DONE, PourState.ABORTED) and not arm.moving:
+        if ctl.state in (PourState.DONE, PourState.ABORTED) and not status.moving:
             done_at = done_at or t
             if t - done_at > SETTLE_S and world.flow_in == 0.0:
                 break
@@ -148,10 +146,11 @@ def simulate_pour(
     )
 
 
-def _send(cmd, arm, t):
+def _send(cmd, arm: Arm, t):
+    """Hand the controller's command (None: nothing new) to the arm."""
     if cmd is None:
         return
-    if cmd.kind == 'stop':
+    if isinstance(cmd, Stop):
         arm.stop(t)
     else:
         arm.move(t, cmd.positions, cmd.duration)

@@ -16,8 +16,8 @@ import math
 
 from .pour import ML
 from ..core.containers import Container
+from ..core.physics import G
 
-G = 9.81
 # The inflow that PourSynth renders as its "full" pour (relative flow 1.0).
 REFERENCE_FLOW = 30e-6  # m^3/s
 

@@ -14,9 +14,9 @@ import time
 from audio_pouring.core import ur5
 from audio_pouring.core.containers import load_containers
 from audio_pouring.core.control import PourConfig
+from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
 from audio_pouring.graph.processes import pour_graph
-from audio_pouring.graph.processes import Session
 from audio_pouring.resources import default_containers_file
 import numpy as np
 import pytest
@@ -24,20 +24,8 @@ import pytest
 # glass is inside the model's training geometry; tall_vase (mouth radius 18 mm,
 # 240 mm tall) is outside it.
 TARGETS = {'glass': (0.04, 0.07, 0.10), 'tall_vase': (0.04, 0.07, 0.10)}
-# The acceptance bar, 3 mm (issue 3). With the approach (the tilt slowing near the
-# stop), 35 DDS pours into the glass, 40-100 mm, on quiet and loaded hosts: all within
-# 2.3 mm; with its rate cap (approach_rate), 8 more beside a busy core: within 1.9 mm;
-# with its flow cap (approach_flow), 15 more: within 2.7 mm. The tall vase's misses came
-# from the stop lead learned on the first pour: its level heard settling is off by up
-# to 2-3 mm in this mouth, outside the training geometry, and at the vase's 18-25 mm/s
-# at the stop a lead off by 0.1 s misses by 2 mm or more. With the first pour's lead
-# taken in whole, 6 runs on 2026-12-18 scored 14 pours from -1.4 to +6.0 mm, 2 runs
-# stopped beyond 4 mm (a first pour that said 0.52 s set the lead to 0.47); with the configured
-# lead kept in the fit (StopLead), 10 runs that day: 30 pours from -2.8 to +2.5 mm
-# (mean |error| 0.85), and the glass 18 from -2.1 to +1.8. Before the approach the vase
-# missed by up to -5.3 mm on a quiet host (it filled at 33-48 mm/s at the stop); a CI
-# run once missed with the glass by +10.7 mm (drops heard as the level taught a 2 s
-# lead).
+# The acceptance bar (issue 3), for both containers; the DDS runs that hold it:
+# docs/decisions.md, "The closed-loop test's 3 mm bar".
 TOLERANCE_M = 0.003
 # Each pour's stream ends in drops, as a real pour's does (the lip drains): they
 # ring the air column while the arm returns, and must read as no pour, neither
@@ -154,9 +142,8 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
                     "the deadman's stop in the arm's diagnostics",
                 )
             except TimeoutError as exc:
-                # A local clean-clone run on 2026-12-17 ended here, most likely on the shared
-                # memory a day of SIGKILLed nodes had left (rosenv; NodeProcesses now cleans
-                # it): keep the evidence (the arm's counters, the joint_states near the stall).
+                # keep the evidence: the arm's counters, the joint_states near the stall
+                # (a failure here once came from stale Fast DDS shared memory: docs/decisions.md)
                 near = [j for j in n.joint_log if stopped - 0.5 < j[3] < resumed + 0.5]
                 raise AssertionError(
                     f"{exc}; before the stall {deadman_stops}; the arm's diagnostics "

@@ -64,15 +64,15 @@ def test_each_frame_is_paired_with_its_chunk_where_the_stamp_alone_is_not_enough
 
 
 def test_the_dds_floor_relays_time_each_audio_chunk_through_two_hops():
+    from audio_pouring.graph.monitor import Session
     from audio_pouring.graph.processes import NodeProcesses
-    from audio_pouring.graph.processes import Session
-    from bench.dds_floor import HOPS
+    from bench.dds_floor import start_relays
+    from bench.latency import LatencyMonitor
 
     with NodeProcesses() as procs:
         procs.start('fake_mic_node', {'container': 'glass'})
-        for hop in HOPS:
-            procs.start('dds_floor', {'hop': hop}, name=f'dds_floor_{hop}')
-        with Session(procs) as s:
+        start_relays(procs)
+        with Session(procs, monitor_class=LatencyMonitor) as s:
             n = s.node
             # the monitor's own audio reader may match fake_mic after the relays do
             s.spin_until(
@@ -105,8 +105,9 @@ def test_the_dds_floor_relays_time_each_audio_chunk_through_two_hops():
 
 def test_a_dds_floor_relay_refuses_an_unknown_hop():
     from audio_pouring.graph.processes import NodeProcesses
+    from bench.dds_floor import MODULE
 
     with NodeProcesses() as procs:
-        procs.start('dds_floor', {'hop': 'elsewhere'})
+        procs.start('dds_floor', {'hop': 'elsewhere'}, module=MODULE)
         assert procs.reap('dds_floor') == 1
         assert 'hop must be one of' in procs.log('dds_floor')

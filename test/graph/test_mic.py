@@ -6,20 +6,18 @@ spectrogram_node -> inference_node, each its own process, must track it as
 well as the same audio fed straight into the pipeline (fake_mic's path).
 """
 
-import os
-
 from audio_pouring.audio.virtual_mic import VirtualSource
-from audio_pouring.bags.reader import render_test_pour
 from audio_pouring.core.containers import load_containers
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.estimator import StreamingEstimator
 from audio_pouring.core.model import load_model
+from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
-from audio_pouring.graph.processes import Session
 from audio_pouring.resources import default_containers_file
 from audio_pouring.resources import default_model_path
 import numpy as np
 import pytest
+from tools.make_test_bags import render_test_pour
 
 RATE = 44100
 
@@ -52,7 +50,7 @@ def score(pred, truth, hop_s):
 
 def test_a_played_pour_is_tracked_like_the_same_audio_fed_directly(source, tmp_path):
     from audio_pouring.nodes.common import LOSSLESS_STREAM_QOS
-    from audio_pouring.nodes.messages import unpack_audio
+    from audio_pouring.core.contracts import unpack_audio
     import soundfile as sf
     from std_msgs.msg import Float32MultiArray
 
@@ -176,22 +174,3 @@ def test_a_stalled_source_shows_up_as_lost_time(source, stall_s, params, lost_s)
             # the audio that came too late was dropped, the rest published
             assert lost_s[0] <= float(values['lost_time_s']) <= lost_s[1], values
             procs.check_alive()
-
-
-@pytest.mark.skipif(
-    not os.environ.get('AUDIO_POURING_MIC'),
-    reason='AUDIO_POURING_MIC is not set: no real microphone named (see README, Hardware tests)',
-)
-def test_a_real_microphone_captures():
-    device = os.environ['AUDIO_POURING_MIC']
-    with NodeProcesses() as procs:
-        procs.start('mic_node', {'device': device})
-        with Session(procs) as s:
-            _, _, values = _diag(
-                s,
-                'mic_node',
-                lambda lv, m, v: int(v['blocks']) > 100,
-                30.0,
-                f'audio from {device}',
-            )
-            print(f'{device}: {values}')

@@ -21,9 +21,9 @@ from audio_pouring.bags.writer import RecordError
 from audio_pouring.bags.writer import SegmentedBagWriter
 from audio_pouring.core.containers import load_containers
 from audio_pouring.core.model import load_model
+from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
 from audio_pouring.graph.processes import pour_graph
-from audio_pouring.graph.processes import Session
 from audio_pouring.learn.finetune import finetune
 from audio_pouring.resources import default_containers_file
 from audio_pouring.resources import default_model_path
@@ -185,7 +185,7 @@ def _audio_bag(path, chunks, msgtype='std_msgs/msg/Float32MultiArray'):
 
 
 def test_a_bag_that_is_not_a_whole_recorded_pour_is_one_clear_error(tmp_path):
-    # what report, evaluate --bags and train --bags say, not a traceback
+    # what report, score-bags and finetune say, not a traceback
     ok = np.zeros(441, np.float32)
     cases = {
         'no rate label': ([(ok, None)], 'expected one layout dimension'),

@@ -9,13 +9,13 @@ from pathlib import Path
 
 from audio_pouring.bags.reader import deserialize
 from audio_pouring.bags.reader import read_messages
-from audio_pouring.bags.reader import TEST_BAGS
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.dsp import Resampler
+from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
-from audio_pouring.graph.processes import Session
 import numpy as np
 import pytest
+from tools.make_test_bags import TEST_BAGS
 
 DATA = Path(__file__).resolve().parents[1] / 'data'
 

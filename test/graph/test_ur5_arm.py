@@ -8,7 +8,6 @@ closes on the real adapter.
 """
 
 import itertools
-import os
 import signal
 import socket
 import threading
@@ -17,9 +16,9 @@ import time
 from audio_pouring.arm.ur_standin import STOPS
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.core.control import PourConfig
+from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
 from audio_pouring.graph.processes import pour_graph
-from audio_pouring.graph.processes import Session
 import numpy as np
 import pytest
 
@@ -262,16 +261,3 @@ def test_an_unreachable_robot_is_a_clear_error_and_the_node_keeps_ticking(case):
     finally:
         if peer:
             peer.close()
-
-
-@pytest.mark.skipif(
-    not os.environ.get('UR_ROBOT_IP'),
-    reason='UR_ROBOT_IP is not set: no real UR5 to connect to (see README, Hardware tests)',
-)
-def test_a_real_robot_connects_and_reports_its_joints():
-    host = os.environ['UR_ROBOT_IP']
-    with NodeProcesses() as procs:
-        procs.start('ur5_arm_node', {'robot_ip': host})
-        with Session(procs) as s:
-            s.spin_until(lambda: arm_text(s) == 'READY', 30.0, f'the robot at {host}')
-            s.spin_until(lambda: len(s.node.joint_log) > 250, 5.0, 'joint_states')

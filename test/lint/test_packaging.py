@@ -12,9 +12,9 @@ import xml.etree.ElementTree as ET
 from audio_pouring.graph.processes import NODE_MODULES
 from audio_pouring.graph.processes import pour_graph
 from audio_pouring.nodes.param_specs import NODES
-from audio_pouring.nodes.param_specs import params_yaml
-from audio_pouring.nodes.param_specs import readme_with_tables
 import pytest
+from tools.params_docs import params_yaml
+from tools.params_docs import readme_with_tables
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -161,3 +161,17 @@ def test_readme_figures_are_the_recorded_bench_results():
     assert readme == readme_with_figures(
         readme
     ), 'regenerate with: python -m tools.figures --write'
+
+
+def test_the_install_holds_the_package_and_no_repository_tooling():
+    # bench/ and tools/ write into the source tree and read ../shared: not installed
+    from importlib.metadata import Distribution
+    import sysconfig
+
+    # the install in this prefix, not the egg-info a build leaves in the checkout
+    site = sysconfig.get_paths()['purelib']
+    dist = next(Distribution.discover(name='audio_pouring', path=[site]))
+    installed = {f.as_posix() for f in dist.files if f.suffix == '.py' and f.parts[0] != '..'}
+    source = {p.relative_to(ROOT).as_posix() for p in (ROOT / 'audio_pouring').rglob('*.py')}
+    assert not {f for f in installed if f.split('/')[0] in ('bench', 'tools', 'test')}
+    assert installed == source, f'stale install (`make setup`): {sorted(installed ^ source)}'

@@ -6,6 +6,7 @@ import time
 
 from audio_pouring.core.dsp import Resampler
 from audio_pouring.core.dsp import spectrogram_db
+from audio_pouring.graph.monitor import spin_until
 from audio_pouring.nodes.common import RELIABLE_QOS
 from audio_pouring.nodes.common import SENSOR_QOS
 from audio_pouring.nodes.common import STREAM_QOS
@@ -21,13 +22,6 @@ from sensor_msgs.msg import Image
 from sensor_msgs.msg import Range
 from std_msgs.msg import Float32MultiArray
 from std_msgs.msg import MultiArrayDimension
-
-
-def spin_until(executor, predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, 'timed out'
-        executor.spin_once(timeout_sec=0.01)
 
 
 def wait_matched(executor, pub, timeout=10.0):

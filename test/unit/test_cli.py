@@ -1,5 +1,5 @@
 import csv
-from pathlib import Path
+import os
 
 from audio_pouring.cli import main
 from audio_pouring.core.containers import cylinder
@@ -8,6 +8,8 @@ from audio_pouring.sim.pour import PourProfile
 from audio_pouring.sim.synth import Acoustics
 from audio_pouring.sim.synth import render_pour
 from audio_pouring.sim.synth import Room
+from bench.run import REAL_POUR_S
+from bench.run import REAL_RECORDING
 import numpy as np
 import pytest
 import soundfile as sf
@@ -120,28 +122,28 @@ def test_a_missing_model_is_a_clear_error(stereo_wav, tmp_path, capsys):
     assert 'model file not found' in capsys.readouterr().err
 
 
-REAL = (
-    Path(__file__).resolve().parents[3]
-    / 'shared'
-    / 'data'
-    / 'real'
-    / 'pouring_water_in_a_glass.wav'
+# ../shared is beside the checkout for developers and CI, not in a colcon workspace:
+# skip there, but never in CI, where a missing recording must fail.
+needs_shared = pytest.mark.skipif(
+    not REAL_RECORDING.is_file() and not os.environ.get('CI'),
+    reason=f'{REAL_RECORDING} is not here (no ../shared beside the checkout)',
 )
 
 
+@needs_shared
 def test_the_real_recording_falls_during_the_pour_and_is_silent_outside():
     """The shipped model on the one real pour (../shared/data/real, in CI too)."""
+    from audio_pouring.analysis.estimate import score_known_pour
     from audio_pouring.resources import default_model_path
-    from bench.run import real_recording
 
-    assert REAL.is_file(), f'{REAL} is missing: CI and developers have ../shared beside the repo'
-    r = real_recording(default_model_path(), REAL)
+    r = score_known_pour(REAL_RECORDING, REAL_POUR_S, default_model_path())
     assert r['reading_fraction_outside_pour'] < 0.01
     assert r['reading_fraction_during_pour'] > 0.5
     assert r['trend_mm_per_s'] < -3.0 and r['start_mm'] - r['end_mm'] > 30.0
     assert r['max_jump_mm'] <= 10.0  # between consecutive frames once locked on
 
 
+@needs_shared
 def test_the_controller_hears_the_real_pour_as_one_and_stops_it_at_its_target():
     """The real pour's readings, fed to the controller as inference_node publishes them."""
     from audio_pouring.analysis.estimate import estimate
@@ -150,7 +152,7 @@ def test_the_controller_hears_the_real_pour_as_one_and_stops_it_at_its_target():
     from audio_pouring.core.control import PourState
     from audio_pouring.resources import default_model_path
 
-    readings, _, _ = estimate(REAL, default_model_path(), 0.03)
+    readings, _, _ = estimate(REAL_RECORDING, default_model_path(), 0.03)
     heard = [r for r in readings if r.air_column_mm is not None]
     target = 0.5 * (heard[30].air_column_mm + heard[-30].air_column_mm) / 1e3
     # (the recording runs 10.7 s before the pour starts: more than the hear_timeout a
@@ -220,9 +222,9 @@ def test_train_goes_on_from_a_model_with_tilting_pours_and_keeps_its_config(tmp_
         train(init=both, **kw)
 
 
-def test_train_passes_on_what_was_given_and_refuses_what_its_job_ignores(monkeypatch, capsys):
-    # `train --bags` once ran 12000 steps (the training default) and dropped --lr and
-    # --batch: the README's fine-tuning command took 15x the time its figures did.
+def test_train_and_finetune_pass_on_only_what_was_given(monkeypatch):
+    # Fine-tuning once ran 12000 steps (the training default) and dropped --lr and
+    # --batch: what is not given is left to the function's own defaults.
     import audio_pouring.learn.finetune
     import audio_pouring.learn.train
 
@@ -234,18 +236,17 @@ def test_train_passes_on_what_was_given_and_refuses_what_its_job_ignores(monkeyp
 
     monkeypatch.setattr(audio_pouring.learn.finetune, 'finetune', fake_finetune)
     monkeypatch.setattr(audio_pouring.learn.train, 'train', lambda **kw: calls.append(kw))
-    base = ['train', '--bags', 'b1', 'b2', '--init', 'm.pt', '--out', 'o.pt']
+    base = ['finetune', 'b1', 'b2', '--init', 'm.pt', '--out', 'o.pt']
     assert main(base + ['--lr', '1e-5', '--batch', '4', '--synthetic', '0.25']) == 0
     assert calls[-1] == {'seed': 0, 'lr': 1e-5, 'batch': 4, 'synthetic': 0.25}  # steps: its own
     assert main(['train', '--out', 'o.pt', '--lr', '1e-3', '--tilting', '600']) == 0
     assert calls[-1] == {'seed': 0, 'out': 'o.pt', 'threads': 2, 'init': None, 'lr': 1e-3,
                          'tilting': 600}
-    capsys.readouterr()
     n = len(calls)
-    assert main(base + ['--tilting', '600', '--kind', 'gru']) == 2
-    assert '--kind, --tilting: only for training' in capsys.readouterr().err
-    assert main(['train', '--out', 'o.pt', '--hold-out-every', '4']) == 2
-    assert '--hold-out-every: only for fine-tuning' in capsys.readouterr().err
+    training_only, fine_tuning_only = ['--tilting', '600'], ['--hold-out-every', '4']
+    for wrong in (base + training_only, ['train', '--out', 'o.pt'] + fine_tuning_only):
+        with pytest.raises(SystemExit):  # argparse: an option of the other verb
+            main(wrong)
     assert len(calls) == n
 
 

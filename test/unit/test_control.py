@@ -1,15 +1,19 @@
 """The pour state machine, without ROS: a table of situations and outcomes."""
 
+import dataclasses
 import math
 
 from audio_pouring.core.containers import cylinder
+from audio_pouring.core.control import Move
 from audio_pouring.core.control import PourConfig
 from audio_pouring.core.control import PourController
 from audio_pouring.core.control import PourError
+from audio_pouring.core.control import PourResult
 from audio_pouring.core.control import PourState
 from audio_pouring.core.control import STALL_SHARE
-from audio_pouring.core.control import StopLead
-from audio_pouring.core.control import validate_target
+from audio_pouring.core.control import Stop
+from audio_pouring.core.stop_lead import StopLead
+from audio_pouring.core.targets import validate_target
 import pytest
 
 CFG = PourConfig(
@@ -72,10 +76,10 @@ def test_start_needs_the_arm_at_start_pose():
 def test_tilts_with_a_heartbeat_then_stops_at_the_target():
     c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
     cmd, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)
-    assert c.state == PourState.POURING and cmd.kind == 'move'
+    assert c.state == PourState.POURING and isinstance(cmd, Move)
     assert cmd.positions[CFG.tilt_joint] == pytest.approx(HOME[CFG.tilt_joint] + CFG.max_tilt)
     cmd, t = feed(c, t, 3.5, lambda t: 0.08 - 0.01 * t)
-    assert c.state == PourState.STOPPING and cmd.kind == 'stop'
+    assert c.state == PourState.STOPPING and isinstance(cmd, Stop)
     assert c.result.air_column_at_stop <= 0.05 + 1e-9
 
 
@@ -127,7 +131,7 @@ def test_a_pour_stops_when_its_sound_says_though_the_readings_come_late_in_bunch
 
 def _tilt_speed(cmd):
     """Return the speed a move command tilts at (rad/s), the joints held at HOME."""
-    assert cmd.kind == 'move'
+    assert isinstance(cmd, Move)
     return CFG.max_tilt / cmd.duration
 
 
@@ -295,10 +299,10 @@ def test_after_joint_states_stop_the_arm_is_only_held_until_they_come_again():
         t += 0.016
     assert c.state == PourState.ABORTED and 'arm fault' in c.result.reason
     # Never a move toward the start pose from where the arm was last heard to be
-    assert {cmd.kind for cmd in cmds[-50:]} == {'stop'}
+    assert {type(cmd) for cmd in cmds[-50:]} == {Stop}
     c.on_joints(t, tilted, [0.0] * 6)  # heard again: now it goes back
     cmd = c.tick(t)
-    assert cmd.kind == 'move' and cmd.positions == HOME
+    assert isinstance(cmd, Move) and cmd.positions == HOME
 
 
 def test_a_controller_that_was_itself_asleep_reads_its_queue_before_judging():
@@ -339,7 +343,7 @@ def test_a_controller_that_ticks_slowly_all_along_still_sees_its_inputs_stop(tic
         t += tick_s * (1.02 if k % 2 else 0.98)
         cmds.append(c.tick(t))
     assert c.state == PourState.ABORTED and 'no joint_states' in c.result.reason
-    assert cmds[-1].kind == 'stop'
+    assert isinstance(cmds[-1], Stop)
 
 
 def test_a_clock_that_goes_back_aborts_the_pour_and_holds_the_arm_until_heard_again():
@@ -348,12 +352,12 @@ def test_a_clock_that_goes_back_aborts_the_pour_and_holds_the_arm_until_heard_ag
     c = started()
     _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
     t -= 20.0
-    assert c.tick(t).kind == 'stop'
+    assert isinstance(c.tick(t), Stop)
     assert c.state == PourState.ABORTED and 'the clock went back' in c.result.reason
-    assert {c.tick(t + 0.01 * k).kind for k in range(1, 30)} == {'stop'}
+    assert {type(c.tick(t + 0.01 * k)) for k in range(1, 30)} == {Stop}
     c.on_joints(t + 0.3, HOME[:5] + (HOME[5] + 0.3,), [0.0] * 6)  # heard again
     cmd = c.tick(t + 0.3)
-    assert cmd.kind == 'move' and cmd.positions == HOME
+    assert isinstance(cmd, Move) and cmd.positions == HOME
 
 
 def test_a_clock_that_goes_back_blames_nothing_that_was_heard_on_the_new_clock():
@@ -366,7 +370,7 @@ def test_a_clock_that_goes_back_blames_nothing_that_was_heard_on_the_new_clock()
     # (it said 'then arm fault: no joint_states', for the one just heard)
     assert c.state == PourState.ABORTED and 'then' not in c.result.reason
     c.on_joints(t + 0.01, HOME[:5] + (HOME[5] + 0.3,), [0.0] * 6)
-    assert c.tick(t + 0.01).kind == 'move'  # and back it goes
+    assert isinstance(c.tick(t + 0.01), Move)  # and back it goes
 
 
 def test_a_clock_that_goes_back_while_a_done_pour_settles_learns_nothing_from_it():
@@ -447,12 +451,12 @@ def test_abort_tilts_back_and_ends_at_rest():
     c.abort(0.5, 'abort requested')
     assert c.state == PourState.ABORTED
     c.on_joints(0.6, HOME, [0.5] + [0.0] * 5)
-    assert c.tick(0.6).kind == 'stop'
+    assert isinstance(c.tick(0.6), Stop)
     tilted = list(HOME)
     tilted[5] += 0.3
     c.on_joints(0.7, tilted, [0.0] * 6)
     cmd = c.tick(0.7)
-    assert cmd.kind == 'move' and cmd.positions == HOME
+    assert isinstance(cmd, Move) and cmd.positions == HOME
     c.on_joints(0.8, HOME, [0.0] * 6)
     c.tick(0.8)
     assert c.state == PourState.ABORTED
@@ -568,7 +572,7 @@ def test_an_arm_fault_aborts_halts_and_returns_only_once_the_arm_is_ready():
     tilted[5] += 0.3
     c.on_joints(t, tilted, [0.0] * 6)
     cmd = c.tick(t)
-    assert cmd.kind == 'move' and cmd.positions == HOME
+    assert isinstance(cmd, Move) and cmd.positions == HOME
 
 
 def _pour_with_overshoot(c, t0, lead_true, rate=-0.01, start=0.08):
@@ -619,9 +623,8 @@ def test_a_slow_pour_moves_the_learned_stop_lead_less_than_a_fast_one():
 
 
 def test_one_misheard_pour_cannot_set_the_learned_stop_lead():
-    # A CI-like DDS run's first pour into the tall vase, at 18 mm/s, heard its level
-    # settle 2.1 mm low and said 0.52 s: the lead went 0.18 -> 0.47 s, and the next
-    # pour stopped 6 mm short. The configured lead stays in the fit for good.
+    # A first pour at 18 mm/s that heard its level 2.1 mm low (docs/decisions.md, StopLead):
+    # the configured lead stays in the fit for good.
     lead = StopLead(0.18)
     lead.observe(0.0184, 0.517)
     assert 0.18 < lead.time < 0.18 + 0.3 * (0.517 - 0.18)
@@ -781,12 +784,12 @@ def test_non_finite_joint_states_are_counted_and_not_taken():
         c.on_joints(t, *bad)
     assert c.bad_joint_states == 2
     cmd = c.tick(t)
-    assert cmd.kind == 'move' and all(map(math.isfinite, cmd.positions + (cmd.duration,)))
+    assert isinstance(cmd, Move) and all(map(math.isfinite, cmd.positions + (cmd.duration,)))
 
 
 def test_a_target_volume_becomes_an_air_column_through_the_container():
     from audio_pouring.core.containers import load_containers
-    from audio_pouring.core.control import resolve_target
+    from audio_pouring.core.targets import resolve_target
     from audio_pouring.resources import default_containers_file
 
     glass = load_containers(default_containers_file())['glass']
@@ -800,3 +803,33 @@ def test_a_target_volume_becomes_an_air_column_through_the_container():
     # a volume so small that its H_a is beyond the model's span
     _, reason = resolve_target(0.05, 1.0, glass, (0.005, 0.05))
     assert 'target_volume 1.0 mL is H_a' in reason and 'model span' in reason
+
+
+def test_a_result_sums_up_its_stop_and_its_settled_level_in_log_lines():
+    r = PourResult(
+        PourState.DONE,
+        slowed_at=9.5,
+        air_column_at_slowing=0.0621,
+        stop_time=12.0,
+        air_column_at_stop=0.0512,
+        rate_at_stop=-0.0104,
+        last_reading_after_stop=0.0497,
+        stop_lead_observed=0.144,
+        settled=True,
+    )
+    assert r.summary(0.05, 0.172) == [
+        'done: heard settling at H_a 49.7 mm (-0.3 mm)',
+        'stopped at 51.2 mm (-10.4 mm/s), 2.5 s after slowing at 62.1 mm, heard settling at '
+        '49.7 mm: lead 0.144 s, stop_lead_time now 0.172 s',
+    ]
+    # with the container, the level in mL too: 0.3 mm too little H_a is liquid too much
+    jar = cylinder('jar', 0.2, 0.03)
+    assert r.summary(0.05, 0.172, jar)[0] == (
+        'done: heard settling at H_a 49.7 mm (-0.3 mm), 425 mL (+0.8 mL)'
+    )
+    misheard = dataclasses.replace(r, slowed_at=None, stop_lead_observed=2.5)
+    assert misheard.summary(0.05, 0.172)[1] == (
+        'stopped at 51.2 mm (-10.4 mm/s), heard settling at 49.7 mm: lead 2.500 s, '
+        'not learned (beyond 0-2 s: a misheard level)'
+    )
+    assert PourResult(PourState.DONE, settled=True).summary(0.05, 0.172) == []

@@ -34,3 +34,46 @@ def test_tracker_gives_no_reading_on_digital_silence():
 def test_tracker_refuses_an_absurd_radius():
     with pytest.raises(ValueError):
         ResonanceTracker(3.0)
+
+
+@pytest.mark.parametrize(
+    'bottom_m, mouth_m, height_m', [(0.025, 0.0375, 0.08), (0.03, 0.0475, 0.115)]
+)
+def test_a_tapered_column_resonates_where_the_transmission_line_says(bottom_m, mouth_m, height_m):
+    # the simulator's line model is the reference; the cylinder formula is off on a cup
+    from audio_pouring.core.containers import Container
+    from audio_pouring.sim.acoustics import air_column_response
+
+    cup = Container('cup', ((0.0, bottom_m), (height_m, mouth_m)))
+    taper = (mouth_m - bottom_m) / height_m
+    f = np.arange(100.0, 5000.0, 0.5)
+    for h_a in (0.02, 0.05, 0.9 * height_m):
+        line = f[np.argmax(np.abs(air_column_response(f, cup.air_column_segments(height_m - h_a),
+                                                      wall_loss=0.0)))]
+        cone = float(physics.frustum_resonance_hz(h_a, mouth_m, taper))
+        cylinder = float(physics.resonance_hz(h_a, mouth_m))
+        assert abs(cone / line - 1) < 0.03 < 0.07 < abs(cylinder / line - 1), (h_a, line, cone)
+    assert physics.frustum_resonance_hz(0.05, 0.03, 0.0) == physics.resonance_hz(0.05, 0.03)
+
+
+def test_the_tracker_follows_a_falling_resonance_in_a_cup_it_was_told_of():
+    # a 115 mm cup filling in 8 s; told its height and taper, the reading falls with it
+    from audio_pouring.core.containers import Container
+
+    cup = Container('cup', ((0.0, 0.03), (0.115, 0.0475)))
+    sr, seconds = 16000, 8.0
+    t = np.arange(int(sr * seconds)) / sr
+    h_a = 0.115 - 0.1 * t / seconds
+    taper = (0.0475 - 0.03) / 0.115
+    rng = np.random.default_rng(1)
+    x = 0.01 * rng.standard_normal(len(t))
+    for k in (1, 2):
+        f = physics.frustum_resonance_hz(h_a, 0.0475, taper, k)
+        x += np.sin(2 * np.pi * np.cumsum(f) / sr) / k
+    tracker = ResonanceTracker.for_container(cup)
+    frames = spectrogram_db(x)
+    readings = np.array([np.nan if (r := tracker.step(fr)) is None else r for fr in frames])
+    truth = 1e3 * np.interp((np.arange(len(frames)) * 256 + 512) / sr, t, h_a)
+    late = slice(len(frames) // 4, None)
+    assert np.nanmedian(np.abs(readings[late] - truth[late])) < 3.0
+    assert np.isfinite(readings[late]).mean() > 0.95

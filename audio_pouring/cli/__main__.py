@@ -1,0 +1,7 @@
+"""`python -m audio_pouring.cli`: the `audio-pouring` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

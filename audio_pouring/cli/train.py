@@ -1,0 +1,39 @@
+"""Train a model on simulated pours."""
+
+from ._args import given
+from ._args import set_threads
+
+HELP = 'train a model on simulated pours'
+OPTIONAL = ('steps', 'batch', 'lr', 'kind', 'tilting', 'dribble')
+
+
+def add_arguments(p):
+    p.add_argument('--kind', choices=['lstm', 'gru', 'fc'], help='(default lstm)')
+    p.add_argument('--steps', type=int, help='(default 12000)')
+    p.add_argument('--batch', type=int, help='clips per step (default 32)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--threads', type=int, default=2)
+    p.add_argument('--out', required=True, help='where to save the model (.pt)')
+    p.add_argument('--init', help='a model to go on training')
+    p.add_argument(
+        '--tilting',
+        type=int,
+        metavar='N',
+        help='add N tilting pours (flow rising to the stop, as a robot pours) to the clips',
+    )
+    p.add_argument(
+        '--dribble',
+        type=int,
+        metavar='N',
+        help='add N pours whose end breaks into drops (labelled "no reading") to the clips',
+    )
+    p.add_argument('--lr', type=float, help='peak learning rate (default 2e-3)')
+
+
+def main(args):
+    from ..learn import train
+
+    set_threads(args.threads)
+    train.train(
+        seed=args.seed, out=args.out, threads=args.threads, init=args.init, **given(args, OPTIONAL)
+    )

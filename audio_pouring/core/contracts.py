@@ -1,0 +1,98 @@
+"""
+The message contracts of DESIGN.md section 3 that need no ROS: one copy each.
+
+The audio label carries the sample rate; REP 117 says what a reading that is
+not one looks like; `unpack_audio` reads any Float32MultiArray-shaped message
+(rclpy's, or a bag's through rosbags) with the checks every consumer applies.
+nodes/messages.py builds and reads the ROS message types on top of these.
+"""
+
+import array
+import math
+import re
+import signal
+
+import numpy as np
+
+AUDIO_LABEL = 'mono@{rate}Hz'
+_AUDIO_LABEL_RE = re.compile(r'^mono@(\d+)Hz$')
+SPECTROGRAM_ENCODING = '32FC1'
+# REP 117: +inf = nothing detected (no pour audible), nan = the input was invalid.
+NO_READING = math.inf
+INVALID = math.nan
+# arm_state (std_msgs/String, latched): READY, or why the arm cannot move now
+# ('CONNECTING: ...', 'FAULT: ...').
+ARM_READY = 'READY'
+
+# What each topic of the graph carries (README, Topics), as rosbag2 type names: the
+# recorder writes them into its bags, the offline tools read bags by them.
+RECORDED_TOPICS = {
+    'audio': 'std_msgs/msg/Float32MultiArray',
+    'spectrogram': 'sensor_msgs/msg/Image',
+    'air_column': 'sensor_msgs/msg/Range',
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
+    'pour_state': 'std_msgs/msg/String',
+    'arm_state': 'std_msgs/msg/String',
+    'sim/air_column': 'sensor_msgs/msg/Range',
+    'sim/flow': 'std_msgs/msg/Float64',
+    'sim/volume': 'std_msgs/msg/Float64',
+    'sim/spilled': 'std_msgs/msg/Float64',
+    'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',  # the controller's target, health
+    'scale/weight': 'std_msgs/msg/Float32',  # grams on the scale
+    'scale/wrench': 'geometry_msgs/msg/WrenchStamped',  # force.z in N, as the paper's scale
+}
+
+# `kill -USR1 <pid>` makes a node write every thread's stack (faulthandler): the graph
+# runner sends it to a node that would not stop before killing it.
+DUMP_STACKS_SIGNAL = signal.SIGUSR1
+
+# |sample| above which an audio chunk is refused: float audio is in [-1, 1]; integer PCM
+# sent unscaled reads 90 dB too loud (a pour heard in silence). The margin lets overs through.
+MAX_SAMPLE = 2.0
+
+
+class AudioMessageError(ValueError):
+    """An audio message that cannot be used; the reason says why."""
+
+
+def unpack_audio(msg):
+    """
+    Return (samples float32, rate) of a Float32MultiArray, or raise AudioMessageError.
+
+    Any object of that shape will do: an rclpy message or a bag's, read by rosbags.
+    """
+    if len(msg.layout.dim) != 1:
+        raise AudioMessageError(
+            f'expected one layout dimension labelled like '
+            f'{AUDIO_LABEL.format(rate=44100)!r}, got {len(msg.layout.dim)}'
+        )
+    m = _AUDIO_LABEL_RE.match(msg.layout.dim[0].label)
+    if not m:
+        raise AudioMessageError(
+            f'layout label {msg.layout.dim[0].label!r} does not carry the '
+            f'sample rate (expected e.g. {AUDIO_LABEL.format(rate=44100)!r})'
+        )
+    rate = int(m.group(1))
+    if not 4000 <= rate <= 384000:
+        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
+    samples = (
+        np.frombuffer(msg.data, np.float32)
+        if isinstance(msg.data, array.array)
+        else np.asarray(msg.data, np.float32)
+    )
+    if len(samples) == 0:
+        raise AudioMessageError('empty audio message')
+    if len(samples) != msg.layout.dim[0].size:
+        raise AudioMessageError(
+            f'layout says {msg.layout.dim[0].size} samples, data has {len(samples)}'
+        )
+    if not np.all(np.isfinite(samples)):
+        raise AudioMessageError('audio contains NaN or inf')
+    peak = float(np.max(np.abs(samples)))
+    if peak > MAX_SAMPLE:
+        raise AudioMessageError(
+            f'samples reach {peak:.6g}, beyond the [-1, 1] of float audio '
+            '(integer PCM must be scaled: int16 / 32768)'
+        )
+    return samples, rate
