@@ -6,7 +6,7 @@
   thread) against the paper's loop in the same run (every decision: resample
   the last 4 s, STFT all of it, run the LSTM over all 251 frames from zero).
 - bench/results/accuracy.json: `audio-pouring evaluate` on the shipped models.
-- bench/results/closed_loop.json: simulated pours (closed_loop.simulate_pour,
+- bench/results/closed_loop.json: simulated pours (sim.lockstep.simulate_pour,
   lockstep, no DDS) to targets of 40-100 mm in 5 containers, 2 of them outside
   the training geometry, with and without stop compensation, same seeds; and
   the stop lead time that the uncompensated pours measure.
@@ -18,6 +18,8 @@
   capture (ADC time of a block's last sample) -> the block published.
 - bench/results/ur5_loop.json: pours through ur5_arm_node, the real ur_rtde
   client and the loopback UR stand-in (audio_pouring.arm.ur_standin).
+
+Long because it is one section per results file, each a function main() runs by name.
 """
 
 import json

@@ -21,6 +21,7 @@ kept sending legs after its commands stopped must not defeat the deadman),
 
 URArm: the arm interface (arm.Arm) over a URLink, without ROS. It cuts moves
 into bounded legs, ranks faults, tells a lost link, and reconnects with back-off.
+Both in one module, long, because they are the two ends of one message set.
 """
 
 from dataclasses import dataclass

@@ -1,6 +1,9 @@
 """
 A loopback stand-in for a UR5 controller that the real ur_rtde client drives.
 
+Long because it is three protocol servers and the simulated arm behind them,
+which share the controller's register state.
+
 It speaks what ur_rtde 1.6.5 needs of a controller: RTDE on TCP 30004 (the
 protocol-2 handshake, output recipes streamed at the frequency the client asks,
 input recipes written into the controller's input registers), the dashboard

@@ -12,7 +12,8 @@ is the least-squares slope of H_a over `rate_window`, once the readings span it.
 when H_a + rate * (age of the last reading + stop lead) reaches the target, or H_a does. Once
 the stop is due within `approach_time` the tilt slows to `approach_speed`, and further under
 the `approach_rate` and `approach_flow` caps. The stop lead is learned from each DONE pour
-(stop_lead.py). Why each rule, and the runs behind it: docs/decisions.md.
+(stop_lead.py). Why each rule, and the runs behind it: docs/decisions.md. Long because it
+is one state machine: its inputs, timers and commands share its state.
 """
 
 from collections import deque

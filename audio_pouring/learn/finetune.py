@@ -3,7 +3,7 @@ Fine-tuning on a user's own recorded pours (`audio-pouring train --bags`).
 
 Each pour_recorder_node bag becomes one training example: its frames
 recomputed from the recorded audio, H_a labelled from the scale through the
-container (pour_bags.scale_labels), "pour audible" where the scale rises. The
+container (bags.recorded_pour.scale_labels), "pour audible" where the scale rises. The
 shipped model is trained further on windows of these (optionally mixed with
 the synthetic set), with the same loss as train.py and a lower learning
 rate; a held-out part of the bags scores it before and after. Scoring is

@@ -1,7 +1,7 @@
 """
 What every node shares.
 
-Declaring parameters from params.py, validating them without side effects,
+Declaring parameters from param_specs.py, validating them without side effects,
 QoS profiles, /diagnostics and the Jazzy main().
 """
 

@@ -174,7 +174,7 @@ class InferenceNode(Node):
 def main(args=None):
     # One LSTM step per 16 ms frame is too small to split across threads: torch's
     # default (a thread per core) only spins against the other nodes. The tests and
-    # benchmarks run it on one thread (rosenv's OMP_NUM_THREADS), so does ros2 run.
+    # benchmarks run it on one thread (graph.env's OMP_NUM_THREADS), so does ros2 run.
     torch.set_num_threads(1)
     run(InferenceNode, args)
 

@@ -2,8 +2,9 @@
 Every node's parameters, declared once: name, default, description, range.
 
 Nodes declare from these tables, validate against them, and the README's
-parameter tables are generated from them (`python -m audio_pouring.nodes.param_specs`).
-ROS-free so that the docs and the core can read it without DDS.
+parameter tables and config/*.yaml are generated from them (`python -m
+tools.params_docs --write`). ROS-free, so that the tools read it without DDS.
+Long because it is data: a row per parameter of nine nodes.
 """
 
 from dataclasses import dataclass

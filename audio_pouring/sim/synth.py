@@ -13,6 +13,8 @@ The sound of a pour, as heard by a microphone, is built from:
 - room reverberation, background noise (fans, a control box's mains hum,
   broadband hiss, speech-like babble), microphone distance and gain, clipping.
 Every random draw comes from the generator passed in, so a seed fixes a clip.
+Long because every source feeds the one block loop that applies the changing
+response of the column.
 """
 
 from dataclasses import dataclass

@@ -79,7 +79,7 @@ def test_killing_the_mic_aborts_within_perception_timeout():
     timeout = 0.25
     # One CI run aborted here 174 ms after the kill on 'no joint_states for more
     # than 0.200 s': the kill had blacked out the arm's shared-memory delivery to
-    # the controller (rosenv; user data now goes over UDP)
+    # the controller (graph.env; user data now goes over UDP)
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass', controller={'perception_timeout': timeout})
         with Session(procs) as s:

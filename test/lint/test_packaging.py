@@ -96,7 +96,7 @@ def test_ros2_run_resolution_finds_every_node_in_the_install():
 
 
 def test_every_shipped_file_is_installed_to_share():
-    # what the nodes load from share/ (config_paths), and the profile that users point
+    # what the nodes load from share/ (resources.py), and the profile that users point
     # FASTRTPS_DEFAULT_PROFILES_FILE at
     from ament_index_python.packages import get_package_share_directory
 

@@ -1,4 +1,4 @@
-"""The lockstep closed loop (closed_loop.py), which the closed-loop bench runs."""
+"""The lockstep closed loop (sim/lockstep.py), which the closed-loop bench runs."""
 
 from audio_pouring.core.containers import load_containers
 from audio_pouring.core.control import PourConfig
