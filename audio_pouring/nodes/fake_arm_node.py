@@ -22,6 +22,7 @@ from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
 from .common import WARN
+from .messages import joint_state
 from .messages import trajectory_goal
 from .param_specs import FAKE_ARM
 from ..arm.sim_arm import ArmLimits
@@ -120,12 +121,7 @@ class FakeArmNode(Node):
             self.last_error = 'protective stop: a joint reached its limit'
             self.get_logger().error(self.last_error)
         self.was_moving = status.moving
-        msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.name = self.names
-        msg.position = list(status.positions)
-        msg.velocity = list(status.velocities)
-        self.pub.publish(msg)
+        self.pub.publish(joint_state(self.get_clock().now().to_msg(), self.names, status))
 
     def diagnostics(self):
         level = WARN if self.rejected or self.arm.limit_stops else OK

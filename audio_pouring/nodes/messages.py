@@ -84,6 +84,16 @@ def reading_of(msg: Range):
     return msg.range if math.isfinite(msg.range) else None
 
 
+def joint_state(stamp, names, status) -> JointState:
+    """Return the joint_states message of an arm.ArmStatus, joints named in its order."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = list(status.positions)
+    msg.velocity = list(status.velocities)
+    return msg
+
+
 def seconds(t) -> float:
     """Convert a builtin_interfaces Time or Duration to seconds."""
     return t.sec + 1e-9 * t.nanosec

@@ -36,6 +36,7 @@ from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
+from .messages import joint_state
 from .messages import trajectory_goal
 from .param_specs import UR5_ARM
 from ..arm.ur_rtde import URArm
@@ -105,12 +106,7 @@ class UR5ArmNode(Node):
         self.counts['ticks'] += 1
         status = self.arm.step(time.monotonic())
         if status.fresh:
-            msg = JointState()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.name = self.names
-            msg.position = list(status.positions)
-            msg.velocity = list(status.velocities)
-            self.pub.publish(msg)
+            self.pub.publish(joint_state(self.get_clock().now().to_msg(), self.names, status))
         if status.fault:
             self.set_status('FAULT: ' + status.fault)
         elif status.connecting:
