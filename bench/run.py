@@ -382,9 +382,53 @@ REAL_RECORDING = (
     / 'pouring_water_in_a_glass.wav'
 )
 REAL_POUR_S = (10.7, 19.2)  # from the recording's README
+SOW_TRAIN = REAL_RECORDING.parents[1] / 'sow_train'  # real pours with a weak label
+REAL_FOLDS = RESULTS / 'real_folds'  # folds.json: each container's leave-container-out model
 
 
-SECTIONS = ('perception', 'real', 'accuracy', 'closed_loop', 'latency', 'mic', 'ur5')
+def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
+    """
+    Score the real pours leave-container-out: each clip read by a model that never heard it.
+
+    The fold models are learn.finetune_real's recipe run with each container's fold held
+    out (the shipped pouringnet_lstm_real.pt is the same recipe on every container).
+    Beside it: the resonance tracker told each container, the stop decision replayed on
+    each clip, and the default model (shipped) for comparison.
+    """
+    from audio_pouring.learn import real_score
+    from audio_pouring.learn import sow
+    from audio_pouring.learn import stop_replay
+
+    clips = sow.load_clips(data)
+    frames = real_score.clip_frames(clips)
+    lco = real_score.score(None, data, folds_dir, clips=clips, frames=frames)
+    replay = stop_replay.stop_replay(clips, stop_replay.model_chooser(folds_dir / 'folds.json'))
+    keys = ('coverage', 'median_mae_mm', 'mean_mae_mm', 'above_container_share', 'rising_share')
+    out = {k: lco[k] for k in keys}
+    out['by_tenth'] = lco['by_tenth']
+    tracker = lco['physics_ungated']
+    out['physics'] = {k: tracker[k] for k in ('coverage', 'median_mae_mm', 'mean_mae_mm')}
+    out['stop_replay'] = {
+        'pours': replay['pours'],
+        'aborts': replay['aborts'],
+        'no_stop': replay['no_stop'],
+        'median_abs_mm': replay['median_abs_mm'],
+        'p95_abs_mm': replay['p95_abs_mm'],
+        'by_target': {
+            k: {m: v[m] for m in ('pours', 'aborts', 'no_stop', 'median_abs_mm', 'p95_abs_mm')}
+            for k, v in replay['by_target'].items()
+        },
+    }
+    if shipped is not None:
+        base = real_score.score(load_model(shipped), data, clips=clips, frames=frames,
+                                physics=False)
+        out['default_model'] = {'model': shipped.name, **{k: base[k] for k in keys}}
+    out['clips'], out['containers'] = len(clips), len({c.container for c in clips})
+    out['by_material'] = lco['by_material']
+    return out
+
+
+SECTIONS = ('perception', 'real', 'real_pours', 'accuracy', 'closed_loop', 'latency', 'mic', 'ur5')
 
 
 def main(argv=None):
@@ -424,6 +468,18 @@ def main(argv=None):
         real = score_known_pour(REAL_RECORDING, REAL_POUR_S, model_path)
         write('real_audio', real)
         print('real recording:', json.dumps(real))
+    if 'real_pours' in todo and not (SOW_TRAIN / 'clips.csv').is_file():
+        print(f'real pours: {SOW_TRAIN} not found; real.json left as it was')
+    elif 'real_pours' in todo:
+        res = real_pours(shipped=model_path)
+        write('real', res)
+        print(
+            f"real pours, leave-container-out: coverage {res['coverage']:.3f}, "
+            f"MAE median {res['median_mae_mm']:.1f} mean {res['mean_mae_mm']:.1f} mm; "
+            f"tracker {res['physics']['median_mae_mm']:.1f} mm; stop replay median "
+            f"{res['stop_replay']['median_abs_mm']:.1f} p95 {res['stop_replay']['p95_abs_mm']:.1f}"
+            f" mm, {res['stop_replay']['aborts']} aborts"
+        )
     if 'accuracy' in todo:
         from audio_pouring.learn.evaluate import evaluate
         from tools.model_card import write_card

@@ -75,6 +75,50 @@ def markdown() -> str:
                     f'{100 * r["wrong_on_dribble"]:.2f} % of frames |',
                 ]
             out.append('')
+    pours = _load('real.json')
+    if pours:
+        base, sr = pours.get('default_model', {}), pours['stop_replay']
+
+        def row(name, s):
+            return (
+                f'| {name} | {100 * s["coverage"]:.1f} % | {_f(s["median_mae_mm"], ".1f")} / '
+                f'{_f(s["mean_mae_mm"], ".1f")} mm | {100 * s["above_container_share"]:.1f} % | '
+                f'{100 * s["rising_share"]:.1f} % |'
+            )
+
+        tenths = ' '.join(_f(t['median_residual_mm'], '+.0f') for t in pours['by_tenth'])
+        out += [
+            '### Real pours: Sound of Water, leave-container-out',
+            '',
+            f'{pours["clips"]} real hand pours (phone audio) into {pours["containers"]} '
+            'containers (`../shared/data/sow_train`), against their weak label (empty at the '
+            "clip's start, full at its end, the volume rising linearly). Each clip is read by "
+            'a model fine-tuned without its container (`bench/results/real_folds`; the shipped '
+            '`models/pouringnet_lstm_real.pt` is the same recipe on all 18), from 0.3 s after '
+            'the audio starts to 0.3 s before its end. Cells: share of frames with a reading; '
+            'median / mean per-clip MAE; readings above the container + 10 mm; 0.25 s steps '
+            'rising > 2 mm.',
+            '',
+            '| model | coverage | MAE median / mean | above the container | rising steps |',
+            '|---|---|---|---|---|',
+            row('fine-tuned on real pours, container held out', pours),
+        ]
+        if base:
+            out.append(row(f'`{base["model"]}` (simulator only)', base))
+        phys = pours['physics']
+        out += [
+            f'| resonance tracker, told each container | {100 * phys["coverage"]:.1f} % | '
+            f'{_f(phys["median_mae_mm"], ".1f")} / {_f(phys["mean_mae_mm"], ".1f")} mm | | |',
+            '',
+            f'Median residual by tenth of the pour (mm): {tenths}.',
+            '',
+            "The stop decision replayed on each clip (the nodes' code in lockstep, targets at "
+            f'30, 50 and 70 % of the height; the label at the stop plus the stop lead against '
+            f'the target): {sr["pours"]} pours, {sr["aborts"]} aborts, {sr["no_stop"]} stops '
+            f'that never came, median |error| {_f(sr["median_abs_mm"], ".1f")} mm, 95th '
+            f'percentile {_f(sr["p95_abs_mm"], ".1f")} mm.',
+            '',
+        ]
     real = _load('real_audio.json')
     if real:
         out += [

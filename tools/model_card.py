@@ -24,6 +24,32 @@ def _stages(trained: dict) -> list:
     return (_stages(trained['init']) if trained.get('init') else []) + [trained]
 
 
+REAL_MODEL = 'pouringnet_lstm_real.pt'
+
+
+def _real_model(path: Path) -> list:
+    """Return the card's section on the model fine-tuned on real pours, if it is there."""
+    if not path.is_file():
+        return []
+    t = load_model(path).cfg.trained
+    return [
+        f'## PouringNet fine-tuned on real pours: `models/{path.name}`',
+        '',
+        f'- data: {t.get("real_data")}: {t.get("real_clips")} clips of '
+        f'{len(t.get("real_containers", []))} containers ("The Sound of Water: Inferring '
+        'Physical Properties from Pouring Liquids", Bagad, Tapaswi, Snoek, Zisserman; phone '
+        'audio of water poured by hand), mixed with simulated pours as the shipped model was '
+        'trained on',
+        f'- reproduce: `{t.get("command")} --data ../shared/data/sow_train` from '
+        '`models/pouringnet_lstm.pt`, '
+        f'{t.get("minutes")} min on this 2-core CPU, on {t.get("date")}',
+        '- held-out real containers: the README\'s "Real pours" table (`make bench`, '
+        'bench/results/real.json); the simulated test set: '
+        f'`python -m audio_pouring.learn.synth_check models/{path.name}`',
+        '',
+    ]
+
+
 def _commands(trained: dict) -> str:
     return ' then '.join(f'`{s.get("command")}`' for s in _stages(trained))
 
@@ -102,6 +128,7 @@ def write_card(models_dir: Path, accuracy_json: Path = None) -> Path:
         'see the README for how it does on the one real recording.',
         '',
     ]
+    lines += _real_model(models_dir / REAL_MODEL)
     out = models_dir / 'MODEL_CARD.md'
     out.write_text('\n'.join(lines))
     return out

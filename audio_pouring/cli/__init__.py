@@ -10,6 +10,7 @@ from . import evaluate
 from . import finetune
 from . import report
 from . import score_bags
+from . import score_real
 from . import train
 
 VERBS = {
@@ -17,6 +18,7 @@ VERBS = {
     'finetune': finetune,
     'evaluate': evaluate,
     'score-bags': score_bags,
+    'score-real': score_real,
     'estimate': estimate,
     'demo': demo,
     'ensemble': ensemble,

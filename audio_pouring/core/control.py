@@ -41,6 +41,7 @@ HEARD_GAP_S = 0.1
 # what moves the arm: while it pours or returns, these stay as they were at the start
 MOTION_FIELDS = ('start_pose', 'tilt_joint', 'max_tilt')
 APPROACH_RATE_WINDOW_S = 0.5  # s of readings for the rate that steers the approach's tilt
+CONTROL_RATE_HZ = 100.0  # ticks a second: commands, the arm's heartbeat, the timeouts
 
 
 class PourState(str, enum.Enum):

@@ -13,6 +13,7 @@ from typing import Optional
 
 from ..arm.sim_arm import ArmLimits
 from ..core import ur5
+from ..core.control import CONTROL_RATE_HZ
 from ..core.control import HEARD_GAP_S
 from ..core.control import PourConfig
 from ..core.spikes import SPIKE_THRESHOLD_MM
@@ -232,7 +233,13 @@ CONTROLLER = (
         f'{HEARD_GAP_S:g} s; these first readings are not used to stop (s)',
         (0.0, 5.0),
     ),
-    Param('control_rate', 100.0, 'command/heartbeat rate (Hz)', (10.0, 500.0), read_only=True),
+    Param(
+        'control_rate',
+        CONTROL_RATE_HZ,
+        'command/heartbeat rate (Hz)',
+        (10.0, 500.0),
+        read_only=True,
+    ),
 )
 
 # The arm interface: fake_arm_node and ur5_arm_node take the same commands.

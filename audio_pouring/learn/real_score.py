@@ -1,0 +1,390 @@
+"""
+The real-audio score: how the streaming readings track SoW's real pours.
+
+Every clip goes through what the ROS nodes run: core.dsp spectrogram frames
+(16 kHz audio, so the resampler is the identity), the network's H_a and
+P(pour audible) with the presence threshold ("no reading") and the spike
+filter of core.estimator.ModelReadout, and the physics ResonanceTracker. The
+network is run as one batch torch forward over the clip, which equals the
+per-frame StreamingModel to float precision (`check_streaming`), and is ~10x
+faster.
+
+Scored frames: from 0.3 s after the audio starts to 0.3 s before it ends,
+less the clip's lead digital silence (the pour's audio is missing there, not
+quiet). Against the weak label (learn.sow) per clip: coverage (share of
+scored frames with a reading), MAE and bias of the readings, start and end
+error (mean residual in the first / last second scored), the share of 0.25 s
+steps whose reading rises by > 2 mm, and the share of readings above the
+container's height + 10 mm. Pooled: the same over all frames, the residual
+median and coverage by tenth of the pour, and by container, material, shape.
+
+With folds (a directory with folds.json: {container: model file}), each clip
+is read by the model of the fold that held its container out.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import time
+
+import numpy as np
+import torch
+
+from . import sow
+from ..core.dsp import DspConfig
+from ..core.dsp import spectrogram_db
+from ..core.estimator import ModelReadout
+from ..core.model import load_model
+from ..core.physics import ResonanceTracker
+from ..core.spikes import SpikeFilter
+
+EDGE_S = 0.3
+STEP_S = 0.25
+RISE_MM = 2.0
+ABOVE_MM = 10.0
+END_S = 1.0  # start / end error: mean residual over this long at each end
+CACHE = Path.home() / '.cache' / 'audio_pouring' / 'sow_frames.npz'
+
+
+def frame_times(n_frames: int, dsp: DspConfig = DspConfig()) -> np.ndarray:
+    """Each frame's time: the end of its last sample (StreamingEstimator.frame_time at 16 kHz)."""
+    return (np.arange(n_frames) * dsp.hop + dsp.n_fft) / dsp.sample_rate
+
+
+def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
+    """{item: (T, bins) float32 dB} for every clip, cached (float16) outside the repo."""
+    cache = Path(cache) if cache else None
+    if cache and cache.is_file():
+        with np.load(cache) as z:
+            have = {k: z[k] for k in z.files}
+        if all(c.item in have for c in clips):
+            return {c.item: have[c.item].astype(np.float32) for c in clips}
+    out = {}
+    for c in clips:
+        x, sr = c.audio()
+        if sr != dsp.sample_rate:
+            raise ValueError(f'{c.item}: {sr} Hz; the SoW clips are {dsp.sample_rate} Hz')
+        out[c.item] = spectrogram_db(x, dsp)
+    if cache:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, **{k: v.astype(np.float16) for k, v in out.items()})
+    return out
+
+
+def scored_mask(clip, t: np.ndarray) -> np.ndarray:
+    lo = max(EDGE_S, clip.lead_silence_s)
+    return (t >= lo) & (t <= clip.duration_s - EDGE_S)
+
+
+@torch.no_grad()
+def network_outputs(model, frames_db: np.ndarray, mouth_radius_m: float):
+    """Batch forward over a whole clip: (H_a mm, P(pour audible)) per frame."""
+    x = torch.from_numpy(np.ascontiguousarray(frames_db))[None]
+    y = model(x, torch.tensor([mouth_radius_m]))
+    ha = (y[0, :, 0] * model.cfg.ha_scale_mm + model.cfg.ha_offset_mm).numpy().astype(np.float64)
+    return ha, torch.sigmoid(y[0, :, 1]).numpy().astype(np.float64)
+
+
+def readout(model, ha, presence, spike_mm=None) -> np.ndarray:
+    """Threshold and spike-filter as ModelReadout does; nan = no reading."""
+    filt = SpikeFilter() if spike_mm is None else SpikeFilter(spike_mm)
+    thr = model.cfg.presence_threshold
+    out = np.full(len(ha), np.nan)
+    for i, (h, p) in enumerate(zip(ha, presence)):
+        r = filt(float(h) if p >= thr else None)
+        if r is not None:
+            out[i] = r
+    return out
+
+
+def physics_readings(frames_db: np.ndarray, clip) -> np.ndarray:
+    """Return the resonance tracker's readings (mm, nan: none), told the clip's container."""
+    tracker = ResonanceTracker.for_container(clip.as_container())
+    out = np.full(len(frames_db), np.nan)
+    for i, f in enumerate(frames_db):
+        r = tracker.step(f)
+        if r is not None:
+            out[i] = r
+    return out
+
+
+def check_streaming(model, frames_db: np.ndarray, mouth_radius_m: float) -> float:
+    """Largest |difference| (mm) of the batch path's readings from ModelReadout's."""
+    ro = ModelReadout(model, mouth_radius_m)
+    stream = np.array([np.nan if r is None else r for r, _ in map(ro.step, frames_db)])
+    batch = readout(model, *network_outputs(model, frames_db, mouth_radius_m))
+    if not np.array_equal(np.isnan(stream), np.isnan(batch)):
+        return float('inf')
+    ok = ~np.isnan(stream)
+    return float(np.max(np.abs(stream[ok] - batch[ok]))) if ok.any() else 0.0
+
+
+def clip_record(clip, frames_db, reading_mm, physics_mm=None, presence=None) -> dict:
+    """Per-clip arrays (scored frames only) and figures."""
+    t = frame_times(len(frames_db))
+    m = scored_mask(clip, t)
+    t = t[m]
+    label = clip.air_column_m(t) * 1000.0
+    r = reading_mm[m]
+    rec = {
+        'item': clip.item,
+        'container': clip.container,
+        'material': clip.material,
+        'shape': clip.shape,
+        'height_mm': clip.height_m * 1000.0,
+        't': t,
+        'frac': np.clip(t / clip.label_duration_s, 0, 1 - 1e-9),
+        'label': label,
+        'reading': r,
+        'physics': None if physics_mm is None else physics_mm[m],
+        'presence': None if presence is None else presence[m],
+    }
+    rec.update(_figures(rec, r))
+    return rec
+
+
+def _rises(t, r):
+    """(rising steps, steps) over 0.25 s steps with a reading at both ends."""
+    if len(t) < 2:
+        return 0, 0
+    dt = t[1] - t[0]
+    k = max(1, int(round(STEP_S / dt)))
+    a, b = r[:-k], r[k:]
+    ok = ~np.isnan(a) & ~np.isnan(b)
+    return int(((b - a) > RISE_MM)[ok].sum()), int(ok.sum())
+
+
+def _figures(rec, r) -> dict:
+    ok = ~np.isnan(r)
+    n = len(r)
+    res = r[ok] - rec['label'][ok]
+    t = rec['t'][ok]
+    rise, steps = _rises(rec['t'], r)
+    out = {
+        'frames': n,
+        'readings': int(ok.sum()),
+        'coverage': float(ok.mean()) if n else float('nan'),
+        'mae_mm': float(np.mean(np.abs(res))) if len(res) else float('nan'),
+        'bias_mm': float(np.mean(res)) if len(res) else float('nan'),
+        'above': int((r[ok] > rec['height_mm'] + ABOVE_MM).sum()),
+        'rise': rise,
+        'steps': steps,
+    }
+    if n:
+        t0, t1 = rec['t'][0], rec['t'][-1]
+        s, e = t <= t0 + END_S, t >= t1 - END_S
+        out['start_err_mm'] = float(np.mean(res[s])) if s.any() else float('nan')
+        out['end_err_mm'] = float(np.mean(res[e])) if e.any() else float('nan')
+    return out
+
+
+def _nanmed(v):
+    v = np.asarray(v, float)
+    v = v[~np.isnan(v)]
+    return float(np.median(v)) if len(v) else None
+
+
+def _nanmean(v):
+    v = np.asarray(v, float)
+    v = v[~np.isnan(v)]
+    return float(np.mean(v)) if len(v) else None
+
+
+def summarise(recs, key='reading') -> dict:
+    """Pooled and per-clip figures of records (key: 'reading' or 'physics')."""
+    figs = recs if key == 'reading' else [{**r, **_figures(r, r[key])} for r in recs]
+    frames = sum(f['frames'] for f in figs)
+    readings = sum(f['readings'] for f in figs)
+    steps = sum(f['steps'] for f in figs)
+    maes = [f['mae_mm'] for f in figs]
+    return {
+        'clips': len(figs),
+        'clips_without_reading': int(sum(f['readings'] == 0 for f in figs)),
+        'coverage': readings / frames if frames else None,
+        'mean_clip_coverage': _nanmean([f['coverage'] for f in figs]),
+        'median_mae_mm': _nanmed(maes),
+        'mean_mae_mm': _nanmean(maes),
+        'median_bias_mm': _nanmed([f['bias_mm'] for f in figs]),
+        'median_start_err_mm': _nanmed([f.get('start_err_mm', np.nan) for f in figs]),
+        'median_end_err_mm': _nanmed([f.get('end_err_mm', np.nan) for f in figs]),
+        'above_container_share': sum(f['above'] for f in figs) / readings if readings else None,
+        'rising_share': sum(f['rise'] for f in figs) / steps if steps else None,
+    }
+
+
+def by_tenth(recs, key='reading') -> list:
+    frac = np.concatenate([r['frac'] for r in recs])
+    val = np.concatenate([r[key] for r in recs])
+    res = val - np.concatenate([r['label'] for r in recs])
+    tenth = (frac * 10).astype(int)
+    out = []
+    for k in range(10):
+        m = tenth == k
+        ok = m & ~np.isnan(val)
+        out.append(
+            {
+                'tenth': k,
+                'frames': int(m.sum()),
+                'coverage': float(ok.sum() / m.sum()) if m.any() else None,
+                'median_residual_mm': float(np.median(res[ok])) if ok.any() else None,
+                'mae_mm': float(np.mean(np.abs(res[ok]))) if ok.any() else None,
+            }
+        )
+    return out
+
+
+def _groups(recs, field) -> dict:
+    out = {}
+    for name in sorted({r[field] for r in recs}):
+        sub = [r for r in recs if r[field] == name]
+        s = summarise(sub)
+        out[name] = {
+            k: s[k]
+            for k in ('clips', 'coverage', 'median_mae_mm', 'mean_mae_mm', 'median_bias_mm',
+                      'above_container_share', 'rising_share')
+        }
+    return out
+
+
+PER_CLIP_KEYS = (
+    'item', 'container', 'frames', 'coverage', 'mae_mm', 'bias_mm', 'start_err_mm', 'end_err_mm'
+)
+
+
+def score_records(recs) -> dict:
+    """Return the JSON-able score of per-clip records."""
+    out = summarise(recs)
+    if recs and recs[0]['presence'] is not None:
+        out['mean_presence'] = float(np.mean(np.concatenate([r['presence'] for r in recs])))
+    out['by_tenth'] = by_tenth(recs)
+    if recs and recs[0]['physics'] is not None:
+        out['physics'] = {**summarise(recs, 'physics'), 'by_tenth': by_tenth(recs, 'physics')}
+    out['by_container'] = _groups(recs, 'container')
+    out['by_material'] = _groups(recs, 'material')
+    out['by_shape'] = _groups(recs, 'shape')
+    out['per_clip'] = [
+        {k: r[k] for k in PER_CLIP_KEYS}
+        for r in recs
+    ]
+    return out
+
+
+def model_for(models: dict, folds: dict, container: str):
+    return models[folds[container]] if folds else models[None]
+
+
+def load_folds(folds_dir) -> tuple:
+    """({file: model}, {container: file}) from folds_dir/folds.json."""
+    folds_dir = Path(folds_dir)
+    spec = json.loads((folds_dir / 'folds.json').read_text())
+    mapping = spec['containers'] if 'containers' in spec else spec
+    models = {f: load_model(folds_dir / f) for f in sorted(set(mapping.values()))}
+    return models, mapping
+
+
+def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
+          frames=None, physics_cache=None) -> dict:
+    """
+    Score a model (or per-fold models, folds_dir) on the SoW clips.
+
+    Physics readings are gated by the network's presence, as Reading.physics_mm
+    is; `physics_ungated` is the tracker on its own. physics_cache: a dict kept
+    across calls (the tracker does not depend on the model).
+    """
+    clips = clips if clips is not None else sow.load_clips(data)
+    frames = frames if frames is not None else clip_frames(clips)
+    if folds_dir:
+        models, folds = load_folds(folds_dir)
+    else:
+        models, folds = {None: model}, None
+    recs, ungated = [], []
+    for c in clips:
+        m = model_for(models, folds, c.container)
+        f = frames[c.item]
+        ha, p = network_outputs(m, f, c.mouth_radius_m)
+        r = readout(m, ha, p)
+        phys = None
+        if physics:
+            if physics_cache is not None and c.item in physics_cache:
+                raw = physics_cache[c.item]
+            else:
+                raw = physics_readings(f, c)
+                if physics_cache is not None:
+                    physics_cache[c.item] = raw
+            phys = np.where(np.isnan(r), np.nan, raw)
+            ungated.append(clip_record(c, f, raw))
+        recs.append(clip_record(c, f, r, phys, p))
+    out = score_records(recs)
+    if physics:
+        out['physics_ungated'] = {**summarise(ungated), 'by_tenth': by_tenth(ungated)}
+    return out
+
+
+def _fmt(v, nd=1, pct=False):
+    if v is None:
+        return '-'
+    return f'{100 * v:.{nd}f}%' if pct else f'{v:.{nd}f}'
+
+
+def table(s: dict) -> str:
+    lines = [
+        f"clips {s['clips']} (no reading at all: {s['clips_without_reading']}), "
+        f"mean P(pour audible) {_fmt(s.get('mean_presence'), 2)}",
+        f"coverage {_fmt(s['coverage'], 1, True)} "
+        f"(clip mean {_fmt(s['mean_clip_coverage'], 1, True)})"
+        f"  MAE median {_fmt(s['median_mae_mm'])} mean {_fmt(s['mean_mae_mm'])} mm"
+        f"  bias median {_fmt(s['median_bias_mm'])} mm",
+        f"start err {_fmt(s['median_start_err_mm'])} mm, end err {_fmt(s['median_end_err_mm'])} mm"
+        f"  above H+10 {_fmt(s['above_container_share'], 1, True)}"
+        f"  rising steps {_fmt(s['rising_share'], 1, True)}",
+    ]
+    for name in ('physics', 'physics_ungated'):
+        if name in s:
+            p = s[name]
+            lines.append(
+                f"{name}: coverage {_fmt(p['coverage'], 1, True)} MAE median "
+                f"{_fmt(p['median_mae_mm'])} mean {_fmt(p['mean_mae_mm'])} mm, above "
+                f"{_fmt(p['above_container_share'], 1, True)}, "
+                f"rising {_fmt(p['rising_share'], 1, True)}"
+            )
+    lines.append('tenth      ' + ' '.join(f'{t["tenth"]:>6d}' for t in s['by_tenth']))
+    tenths = s['by_tenth']
+    lines.append('coverage   ' + ' '.join(f'{_fmt(t["coverage"], 0, True):>6}' for t in tenths))
+    lines.append('median res ' + ' '.join(f'{_fmt(t["median_residual_mm"]):>6}' for t in tenths))
+    for group in ('by_container', 'by_material', 'by_shape'):
+        lines.append(f'{group}: clips coverage MAE(median/mean) bias above rising')
+        for k, g in s[group].items():
+            lines.append(
+                f"  {k:14s} {g['clips']:3d} {_fmt(g['coverage'], 0, True):>5} "
+                f"{_fmt(g['median_mae_mm']):>6}/{_fmt(g['mean_mae_mm']):<6} "
+                f"{_fmt(g['median_bias_mm']):>6} "
+                f"{_fmt(g['above_container_share'], 1, True):>6} "
+                f"{_fmt(g['rising_share'], 1, True):>6}"
+            )
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--model', default='models/pouringnet_lstm.pt')
+    ap.add_argument('--data', required=True, help='the clips, as ../shared/data/sow_train')
+    ap.add_argument('--folds', help='directory with folds.json and the fold models')
+    ap.add_argument('--no-physics', action='store_true')
+    ap.add_argument('--json', help='write the score here')
+    ap.add_argument('--threads', type=int, default=1)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    model = None if args.folds else load_model(args.model)
+    s = score(model, args.data, args.folds, physics=not args.no_physics)
+    s['seconds'] = round(time.time() - t0, 1)
+    s['model'] = args.folds or args.model
+    print(table(s))
+    print(f"({s['seconds']} s)")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(s, indent=1))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,357 @@
+"""
+The stop decision on real recordings: each clip replayed through the nodes' code.
+
+A clip is streamed as a microphone gives it (CHUNK_S chunks, on its own sample
+clock: t = 0 at its first sample, where the label's pour begins) through what
+spectrogram_node, inference_node and pour_controller_node run: Resampler and
+StftFramer, ModelReadout with its spike filter, PourController ticked at the
+node's control rate and told the clip's container. A SimArm executes the
+controller's commands so that its joint states stay live, as in sim.lockstep;
+the recording itself cannot react to the tilt nor to the stop, so the stop is
+scored by the weak label instead of by what landed: H_a at the stop command
+plus the stop lead the controller allowed for (what would still land), minus
+the target. Negative: overfilled. The stop lead is not learned across pours,
+so each pour is judged on the same rule.
+"""
+
+import argparse
+from collections import Counter
+from dataclasses import replace
+import json
+from pathlib import Path
+import time
+
+import numpy as np
+
+from .real_score import load_folds
+from .sow import load_clips
+from ..arm.sim_arm import ArmLimits
+from ..arm.sim_arm import SimArm
+from ..core.control import CONTROL_RATE_HZ
+from ..core.control import PourConfig
+from ..core.control import PourController
+from ..core.control import PourState
+from ..core.control import Stop
+from ..core.dsp import frame_end_s
+from ..core.dsp import Resampler
+from ..core.dsp import StftFramer
+from ..core.estimator import ModelReadout
+from ..core.model import load_model
+from ..core.targets import resolve_target
+from ..sim.lockstep import ARM_DT
+
+CHUNK_S = 0.02  # s of audio per microphone chunk
+# Hz: pour_controller_node's control_rate default (nodes/param_specs is out of learn/'s reach)
+TARGET_SHARES = (0.3, 0.5, 0.7)  # targets, as shares of the container's height
+SILENT_DBFS = -80.0  # a clip whose every frame's RMS is below this has no audio at all
+_US = 1_000_000  # the replay's clock counts whole microseconds: ties stay exact
+
+
+def pour_config(clip, target_m, cfg: PourConfig = None) -> PourConfig:
+    """Aim cfg (default: the node's defaults) at target_m in the clip's container."""
+    return replace(
+        cfg or PourConfig(),
+        target_air_column=float(target_m),
+        container=clip.as_container(),
+        adapt_stop_lead=False,
+    )
+
+
+def landed_air_column_m(clip, stop_time_s, stop_lead_s) -> float:
+    """Return the label's H_a once what the stop lead says is still falling has landed."""
+    return float(clip.air_column_m(stop_time_s + stop_lead_s))
+
+
+def stop_error_mm(clip, stop_time_s, stop_lead_s, target_m) -> float:
+    """Landed H_a minus the target, mm; negative: overfilled."""
+    return 1e3 * (landed_air_column_m(clip, stop_time_s, stop_lead_s) - target_m)
+
+
+def is_silent(samples, frame=256) -> bool:
+    """Whether every frame of the audio is below SILENT_DBFS RMS (or there is none)."""
+    x = np.asarray(samples, float)
+    n = len(x) // frame * frame
+    if n == 0:
+        return not np.any(np.abs(x) > 10 ** (SILENT_DBFS / 20))
+    rms = np.sqrt(np.mean(x[:n].reshape(-1, frame) ** 2, axis=1))
+    return bool(np.all(rms < 10 ** (SILENT_DBFS / 20)))
+
+
+def _seconds(us) -> float:
+    return us / _US
+
+
+class _Pour:
+    """One controller and the arm it drives, stepped on the replay's clock."""
+
+    def __init__(self, cfg: PourConfig, control_rate_hz=CONTROL_RATE_HZ):
+        self.ctl = PourController(cfg)
+        self.arm = SimArm(cfg.start_pose, ArmLimits())
+        self.arm_us = int(round(ARM_DT * _US))
+        self.tick_us = int(round(_US / control_rate_hz))
+        self.n_arm = self.n_tick = 0
+        self.ctl.on_arm_state(None)
+        self.ctl.on_joints(0.0, self.arm.pos, self.arm.vel)
+        # the microphone streams before the start, as the node's start requires
+        self.ctl.on_air_column(0.0, None)
+        self.ctl.start(0.0)
+
+    @property
+    def pouring(self) -> bool:
+        return self.ctl.state == PourState.POURING
+
+    def advance(self, until_us) -> None:
+        """Run the arm's steps and the control timer's ticks due by until_us, in order."""
+        while self.pouring:  # (the stop decision is all a recording can score)
+            arm_at = (self.n_arm + 1) * self.arm_us
+            tick_at = self.n_tick * self.tick_us
+            if min(arm_at, tick_at) > until_us:
+                return
+            if arm_at <= tick_at:
+                status = self.arm.step(_seconds(arm_at - self.arm_us), ARM_DT)
+                self.n_arm += 1
+                self.ctl.on_joints(_seconds(arm_at), status.positions, status.velocities)
+            else:
+                self.n_tick += 1
+                self._send(self.ctl.tick(_seconds(tick_at)), tick_at)
+
+    def hear(self, now_us, readings) -> None:
+        """Hand over a chunk's readings; the node decides within each reading's callback."""
+        now = _seconds(now_us)
+        for heard_at, ha_m in readings:
+            self.ctl.on_air_column(now, ha_m, heard_at)
+            if self.pouring:
+                self._send(self.ctl.tick(now), now_us)
+
+    def _send(self, cmd, at_us) -> None:
+        if cmd is None:
+            return
+        if isinstance(cmd, Stop):
+            self.arm.stop(_seconds(at_us))
+        else:
+            self.arm.move(_seconds(at_us), cmd.positions, cmd.duration)
+
+
+def _chunks(samples, sr, chunk_s):
+    """Yield (time of the chunk's last sample in whole microseconds, the chunk)."""
+    n = max(1, int(round(chunk_s * sr)))
+    for i in range(0, len(samples), n):
+        piece = samples[i:i + n]
+        yield (i + len(piece)) * _US // sr, piece
+
+
+def replay_targets(clip, model, targets_m, cfg: PourConfig = None, chunk_s=CHUNK_S) -> list:
+    """
+    Replay one clip once for several targets: a controller each, one perception.
+
+    The perception path has no input from the controller, so its readings are
+    the same for every target; computing them once is what running the pours
+    one at a time would give.
+    """
+    samples, sr = clip.audio()
+    silent = is_silent(samples)
+    dsp = model.cfg.dsp
+    resampler = Resampler(sr, dsp.sample_rate)
+    framer = StftFramer(dsp)
+    readout = ModelReadout(model, clip.mouth_radius_m)
+    readout.reset()  # as the controller's start resets inference_node
+    pours = [_Pour(pour_config(clip, t, cfg)) for t in targets_m]
+    n_frames = 0
+    end_us = 0
+    for end_us, chunk in _chunks(samples, sr, chunk_s):
+        live = [p for p in pours if p.pouring]
+        if not live:
+            break
+        readings = []
+        for frame in framer.push(resampler.push(chunk)):
+            ha_mm, _ = readout.step(frame)
+            heard_at = float(frame_end_s(n_frames, dsp, resampler.delay_s))
+            readings.append((heard_at, None if ha_mm is None else ha_mm / 1e3))
+            n_frames += 1
+        for p in live:
+            p.advance(end_us)
+            p.hear(end_us, readings)
+    return [_outcome(clip, p, t, silent, _seconds(end_us)) for p, t in zip(pours, targets_m)]
+
+
+def replay_clip(clip, model, target_m, cfg: PourConfig = None) -> dict:
+    """Replay one clip towards target_m (H_a, m) and score its stop; see _outcome."""
+    return replay_targets(clip, model, [target_m], cfg)[0]
+
+
+def _outcome(clip, pour: _Pour, target_m, silent, replayed_s) -> dict:
+    """
+    Return one pour's record: outcome 'stop', 'abort' or 'no_stop' (the clip ran out first).
+
+    error_mm is stop_error_mm at the stop command (for an abort, at the abort),
+    with the controller's stop lead then (what it expects still to land, whether
+    or not it compensates for it); None without either.
+    """
+    ctl, r = pour.ctl, pour.ctl.result
+    if ctl.state == PourState.POURING:
+        outcome = 'no_stop'
+    elif ctl.state == PourState.ABORTED:
+        outcome = 'abort'
+    else:
+        outcome = 'stop'
+    rec = {
+        'item': clip.item,
+        'container': clip.container,
+        'height_mm': 1e3 * clip.height_m,
+        'target_mm': 1e3 * target_m,
+        'outcome': outcome,
+        'state': ctl.state.value,
+        'reason': r.reason,
+        'silent': silent,
+        'lead_silence_s': clip.lead_silence_s,  # the audio the clip's start lacks
+        'crude': clip.crude,  # the frustum only stands in for the profile
+        'replayed_s': replayed_s,  # how far the clip was replayed (for all its targets)
+        'stop_time_s': r.stop_time,
+        'stop_lead_s': None,
+        'label_at_stop_mm': None,
+        'landed_mm': None,
+        'error_mm': None,
+        'last_heard_mm': None if r.last_reading is None else 1e3 * r.last_reading,
+        'heard_at_stop_mm': None,  # the controller's level at the stop
+        'reading_error_mm': None,  # that minus the label then
+    }
+    if r.stop_time is None:
+        return rec
+    lead = ctl.stop_lead_time
+    rec['stop_lead_s'] = lead
+    rec['label_at_stop_mm'] = 1e3 * float(clip.air_column_m(r.stop_time))
+    rec['landed_mm'] = 1e3 * landed_air_column_m(clip, r.stop_time, lead)
+    rec['error_mm'] = stop_error_mm(clip, r.stop_time, lead, target_m)
+    if r.air_column_at_stop is not None:
+        rec['heard_at_stop_mm'] = 1e3 * r.air_column_at_stop
+        rec['reading_error_mm'] = rec['heard_at_stop_mm'] - rec['label_at_stop_mm']
+    return rec
+
+
+def _stats(recs) -> dict:
+    """Count the outcomes; sum up the stop errors of the pours that stopped."""
+    err = np.array([r['error_mm'] for r in recs if r['outcome'] == 'stop'], float)
+    counts = Counter(r['outcome'] for r in recs)
+    out = {
+        'pours': len(recs),
+        'stops': counts['stop'],
+        'aborts': counts['abort'],
+        'no_stop': counts['no_stop'],
+        'median_mm': float(np.median(err)) if len(err) else None,
+        'median_abs_mm': float(np.median(np.abs(err))) if len(err) else None,
+        'p95_abs_mm': float(np.percentile(np.abs(err), 95)) if len(err) else None,
+    }
+    return out
+
+
+def stop_replay(clips, model_for, shares=TARGET_SHARES, cfg: PourConfig = None) -> dict:
+    """
+    Replay every clip towards each share of its height; model_for(clip): its model.
+
+    A target the node would refuse (outside the model span, or not below the
+    container's height) is skipped and counted, with why.
+    """
+    per_pour, skipped, silent, aborted = [], Counter(), 0, Counter()
+    for clip in clips:
+        model = model_for(clip)
+        container = clip.as_container()
+        targets = []
+        for share in shares:
+            target, reason = resolve_target(
+                float(share * clip.height_m), 0.0, container, model.cfg.span_m
+            )
+            if reason:
+                skipped[f'{share:.0%}'] += 1
+            else:
+                targets.append((share, target))
+        if not targets:
+            continue
+        recs = replay_targets(clip, model, [t for _, t in targets], cfg)
+        for (share, _), rec in zip(targets, recs):
+            rec['share'] = share
+        silent += recs[0]['silent']
+        aborted.update(r['reason'] for r in recs if r['outcome'] == 'abort')
+        per_pour.extend(recs)
+    summary = _stats(per_pour)
+    summary.update(
+        clips=len(clips),
+        silent_clips=silent,
+        skipped=dict(skipped),
+        abort_reasons=dict(aborted),
+        by_target={
+            f'{s:.0%}': _stats([r for r in per_pour if r['share'] == s]) for s in shares
+        },
+        per_pour=per_pour,
+    )
+    return summary
+
+
+def format_summary(s: dict) -> str:
+    """Write the summary as a few lines of text."""
+
+    def mm(v):
+        return '-' if v is None else f'{v:.1f}'
+
+    def line(name, d):
+        return (
+            f'{name:>6} {d["pours"]:5d} {d["stops"]:5d} {d["aborts"]:6d} {d["no_stop"]:7d} '
+            f'{mm(d["median_mm"]):>8} {mm(d["median_abs_mm"]):>8} {mm(d["p95_abs_mm"]):>8}'
+        )
+
+    lines = [
+        f'{s["clips"]} clips ({s["silent_clips"]} with no audio at all), '
+        f'targets skipped: {s["skipped"] or "none"}',
+        f'{"target":>6} {"pours":>5} {"stops":>5} {"aborts":>6} {"no_stop":>7} '
+        f'{"med mm":>8} {"|med| mm":>8} {"p95| mm":>8}',
+    ]
+    lines += [line(k, d) for k, d in s['by_target'].items()]
+    lines.append(line('all', s))
+    lines += [f'abort x{n}: {why}' for why, n in s['abort_reasons'].items()]
+    return '\n'.join(lines)
+
+
+def model_chooser(path):
+    """
+    model_for from a model file, or from a folds.json mapping each container to its model.
+
+    folds.json: {"containers": {container_id: model file, relative to the json}}.
+    """
+    path = Path(path)
+    if path.suffix != '.json':
+        model = load_model(path)
+        return lambda clip: model
+    models, table = load_folds(path.parent)
+
+    def model_for(clip):
+        if clip.container not in table:
+            raise KeyError(f'{path} assigns no model to {clip.container!r}')
+        return models[table[clip.container]]
+
+    return model_for
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap.add_argument('--model', required=True, help='a model file, or a folds.json')
+    ap.add_argument('--data', required=True, help='a folder with clips.csv and audio/')
+    ap.add_argument('--limit', type=int, default=0, help='only the first N clips; 0: all')
+    ap.add_argument('--out', help='write the summary with every pour here (json)')
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)  # one LSTM step per frame: threads only contend
+    clips = load_clips(args.data)
+    if args.limit:
+        clips = clips[:args.limit]
+    t0 = time.perf_counter()
+    summary = stop_replay(clips, model_chooser(args.model))
+    summary['wall_s'] = time.perf_counter() - t0
+    print(format_summary(summary))
+    print(f'{summary["wall_s"]:.1f} s')
+    if args.out:
+        Path(args.out).write_text(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

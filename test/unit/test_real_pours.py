@@ -1,0 +1,66 @@
+"""The real-pour score's pieces: the weak label, the folds, the batch path, a real clip."""
+
+import os
+
+from audio_pouring.core.model import ModelConfig
+from audio_pouring.core.model import PouringNet
+from audio_pouring.learn import finetune_real
+from audio_pouring.learn import real_score
+from audio_pouring.learn import sow
+from bench.run import SOW_TRAIN
+import numpy as np
+import pytest
+import torch
+
+# ../shared is beside a checkout (developers, CI), not in a colcon workspace: skip there,
+# never in CI, where missing data must fail
+needs_sow = pytest.mark.skipif(
+    not (SOW_TRAIN / 'clips.csv').is_file() and not os.environ.get('CI'),
+    reason=f'{SOW_TRAIN} is not here (no ../shared beside the checkout)',
+)
+
+
+def test_the_frustum_label_runs_from_the_brim_to_full_with_the_volume_linear_in_time():
+    h, rb, rt, duration = 0.1, 0.025, 0.035, 8.0
+    t = np.linspace(0, duration, 41)
+    ha = sow.frustum_air_column_m(t, duration, h, rb, rt)
+    assert ha[0] == pytest.approx(h) and ha[-1] == pytest.approx(0.0, abs=1e-9)
+    assert np.all(np.diff(ha) < 0)
+    v = sow.frustum_volume(h - ha, h, rb, rt)
+    assert np.allclose(v, v[-1] * t / duration, atol=1e-4 * v[-1])
+    assert sow.frustum_air_column_m(duration / 4, duration, h, 0.03, 0.03) == pytest.approx(0.075)
+
+
+def test_the_batch_readout_equals_the_streaming_one():
+    torch.manual_seed(0)
+    net = PouringNet(ModelConfig(hidden=16, head_hidden=8)).eval()
+    frames = np.random.default_rng(0).normal(-60, 20, (120, 257)).astype(np.float32)
+    assert real_score.check_streaming(net, frames, 0.03) < 1e-3
+
+
+@needs_sow
+def test_the_folds_hold_every_container_out_once():
+    clips = sow.load_clips(SOW_TRAIN)
+    assert len(clips) == 195 and clips[0].path.is_file()
+    split = finetune_real.fold_split(clips)
+    assert set(split) == {c.container for c in clips} and set(split.values()) == {0, 1, 2}
+    assert min(sum(split[c.container] == f for c in clips) for f in range(3)) >= 50
+
+
+@needs_sow
+def test_the_real_model_hears_real_pours_the_default_one_misses():
+    # the real-tuned model shipped beside the default: on a few clips of containers it
+    # was tuned on, it reads nearly every frame; the simulator-only model about half
+    from audio_pouring.core.model import load_model
+    from audio_pouring.resources import share_file
+
+    clips = sow.load_clips(SOW_TRAIN)[::40]
+    frames = real_score.clip_frames(clips, cache=None)
+
+    def score(model_file):
+        model = load_model(share_file('models', model_file))
+        return real_score.score(model, SOW_TRAIN, clips=clips, frames=frames, physics=False)
+
+    real, default = score('pouringnet_lstm_real.pt'), score('pouringnet_lstm.pt')
+    assert real['coverage'] > 0.9 > 0.7 > default['coverage']
+    assert real['median_mae_mm'] < default['median_mae_mm']
