@@ -47,7 +47,7 @@ def markdown() -> str:
             '(models/MODEL_CARD.md); `lstm_member`: one of its members alone, the same '
             "network as `gru` and `fc`'s single models. "
             '`lstm_no_radius`: the ensemble not told the mouth radius. '
-            '`physics`: the resonance tracker, given the radius.',
+            '`physics`: the resonance tracker, told the container (mouth, height, taper).',
             '',
             format_table(acc).split('\n\n')[0],
             '',

@@ -17,7 +17,7 @@ from .dsp import DspConfig
 
 END_CORRECTION = 0.62  # x mouth radius (open, unflanged end)
 SPEED_OF_SOUND = 343.0  # m/s at 20 C
-G = 9.80665  # m/s^2, standard gravity
+G = 9.81  # m/s^2 (local gravity is 9.78-9.83; a scale read with it is off < 0.3 %)
 
 
 def speed_of_sound(temp_c: float) -> float:

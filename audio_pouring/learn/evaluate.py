@@ -115,13 +115,13 @@ def streamed(make, fs, mask=scored_mask):
     """
     Stream every example of fs: [(prediction, truth)] on the frames mask(pouring) picks.
 
-    make(mouth_radius_m) builds a fresh streaming estimator for one clip.
+    make(mouth_radius_m, container_name) builds a fresh streaming estimator for one clip.
     """
     out = []
     for i in range(len(fs)):
         frames, air, pouring = fs.example(i)
         m = mask(pouring)
-        out.append((run_stream(make(float(fs.radii[i])), frames)[m], air[m]))
+        out.append((run_stream(make(float(fs.radii[i]), str(fs.names[i])), frames)[m], air[m]))
     return out
 
 
@@ -144,7 +144,7 @@ def evaluate_estimator(make, sets):
 
 
 def robustness(model, sets):
-    def make(r):
+    def make(r, _name=None):
         return ModelReadout(model, r)
 
     base = streamed(make, sets['gain/0'])
@@ -188,25 +188,28 @@ def evaluate(models: dict, out=None, cache_dir=None, log=print):
     for kind, path in models.items():
         model = loaded[kind] = load_model(path, DspConfig())
         result[kind], tables[kind] = evaluate_estimator(
-            lambda r, m=model: ModelReadout(m, r), sets
+            lambda r, _name, m=model: ModelReadout(m, r), sets
         )
     if 'lstm' in loaded:
         lstm = loaded['lstm']
         nets = members_of(lstm)
         if len(nets) > 1:  # what the ensemble adds over one of its members
             result['lstm_member'], tables['lstm_member'] = evaluate_estimator(
-                lambda r: ModelReadout(nets[0], r), sets
+                lambda r, _name: ModelReadout(nets[0], r), sets
             )
         # the same model, not told the mouth radius
         result['lstm_no_radius'], tables['lstm_no_radius'] = evaluate_estimator(
-            lambda _r: ModelReadout(lstm), sets
+            lambda _r, _name: ModelReadout(lstm), sets
         )
 
-        class GatedPhysics:
-            """The tracker, reporting only where the network hears a pour."""
+        containers = {c.name: c for c in held_out_containers()}
 
-            def __init__(self, r):
-                self.net, self.tracker = ModelReadout(lstm, r), ResonanceTracker(r)
+        class GatedPhysics:
+            """The tracker told the container, reporting only where the network hears a pour."""
+
+            def __init__(self, r, name):
+                self.net = ModelReadout(lstm, r)
+                self.tracker = ResonanceTracker.for_container(containers[name])
 
             def reset(self):
                 self.net.reset()
