@@ -77,3 +77,19 @@ def test_the_tracker_follows_a_falling_resonance_in_a_cup_it_was_told_of():
     late = slice(len(frames) // 4, None)
     assert np.nanmedian(np.abs(readings[late] - truth[late])) < 3.0
     assert np.isfinite(readings[late]).mean() > 0.95
+
+
+def test_an_estimator_told_the_container_tracks_within_it(tiny_model):
+    from audio_pouring.core.containers import Container
+    from audio_pouring.core.estimator import ModelReadout
+    from audio_pouring.core.estimator import StreamingEstimator
+    from audio_pouring.core.model import load_model
+
+    model = load_model(tiny_model)
+    cup = Container('cup', ((0.0, 0.03), (0.115, 0.0475)))
+    est = StreamingEstimator(model, 16000, container=cup)
+    assert est.physics.grid_mm[-1] == pytest.approx(125.0)  # the cup's height + 10 mm
+    frame = np.random.default_rng(0).normal(-60.0, 10.0, 257)
+    told, unknown = ModelReadout(model, 0.0475).step(frame), ModelReadout(model).step(frame)
+    presence = est.readout.step(frame)[1]  # the network is told the cup's mouth too
+    assert presence == pytest.approx(told[1]) and presence != pytest.approx(unknown[1])
