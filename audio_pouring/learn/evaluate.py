@@ -99,7 +99,7 @@ def run_stream(estimator, frames):
     return out
 
 
-def _stats(err, truth):
+def accuracy_stats(err, truth):
     e, t = np.abs(err), truth
     paper = (t >= PAPER_RANGE_MM[0]) & (t <= PAPER_RANGE_MM[1]) & np.isfinite(e)
     tall = (t > TALL_RANGE_MM[0]) & (t <= TALL_RANGE_MM[1]) & np.isfinite(e)
@@ -134,7 +134,7 @@ def evaluate_estimator(make, sets):
     }
 
     def stats(pairs):
-        return _stats(
+        return accuracy_stats(
             np.concatenate([p - a for p, a in pairs]), np.concatenate([a for _, a in pairs])
         )
 

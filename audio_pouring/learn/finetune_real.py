@@ -33,6 +33,11 @@ from . import real_score
 from . import sow
 from .datacache import cached
 from .datacache import concatenate
+from .train import GAIN_AUG_DB
+from .train import MONO_WEIGHT
+from .train import RADIUS_KNOWN
+from ..core.dsp import DspConfig
+from ..core.dsp import frame_end_s
 from ..core.model import ensemble
 from ..core.model import load_model
 from ..core.model import members_of
@@ -40,9 +45,6 @@ from ..core.model import save_model
 
 REAL_WINDOW = 500
 SIM_WINDOW = 251
-GAIN_AUG_DB = (-24.0, 10.0)  # train.py's
-RADIUS_KNOWN = 0.75  # train.py's, simulated windows; real windows always know it
-MONO_WEIGHT = 0.01  # train.py's
 REAL_MONO_WEIGHT = 0.05
 END_WEIGHT = 0.3
 END_SPAN = 0.15  # of the pour, over which the weight ramps from END_WEIGHT to 1
@@ -97,7 +99,7 @@ class RealWindows:
         self.items = []
         for c in clips:
             f = frames[c.item]
-            t = real_score.frame_times(len(f))
+            t = frame_end_s(np.arange(len(f)), DspConfig())
             frac = np.clip(t / c.label_duration_s, 0.0, 1.0)
             label = c.air_column_m(t) * 1000.0
             present = t >= c.lead_silence_s
@@ -133,7 +135,6 @@ class SimWindows:
     """train.py's WindowSampler, on a SimSet."""
 
     def __init__(self, ss, rng, radius_known=RADIUS_KNOWN):
-        # 'log_column' needs the radius to turn the column into a level: always told
         self.ss, self.rng, self.radius_known = ss, rng, radius_known
 
     def batch(self, size, window=SIM_WINDOW, floor_db=-120.0):

@@ -32,6 +32,7 @@ import torch
 
 from . import sow
 from ..core.dsp import DspConfig
+from ..core.dsp import frame_end_s
 from ..core.dsp import spectrogram_db
 from ..core.estimator import ModelReadout
 from ..core.model import load_model
@@ -46,14 +47,10 @@ END_S = 1.0  # start / end error: mean residual over this long at each end
 CACHE = Path.home() / '.cache' / 'audio_pouring' / 'sow_frames.npz'
 
 
-def frame_times(n_frames: int, dsp: DspConfig = DspConfig()) -> np.ndarray:
-    """Each frame's time: the end of its last sample (StreamingEstimator.frame_time at 16 kHz)."""
-    return (np.arange(n_frames) * dsp.hop + dsp.n_fft) / dsp.sample_rate
-
-
 def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
     """{item: (T, bins) float32 dB} for every clip, cached (float16) outside the repo."""
     cache = Path(cache) if cache else None
+    have = {}
     if cache and cache.is_file():
         with np.load(cache) as z:
             have = {k: z[k] for k in z.files}
@@ -67,7 +64,8 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
         out[c.item] = spectrogram_db(x, dsp)
     if cache:
         cache.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(cache, **{k: v.astype(np.float16) for k, v in out.items()})
+        # keep the clips cached before: a subset must not replace the whole set
+        np.savez(cache, **{**have, **{k: v.astype(np.float16) for k, v in out.items()}})
     return out
 
 
@@ -121,7 +119,7 @@ def check_streaming(model, frames_db: np.ndarray, mouth_radius_m: float) -> floa
 
 def clip_record(clip, frames_db, reading_mm, physics_mm=None, presence=None) -> dict:
     """Per-clip arrays (scored frames only) and figures."""
-    t = frame_times(len(frames_db))
+    t = frame_end_s(np.arange(len(frames_db)), DspConfig())
     m = scored_mask(clip, t)
     t = t[m]
     label = clip.air_column_m(t) * 1000.0

@@ -15,12 +15,11 @@ import numpy as np
 import torch
 
 from . import real_score
+from .evaluate import accuracy_stats
+from .evaluate import PAPER_RANGE_MM
+from .evaluate import scored_mask
 from .evaluate import test_sets
 from ..core.model import load_model
-
-SCORE_AFTER_FRAMES = 31  # 0.5 s of 16 ms hops (evaluate.py SCORE_AFTER_S)
-PAPER_RANGE_MM = (10.0, 150.0)
-TALL_RANGE_MM = (150.0, 250.0)
 
 
 def _readings(model, frames, radius):
@@ -37,11 +36,7 @@ def check(model, sets=None) -> dict:
         e_c, t_c = [], []
         for i in range(len(ss)):
             frames, air, pouring = ss.example(i)
-            idx = np.flatnonzero(pouring)
-            mask = np.zeros_like(pouring)
-            if len(idx):
-                mask[idx[0] + SCORE_AFTER_FRAMES:] = True
-            mask &= pouring
+            mask = scored_mask(pouring)
             r = _readings(model, frames, float(ss.radii[i]))
             e_c.append((r - air)[mask])
             t_c.append(air[mask])
@@ -59,18 +54,14 @@ def check(model, sets=None) -> dict:
 
 
 def _stats(err, truth):
-    e = np.abs(err)
-    paper = (truth >= PAPER_RANGE_MM[0]) & (truth <= PAPER_RANGE_MM[1]) & np.isfinite(e)
-    tall = (truth > TALL_RANGE_MM[0]) & (truth <= TALL_RANGE_MM[1]) & np.isfinite(e)
+    """Return evaluate's figures, and how often a pour in its range got no reading."""
     in_range = (truth >= PAPER_RANGE_MM[0]) & (truth <= PAPER_RANGE_MM[1])
-    return {
-        'mae_mm': float(e[paper].mean()) if paper.any() else None,
-        'within_2mm': float((e[paper] <= 2.0).mean()) if paper.any() else None,
-        'tall_mae_mm': float(e[tall].mean()) if tall.any() else None,
-        'no_reading_during_pour': (
-            float(np.isnan(err[in_range]).mean()) if in_range.any() else None
-        ),
-    }
+    out = accuracy_stats(err, truth)
+    del out['frames']
+    out['no_reading_during_pour'] = (
+        float(np.isnan(err[in_range]).mean()) if in_range.any() else None
+    )
+    return out
 
 
 def main(argv=None):
