@@ -24,6 +24,11 @@ def default_model_path() -> Path:
     return share_file('models', 'pouringnet_lstm.pt')
 
 
+def real_model_path() -> Path:
+    """Return the model for real audio: the default fine-tuned on real pours (MODEL_CARD.md)."""
+    return share_file('models', 'pouringnet_lstm_real.pt')
+
+
 def default_containers_file() -> Path:
     return share_file('config', 'containers.yaml')
 

@@ -28,13 +28,17 @@ import sys
 import time
 
 from audio_pouring.analysis.estimate import score_known_pour
+from audio_pouring.core.containers import load_containers
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.dsp import Resampler
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.core.dsp import StftFramer
 from audio_pouring.core.estimator import ModelReadout
+from audio_pouring.core.fusion import REAL_TRACKER_WEIGHT
 from audio_pouring.core.model import load_model
 from audio_pouring.core.model import members_of
+from audio_pouring.core.physics import ResonanceTracker
+from audio_pouring.resources import default_containers_file
 from audio_pouring.resources import default_model_path
 import numpy as np
 from scipy import signal
@@ -48,9 +52,15 @@ def _pct(ms):
     return {'p50': float(np.percentile(ms, 50)), 'p99': float(np.percentile(ms, 99))}
 
 
-def _per_hop_ms(model, audio, n_hops):
-    """Time resample one hop + STFT frame + model step and readout, per hop, on one thread."""
-    resampler, framer, net = Resampler(RATE), StftFramer(model.cfg.dsp), ModelReadout(model)
+def _per_hop_ms(model, audio, n_hops, container=None):
+    """
+    Time resample one hop + STFT frame + model step and readout, per hop, on one thread.
+
+    container: fuse the resonance tracker told it, as a real robot's inference_node does.
+    """
+    tracker = ResonanceTracker.for_container(container) if container else None
+    resampler, framer = Resampler(RATE), StftFramer(model.cfg.dsp)
+    net = ModelReadout(model, tracker=tracker, tracker_weight=REAL_TRACKER_WEIGHT)
     hop_in = model.cfg.dsp.hop * RATE / model.cfg.dsp.sample_rate  # 705.6 samples
     per_hop, pos = [], 0
     for k in range(n_hops + 50):
@@ -68,9 +78,7 @@ def _per_hop_ms(model, audio, n_hops):
 
 def _sim_block_ms(n_blocks=1500):
     """Time fake_mic_node's work per block: the liquid world and its sound, 44.1 kHz."""
-    from audio_pouring.core.containers import load_containers
     from audio_pouring.core.control import PourConfig
-    from audio_pouring.resources import default_containers_file
     from audio_pouring.sim.scene import PouringScene
 
     scene = PouringScene(load_containers(default_containers_file())['glass'], sample_rate=RATE)
@@ -96,6 +104,8 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
     lstm = members_of(model)[0]
     per_hop = _per_hop_ms(model, audio, n_hops)
     one_member = _per_hop_ms(lstm, audio, n_hops)
+    glass = load_containers(default_containers_file())['glass']
+    with_tracker = _per_hop_ms(model, audio, n_hops, glass)
     paper = []
     window = 4 * RATE
     with torch.no_grad():
@@ -112,6 +122,7 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
         'per_hop_ms': _pct(per_hop),
         'members': len(members_of(model)),
         'per_hop_one_member_ms': _pct(one_member),
+        'per_hop_with_tracker_ms': _pct(with_tracker),
         'paper_loop_ms': _pct(paper),
         'frames_per_paper_decision': int(len(frames)),
         'hop_ms': 1e3 * model.cfg.dsp.hop_s,
@@ -391,9 +402,11 @@ def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
     Score the real pours leave-container-out: each clip read by a model that never heard it.
 
     The fold models are learn.finetune_real's recipe run with each container's fold held
-    out (the shipped pouringnet_lstm_real.pt is the same recipe on every container).
-    Beside it: the resonance tracker told each container, the stop decision replayed on
-    each clip, and the default model (shipped) for comparison.
+    out (the shipped pouringnet_lstm_real.pt is the same recipe on every container). The
+    headline reading is what inference_node publishes on a real robot: the network's
+    pulled toward the resonance tracker's by REAL_TRACKER_WEIGHT. Beside it: the network
+    alone, the tracker alone (told each container), the stop decision replayed on each
+    clip on the same reading, and the default model (shipped) for comparison.
     """
     from audio_pouring.learn import real_score
     from audio_pouring.learn import sow
@@ -401,11 +414,17 @@ def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
 
     clips = sow.load_clips(data)
     frames = real_score.clip_frames(clips)
-    lco = real_score.score(None, data, folds_dir, clips=clips, frames=frames)
-    replay = stop_replay.stop_replay(clips, stop_replay.model_chooser(folds_dir / 'folds.json'))
+    w = REAL_TRACKER_WEIGHT
+    lco = real_score.score(None, data, folds_dir, clips=clips, frames=frames, tracker_weight=w)
+    replay = stop_replay.stop_replay(
+        clips, stop_replay.model_chooser(folds_dir / 'folds.json'), tracker_weight=w
+    )
     keys = ('coverage', 'median_mae_mm', 'mean_mae_mm', 'above_container_share', 'rising_share')
     out = {k: lco[k] for k in keys}
+    out['tracker_weight'] = w
     out['by_tenth'] = lco['by_tenth']
+    out['network'] = {k: lco['network'][k] for k in keys}
+    out['network']['by_tenth'] = lco['network']['by_tenth']
     tracker = lco['physics_ungated']
     out['physics'] = {k: tracker[k] for k in ('coverage', 'median_mae_mm', 'mean_mae_mm')}
     out['stop_replay'] = {
@@ -475,8 +494,9 @@ def main(argv=None):
         write('real', res)
         print(
             f"real pours, leave-container-out: coverage {res['coverage']:.3f}, "
-            f"MAE median {res['median_mae_mm']:.1f} mean {res['mean_mae_mm']:.1f} mm; "
-            f"tracker {res['physics']['median_mae_mm']:.1f} mm; stop replay median "
+            f"MAE median {res['median_mae_mm']:.1f} mean {res['mean_mae_mm']:.1f} mm "
+            f"(network alone {res['network']['median_mae_mm']:.1f}, "
+            f"tracker {res['physics']['median_mae_mm']:.1f}); stop replay median "
             f"{res['stop_replay']['median_abs_mm']:.1f} p95 {res['stop_replay']['p95_abs_mm']:.1f}"
             f" mm, {res['stop_replay']['aborts']} aborts"
         )
@@ -491,8 +511,6 @@ def main(argv=None):
         evaluate(models, out=RESULTS / 'accuracy.json')
         print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
     if 'closed_loop' in todo:
-        from audio_pouring.core.containers import load_containers
-        from audio_pouring.resources import default_containers_file
 
         cl = closed_loop(model, load_containers(default_containers_file()))
         write('closed_loop', cl)

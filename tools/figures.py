@@ -95,24 +95,32 @@ def markdown() -> str:
             "clip's start, full at its end, the volume rising linearly). Each clip is read by "
             'a model fine-tuned without its container (`bench/results/real_folds`; the shipped '
             '`models/pouringnet_lstm_real.pt` is the same recipe on all 18), from 0.3 s after '
-            'the audio starts to 0.3 s before its end. Cells: share of frames with a reading; '
-            'median / mean per-clip MAE; readings above the container + 10 mm; 0.25 s steps '
-            'rising > 2 mm.',
+            'the audio starts to 0.3 s before its end. The reading a robot publishes '
+            f'(inference_node told the container, `tracker_weight` {pours["tracker_weight"]}) is '
+            "the network's pulled toward the resonance tracker's. Cells: share of frames with "
+            'a reading; median / mean per-clip MAE; readings above the container + 10 mm; '
+            '0.25 s steps rising > 2 mm.',
             '',
-            '| model | coverage | MAE median / mean | above the container | rising steps |',
+            '| reading | coverage | MAE median / mean | above the container | rising steps |',
             '|---|---|---|---|---|',
-            row('fine-tuned on real pours, container held out', pours),
+            row('fine-tuned on real pours + the tracker, container held out', pours),
+            row('the same network alone', pours['network']),
         ]
         if base:
             out.append(row(f'`{base["model"]}` (simulator only)', base))
         phys = pours['physics']
+        net_tenths = ' '.join(
+            _f(t['median_residual_mm'], '+.0f') for t in pours['network']['by_tenth']
+        )
         out += [
-            f'| resonance tracker, told each container | {100 * phys["coverage"]:.1f} % | '
+            f'| resonance tracker alone, told each container | {100 * phys["coverage"]:.1f} % | '
             f'{_f(phys["median_mae_mm"], ".1f")} / {_f(phys["mean_mae_mm"], ".1f")} mm | | |',
             '',
-            f'Median residual by tenth of the pour (mm): {tenths}.',
+            f'Median residual by tenth of the pour (mm): {tenths} (the network alone: '
+            f'{net_tenths}).',
             '',
-            "The stop decision replayed on each clip (the nodes' code in lockstep, targets at "
+            "The stop decision replayed on each clip on that reading (the nodes' code in "
+            'lockstep, targets at '
             f'30, 50 and 70 % of the height; the label at the stop plus the stop lead against '
             f'the target): {sr["pours"]} pours, {sr["aborts"]} aborts, {sr["no_stop"]} stops '
             f'that never came, median |error| {_f(sr["median_abs_mm"], ".1f")} mm, 95th '
@@ -152,6 +160,14 @@ def markdown() -> str:
             '| the same with one LSTM | '
             f'{_f(perf["per_hop_one_member_ms"]["p50"], ".3f")} ms | '
             f'{_f(perf["per_hop_one_member_ms"]["p99"], ".3f")} ms |',
+        ]
+        if 'per_hop_with_tracker_ms' in perf:
+            out.append(
+                '| the ensemble + the resonance tracker (a real robot: `tracker_weight` > 0) | '
+                f'{_f(perf["per_hop_with_tracker_ms"]["p50"], ".3f")} ms | '
+                f'{_f(perf["per_hop_with_tracker_ms"]["p99"], ".3f")} ms |'
+            )
+        out += [
             "| the paper's loop: resample the last 4 s, STFT all, LSTM over 251 frames | "
             f'{_f(perf["paper_loop_ms"]["p50"])} ms | {_f(perf["paper_loop_ms"]["p99"])} ms |',
             '',

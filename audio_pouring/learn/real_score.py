@@ -19,7 +19,10 @@ container's height + 10 mm. Pooled: the same over all frames, the residual
 median and coverage by tenth of the pour, and by container, material, shape.
 
 With folds (a directory with folds.json: {container: model file}), each clip
-is read by the model of the fold that held its container out.
+is read by the model of the fold that held its container out. With a
+tracker_weight, the reading scored is the network's fused with the tracker's
+(core.estimator.fuse), as inference_node publishes it; the network's own is
+scored beside it.
 """
 
 import argparse
@@ -35,9 +38,12 @@ from ..core.dsp import DspConfig
 from ..core.dsp import frame_end_s
 from ..core.dsp import spectrogram_db
 from ..core.estimator import ModelReadout
+from ..core.fusion import fuse
+from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..core.model import load_model
 from ..core.physics import ResonanceTracker
 from ..core.spikes import SpikeFilter
+from ..resources import real_model_path
 
 EDGE_S = 0.3
 STEP_S = 0.25
@@ -95,9 +101,9 @@ def readout(model, ha, presence, spike_mm=None) -> np.ndarray:
     return out
 
 
-def physics_readings(frames_db: np.ndarray, clip) -> np.ndarray:
-    """Return the resonance tracker's readings (mm, nan: none), told the clip's container."""
-    tracker = ResonanceTracker.for_container(clip.as_container())
+def physics_readings(frames_db: np.ndarray, container) -> np.ndarray:
+    """Return the resonance tracker's readings (mm, nan: none), told the container."""
+    tracker = ResonanceTracker.for_container(container)
     out = np.full(len(frames_db), np.nan)
     for i, f in enumerate(frames_db):
         r = tracker.step(f)
@@ -106,11 +112,25 @@ def physics_readings(frames_db: np.ndarray, clip) -> np.ndarray:
     return out
 
 
-def check_streaming(model, frames_db: np.ndarray, mouth_radius_m: float) -> float:
+def fused_readings(network_mm, physics_mm, tracker_weight) -> np.ndarray:
+    """Return core.estimator.fuse frame by frame over reading arrays (nan: none)."""
+    def opt(v):
+        return None if np.isnan(v) else float(v)
+
+    out = [fuse(opt(n), opt(p), tracker_weight) for n, p in zip(network_mm, physics_mm)]
+    return np.array([np.nan if v is None else v for v in out])
+
+
+def check_streaming(
+    model, frames_db: np.ndarray, mouth_radius_m: float, container=None, tracker_weight=0.0
+) -> float:
     """Largest |difference| (mm) of the batch path's readings from ModelReadout's."""
-    ro = ModelReadout(model, mouth_radius_m)
+    tracker = ResonanceTracker.for_container(container) if tracker_weight else None
+    ro = ModelReadout(model, mouth_radius_m, tracker=tracker, tracker_weight=tracker_weight)
     stream = np.array([np.nan if r is None else r for r, _ in map(ro.step, frames_db)])
     batch = readout(model, *network_outputs(model, frames_db, mouth_radius_m))
+    if tracker_weight:
+        batch = fused_readings(batch, physics_readings(frames_db, container), tracker_weight)
     if not np.array_equal(np.isnan(stream), np.isnan(batch)):
         return float('inf')
     ok = ~np.isnan(stream)
@@ -281,21 +301,24 @@ def load_folds(folds_dir) -> tuple:
 
 
 def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
-          frames=None, physics_cache=None) -> dict:
+          frames=None, physics_cache=None, tracker_weight=0.0) -> dict:
     """
     Score a model (or per-fold models, folds_dir) on the SoW clips.
 
     Physics readings are gated by the network's presence, as Reading.physics_mm
     is; `physics_ungated` is the tracker on its own. physics_cache: a dict kept
-    across calls (the tracker does not depend on the model).
+    across calls (the tracker does not depend on the model). tracker_weight > 0:
+    the reading is the fused one, `network` the network's own.
     """
+    if tracker_weight and not physics:
+        raise ValueError('a tracker_weight needs the physics readings')
     clips = clips if clips is not None else sow.load_clips(data)
     frames = frames if frames is not None else clip_frames(clips)
     if folds_dir:
         models, folds = load_folds(folds_dir)
     else:
         models, folds = {None: model}, None
-    recs, ungated = [], []
+    recs, ungated, network = [], [], []
     for c in clips:
         m = model_for(models, folds, c.container)
         f = frames[c.item]
@@ -306,15 +329,21 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
             if physics_cache is not None and c.item in physics_cache:
                 raw = physics_cache[c.item]
             else:
-                raw = physics_readings(f, c)
+                raw = physics_readings(f, c.as_container())
                 if physics_cache is not None:
                     physics_cache[c.item] = raw
             phys = np.where(np.isnan(r), np.nan, raw)
             ungated.append(clip_record(c, f, raw))
+        if tracker_weight:
+            network.append(clip_record(c, f, r))
+            r = fused_readings(r, raw, tracker_weight)
         recs.append(clip_record(c, f, r, phys, p))
     out = score_records(recs)
+    out['tracker_weight'] = tracker_weight
     if physics:
         out['physics_ungated'] = {**summarise(ungated), 'by_tenth': by_tenth(ungated)}
+    if network:
+        out['network'] = {**summarise(network), 'by_tenth': by_tenth(network)}
     return out
 
 
@@ -325,9 +354,11 @@ def _fmt(v, nd=1, pct=False):
 
 
 def table(s: dict) -> str:
+    w = s.get('tracker_weight') or 0.0
     lines = [
         f"clips {s['clips']} (no reading at all: {s['clips_without_reading']}), "
-        f"mean P(pour audible) {_fmt(s.get('mean_presence'), 2)}",
+        f"mean P(pour audible) {_fmt(s.get('mean_presence'), 2)}; the reading: "
+        + (f"the network's pulled {w:g} toward the tracker's" if w else "the network's"),
         f"coverage {_fmt(s['coverage'], 1, True)} "
         f"(clip mean {_fmt(s['mean_clip_coverage'], 1, True)})"
         f"  MAE median {_fmt(s['median_mae_mm'])} mean {_fmt(s['mean_mae_mm'])} mm"
@@ -336,7 +367,7 @@ def table(s: dict) -> str:
         f"  above H+10 {_fmt(s['above_container_share'], 1, True)}"
         f"  rising steps {_fmt(s['rising_share'], 1, True)}",
     ]
-    for name in ('physics', 'physics_ungated'):
+    for name in ('network', 'physics', 'physics_ungated'):
         if name in s:
             p = s[name]
             lines.append(
@@ -364,17 +395,19 @@ def table(s: dict) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--model', default='models/pouringnet_lstm.pt')
+    ap.add_argument('--model', default=str(real_model_path()))
     ap.add_argument('--data', required=True, help='the clips, as ../shared/data/sow_train')
     ap.add_argument('--folds', help='directory with folds.json and the fold models')
     ap.add_argument('--no-physics', action='store_true')
+    ap.add_argument('--tracker-weight', type=float, default=REAL_TRACKER_WEIGHT)
     ap.add_argument('--json', help='write the score here')
     ap.add_argument('--threads', type=int, default=1)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     t0 = time.time()
     model = None if args.folds else load_model(args.model)
-    s = score(model, args.data, args.folds, physics=not args.no_physics)
+    s = score(model, args.data, args.folds, physics=not args.no_physics,
+              tracker_weight=0.0 if args.no_physics else args.tracker_weight)
     s['seconds'] = round(time.time() - t0, 1)
     s['model'] = args.folds or args.model
     print(table(s))

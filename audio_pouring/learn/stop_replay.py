@@ -4,7 +4,8 @@ The stop decision on real recordings: each clip replayed through the nodes' code
 A clip is streamed as a microphone gives it (CHUNK_S chunks, on its own sample
 clock: t = 0 at its first sample, where the label's pour begins) through what
 spectrogram_node, inference_node and pour_controller_node run: Resampler and
-StftFramer, ModelReadout with its spike filter, PourController ticked at the
+StftFramer, ModelReadout with its spike filter (and, given a tracker_weight,
+the resonance tracker told the clip's container), PourController ticked at the
 node's control rate and told the clip's container. A SimArm executes the
 controller's commands so that its joint states stay live, as in sim.lockstep;
 the recording itself cannot react to the tilt nor to the stop, so the stop is
@@ -36,7 +37,9 @@ from ..core.dsp import frame_end_s
 from ..core.dsp import Resampler
 from ..core.dsp import StftFramer
 from ..core.estimator import ModelReadout
+from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..core.model import load_model
+from ..core.physics import ResonanceTracker
 from ..core.targets import resolve_target
 from ..sim.lockstep import ARM_DT
 
@@ -140,7 +143,9 @@ def _chunks(samples, sr, chunk_s):
         yield (i + len(piece)) * _US // sr, piece
 
 
-def replay_targets(clip, model, targets_m, cfg: PourConfig = None, chunk_s=CHUNK_S) -> list:
+def replay_targets(
+    clip, model, targets_m, cfg: PourConfig = None, chunk_s=CHUNK_S, tracker_weight=0.0
+) -> list:
     """
     Replay one clip once for several targets: a controller each, one perception.
 
@@ -153,7 +158,9 @@ def replay_targets(clip, model, targets_m, cfg: PourConfig = None, chunk_s=CHUNK
     dsp = model.cfg.dsp
     resampler = Resampler(sr, dsp.sample_rate)
     framer = StftFramer(dsp)
-    readout = ModelReadout(model, clip.mouth_radius_m)
+    tracker = ResonanceTracker.for_container(clip.as_container()) if tracker_weight else None
+    readout = ModelReadout(model, clip.mouth_radius_m, tracker=tracker,
+                           tracker_weight=tracker_weight)
     readout.reset()  # as the controller's start resets inference_node
     pours = [_Pour(pour_config(clip, t, cfg)) for t in targets_m]
     n_frames = 0
@@ -244,7 +251,9 @@ def _stats(recs) -> dict:
     return out
 
 
-def stop_replay(clips, model_for, shares=TARGET_SHARES, cfg: PourConfig = None) -> dict:
+def stop_replay(
+    clips, model_for, shares=TARGET_SHARES, cfg: PourConfig = None, tracker_weight=0.0
+) -> dict:
     """
     Replay every clip towards each share of its height; model_for(clip): its model.
 
@@ -266,7 +275,9 @@ def stop_replay(clips, model_for, shares=TARGET_SHARES, cfg: PourConfig = None) 
                 targets.append((share, target))
         if not targets:
             continue
-        recs = replay_targets(clip, model, [t for _, t in targets], cfg)
+        recs = replay_targets(
+            clip, model, [t for _, t in targets], cfg, tracker_weight=tracker_weight
+        )
         for (share, _), rec in zip(targets, recs):
             rec['share'] = share
         silent += recs[0]['silent']
@@ -336,6 +347,10 @@ def main(argv=None) -> int:
     ap.add_argument('--data', required=True, help='a folder with clips.csv and audio/')
     ap.add_argument('--limit', type=int, default=0, help='only the first N clips; 0: all')
     ap.add_argument('--out', help='write the summary with every pour here (json)')
+    ap.add_argument(
+        '--tracker-weight', type=float, default=REAL_TRACKER_WEIGHT,
+        help="the resonance tracker's share in the reading, as inference_node's tracker_weight",
+    )
     args = ap.parse_args(argv)
     import torch
 
@@ -344,7 +359,7 @@ def main(argv=None) -> int:
     if args.limit:
         clips = clips[:args.limit]
     t0 = time.perf_counter()
-    summary = stop_replay(clips, model_chooser(args.model))
+    summary = stop_replay(clips, model_chooser(args.model), tracker_weight=args.tracker_weight)
     summary['wall_s'] = time.perf_counter() - t0
     print(format_summary(summary))
     print(f'{summary["wall_s"]:.1f} s')

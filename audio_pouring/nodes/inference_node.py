@@ -3,7 +3,9 @@ inference_node: one PouringNet step per spectrogram frame -> air_column.
 
 The LSTM state is kept between frames and cleared by the `reset` service
 (the controller calls it at each pour start). Spikes are filtered out
-(core.estimator.SpikeFilter, `spike_threshold`). A frame where the model hears
+(core.estimator.SpikeFilter, `spike_threshold`). Told the container and a
+`tracker_weight`, the reading is pulled toward the resonance tracker's
+(core.fusion). A frame where the model hears
 no pour is published as REP 117 "no detection" (+inf); a malformed image as
 "invalid" (nan), so a subscriber always sees that the node is alive.
 """
@@ -39,6 +41,7 @@ from ..core.contracts import NO_READING
 from ..core.dsp import DspConfig
 from ..core.estimator import ModelReadout
 from ..core.model import load_model
+from ..core.physics import ResonanceTracker
 from ..core.sample_clock import GAP_S
 from ..resources import default_containers_file
 from ..resources import default_model_path
@@ -61,7 +64,11 @@ class InferenceNode(Node):
         if reason:
             raise ValueError(reason)
         self.readout = ModelReadout(
-            model, self.mouth_radius(self.p['container']), 1e3 * self.p['spike_threshold']
+            model,
+            self.mouth_radius(self.p['container']),
+            1e3 * self.p['spike_threshold'],
+            self.tracker(self.p),
+            self.p['tracker_weight'],
         )
         on_set(self, self.validate, self.apply)
         self.span_m = self.cfg.span_m
@@ -96,15 +103,30 @@ class InferenceNode(Node):
     def mouth_radius(self, name):
         return self.containers[name].mouth_radius if name else None
 
+    def tracker(self, values):
+        """Return the tracker for the readout to fuse, told the container (weight > 0)."""
+        if not values['tracker_weight']:
+            return None
+        return ResonanceTracker.for_container(self.containers[values['container']], self.cfg.dsp)
+
     def validate(self, values):
-        name = values.get('container', '')
-        return unknown_container(self.containers, name) if name else None
+        values = {**self.p, **values}
+        name = values['container']
+        reason = unknown_container(self.containers, name) if name else None
+        if reason:
+            return reason
+        if values['tracker_weight'] and not name:
+            return 'tracker_weight needs `container`: the tracker is told its height and taper'
+        return None
 
     def apply(self, changes):
         self.p.update(changes)
         if 'container' in changes:
             self.readout.set_mouth_radius(self.mouth_radius(self.p['container']))
             self.get_logger().info(f'container {self.p["container"]!r}')
+        if {'container', 'tracker_weight'} & set(changes):
+            self.readout.tracker_weight = self.p['tracker_weight']
+            self.readout.set_tracker(self.tracker(self.p))
         if 'spike_threshold' in changes:
             self.readout.spikes.threshold_mm = 1e3 * self.p['spike_threshold']
 
@@ -165,6 +187,9 @@ class InferenceNode(Node):
             {
                 **self.counts,
                 'presence': self.last_presence,
+                'physics_mm': (
+                    float('nan') if self.readout.physics_mm is None else self.readout.physics_mm
+                ),
                 'step_ms': self.step_ms,
                 'subscribers': self.pub.get_subscription_count(),
             },

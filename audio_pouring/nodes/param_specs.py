@@ -16,6 +16,7 @@ from ..core import ur5
 from ..core.control import CONTROL_RATE_HZ
 from ..core.control import HEARD_GAP_S
 from ..core.control import PourConfig
+from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..core.spikes import SPIKE_THRESHOLD_MM
 from ..core.stop_lead import MAX_STOP_LEAD_S
 from ..core.stop_lead import PRIOR_RATE
@@ -64,6 +65,14 @@ INFERENCE = (
     ),
     Param(
         'containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True
+    ),
+    Param(
+        'tracker_weight',
+        0.0,
+        "share of the resonance tracker's reading in air_column, the network's the rest; "
+        'needs `container` (the tracker is told its height and taper); 0: the network '
+        f'alone, as the simulator is heard best; {REAL_TRACKER_WEIGHT} on real audio',
+        (0.0, 1.0),
     ),
     Param('frame_id', 'container_mouth', 'frame_id of the air_column Range'),
     Param(

@@ -187,6 +187,25 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     node.destroy_node()
 
 
+def test_inference_node_fuses_the_tracker_only_when_told_the_container(graph, tiny_model):
+    from audio_pouring.nodes.inference_node import InferenceNode
+
+    node = InferenceNode(parameter_overrides=[Parameter('model_path', value=str(tiny_model))])
+    assert node.readout.tracker is None
+    refused = node.set_parameters([Parameter('tracker_weight', value=0.75)])[0]
+    assert not refused.successful and 'container' in refused.reason
+    assert node.readout.tracker is None
+    for name, value in (('container', 'glass'), ('tracker_weight', 0.75)):
+        assert node.set_parameters([Parameter(name, value=value)])[0].successful
+    glass = node.containers['glass']
+    assert node.readout.tracker_weight == 0.75
+    assert node.readout.tracker.grid_mm[-1] == pytest.approx(1e3 * glass.height + 10.0)
+    assert not node.set_parameters([Parameter('container', value='')])[0].successful
+    assert node.set_parameters([Parameter('tracker_weight', value=0.0)])[0].successful
+    assert node.readout.tracker is None
+    node.destroy_node()
+
+
 def test_inference_node_counts_frames_lost_upstream_and_warns(graph, tiny_model):
     from audio_pouring.nodes.common import OK
     from audio_pouring.nodes.common import WARN

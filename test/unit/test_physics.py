@@ -88,7 +88,7 @@ def test_an_estimator_told_the_container_tracks_within_it(tiny_model):
     model = load_model(tiny_model)
     cup = Container('cup', ((0.0, 0.03), (0.115, 0.0475)))
     est = StreamingEstimator(model, 16000, container=cup)
-    assert est.physics.grid_mm[-1] == pytest.approx(125.0)  # the cup's height + 10 mm
+    assert est.readout.tracker.grid_mm[-1] == pytest.approx(125.0)  # the cup's height + 10 mm
     frame = np.random.default_rng(0).normal(-60.0, 10.0, 257)
     told, unknown = ModelReadout(model, 0.0475).step(frame), ModelReadout(model).step(frame)
     presence = est.readout.step(frame)[1]  # the network is told the cup's mouth too

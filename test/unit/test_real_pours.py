@@ -2,6 +2,8 @@
 
 import os
 
+from audio_pouring.core.containers import Container
+from audio_pouring.core.fusion import fuse
 from audio_pouring.core.model import ModelConfig
 from audio_pouring.core.model import PouringNet
 from audio_pouring.learn import finetune_real
@@ -36,6 +38,18 @@ def test_the_batch_readout_equals_the_streaming_one():
     net = PouringNet(ModelConfig(hidden=16, head_hidden=8)).eval()
     frames = np.random.default_rng(0).normal(-60, 20, (120, 257)).astype(np.float32)
     assert real_score.check_streaming(net, frames, 0.03) < 1e-3
+    cup = Container('cup', ((0.0, 0.025), (0.1, 0.03)))
+    assert real_score.check_streaming(net, frames, 0.03, cup, 0.75) < 1e-3
+
+
+def test_the_fused_reading_is_the_network_pulled_toward_the_tracker():
+    assert fuse(60.0, 40.0, 0.75) == pytest.approx(45.0)
+    assert fuse(60.0, None, 0.75) == 60.0  # the tracker has none: the network's
+    assert fuse(None, 40.0, 0.75) is None  # the network hears no pour: none
+    assert fuse(60.0, 40.0, 0.0) == 60.0
+    net = np.array([60.0, np.nan, 50.0])
+    fused = real_score.fused_readings(net, np.array([40.0, 30.0, np.nan]), 0.5)
+    assert fused[0] == pytest.approx(50.0) and np.isnan(fused[1]) and fused[2] == 50.0
 
 
 @needs_sow
