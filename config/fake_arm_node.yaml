@@ -10,4 +10,7 @@ fake_arm_node:
     max_speed: 1.0
     lower_limits: [-6.28, -6.28, -6.28, -6.28, -6.28, -6.28]
     upper_limits: [6.28, 6.28, 6.28, 6.28, 6.28, 6.28]
+    upright_joint: 5
+    upright_position: 0.8
+    upright_speed: 0.3
     publish_rate: 250.0

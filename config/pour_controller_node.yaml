@@ -3,6 +3,7 @@ pour_controller_node:
   ros__parameters:
     target_air_column: 0.05
     target_volume: 0.0
+    min_air_column: 0.01
     container: ''
     containers_file: ''
     model_path: ''

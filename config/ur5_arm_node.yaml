@@ -11,6 +11,9 @@ ur5_arm_node:
     move_horizon: 0.5
     lower_limits: [-6.28, -6.28, -6.28, -6.28, -6.28, -6.28]
     upper_limits: [6.28, 6.28, 6.28, 6.28, 6.28, 6.28]
+    upright_joint: 5
+    upright_position: 0.8
+    upright_speed: 0.3
     rtde_frequency: 0.0
     publish_rate: 250.0
     link_timeout: 0.06

@@ -4,11 +4,38 @@ The arm behind one interface: move toward a goal by a time, or stop now.
 Two backends implement `Arm`: sim_arm.SimArm (fake_arm_node, the lockstep
 loop) and ur_rtde.URArm (ur5_arm_node). Times are seconds on the caller's
 clock, positions radians in the arm's joint order. Neither imports ROS.
+
+Upright is the safe state of a pour: an arm stopped while tilted keeps
+pouring. So both arms, once commanded, turn the tilt joint back upright by
+themselves (at Upright.speed, no other joint moving) when the commands stop
+for their deadman timeout: a controller that died or stalls leaves no arm
+pouring.
 """
 
 from dataclasses import dataclass
+from typing import Optional
 from typing import Protocol
 from typing import runtime_checkable
+
+from ..core import ur5
+
+
+@dataclass(frozen=True)
+class Upright:
+    """Where an arm returns the source by itself, and how fast."""
+
+    joint: int = 5  # the tilt joint, as the controller's tilt_joint
+    position: float = ur5.HOME[5]  # rad: the source upright, as start_pose's tilt joint
+    speed: float = 0.3  # rad/s
+    tolerance: float = 0.01  # rad: nearer than this it is upright
+
+    def goal(self, positions) -> Optional[tuple]:
+        """Return positions with the tilt joint upright, or None when it is already."""
+        if abs(positions[self.joint] - self.position) <= self.tolerance:
+            return None
+        goal = list(positions)
+        goal[self.joint] = self.position
+        return tuple(goal)
 
 
 @dataclass(frozen=True)

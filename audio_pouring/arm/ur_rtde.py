@@ -20,7 +20,10 @@ kept sending legs after its commands stopped must not defeat the deadman),
 ('beat',) the command stream is alive, ('stop', deceleration).
 
 URArm: the arm interface (arm.Arm) over a URLink, without ROS. It cuts moves
-into bounded legs, ranks faults, tells a lost link, and reconnects with back-off.
+into bounded legs, ranks faults, tells a lost link, reconnects with back-off,
+and turns the source upright by itself when the commands stop (arm.Upright).
+What it cannot do is return upright when it is gone or the link is: the child
+then only stops the arm (a UR stops where it is at most move_horizon later).
 Both in one module, long, because they are the two ends of one message set.
 """
 
@@ -33,10 +36,12 @@ import socket
 import sys
 import threading
 import time
+from typing import Optional
 
 import numpy as np
 
 from . import ArmStatus
+from . import Upright
 from ..core import ur5
 from ..core.backoff import Backoff
 
@@ -221,6 +226,7 @@ class URConfig:
     retry_max_interval: float  # s, the longest wait between connection attempts
     rtde_frequency: float  # Hz; 0: the controller's own rate
     stream_hz: float  # robot states up the link per second
+    upright: Optional[Upright] = Upright()  # its own return when the commands stop; None: none
 
 
 class URArm:
@@ -248,6 +254,7 @@ class URArm:
         self.goal = None  # (q, speed) of the move running, None when stopped
         self.counts = {
             'deadman_stops': 0,
+            'upright_returns': 0,
             'faults': 0,
             'max_clock_gap_ms': 0.0,  # longest the robot clock stood still (link quality)
             'deadman_silence_ms': 0.0,  # how long the last deadman stop had heard nothing
@@ -259,6 +266,8 @@ class URArm:
         self._segment = None  # the goal of the leg the robot was last sent
         self._segment_sent_at = 0.0
         self._script_stopped_at = None  # time.monotonic() the control script was seen stopped
+        self._commanded_at = None  # the caller's last move or stop; None: none since a fault
+        self.returning = False  # on its own way upright, since the commands stopped
 
     # --- the Arm interface --------------------------------------------------
     def move(self, now, goal, duration) -> None:
@@ -268,6 +277,7 @@ class URArm:
         reason = self.refusal()
         if reason:
             raise ValueError(reason)
+        self._commanded_at, self.returning = now, False
         if self.goal is not None:
             self.link.send('beat')
         here = np.array(self.state.q)
@@ -287,6 +297,7 @@ class URArm:
             self.link.send('stop', self.config.stop_deceleration)
         self._moved_since_stop = False
         self.goal = None
+        self._commanded_at, self.returning = now, False
 
     def step(self, now) -> ArmStatus:
         fresh = False
@@ -297,6 +308,8 @@ class URArm:
                 self._connect()
         else:
             fresh = self._poll(now)
+        if self.connected and not self.fault and self.state is not None:
+            self._upright(now)
         if self.connected and self.goal is not None and self.state is not None:
             self._advance(now, np.array(self.state.q))
         s = self.state
@@ -337,6 +350,39 @@ class URArm:
         if self.link is not None:
             self.link.close(wait=True)  # the child stops the arm as it goes
 
+    def _upright(self, now) -> None:
+        """
+        Turn the source upright once the commands have stopped for deadman_timeout.
+
+        A move still running is first stopped by the child's deadman (its report
+        clears the goal): the return starts from a stopped arm.
+        """
+        up, cfg = self.config.upright, self.config
+        if up is None or self._commanded_at is None:
+            return
+        if self.returning:
+            if self.goal is None:
+                return
+            q, qd = np.array(self.state.q), np.array(self.state.qd)
+            if np.abs(self.goal[0] - q).max() < 1e-3 and np.abs(qd).max() < 1e-3:
+                self.goal = None  # upright: it stays
+            else:
+                self.link.send('beat')  # its own heartbeat: the child's deadman still holds
+            return
+        if self.goal is not None or now - self._commanded_at <= cfg.deadman_timeout:
+            return
+        goal = up.goal(self.state.q)
+        if goal is None:
+            return
+        self.returning = True
+        self.counts['upright_returns'] += 1
+        self.log.warning(
+            f'no command for {now - self._commanded_at:.3f} s: turning joint {up.joint} '
+            f'upright to {up.position:.3f} rad at {up.speed:.2f} rad/s'
+        )
+        self.goal, self._segment = (np.array(goal), min(up.speed, cfg.max_speed)), None
+        self._advance(now, np.array(self.state.q), 'move')
+
     # --- the link -----------------------------------------------------------
     def _connect(self):
         # (ur_rtde takes -1 for the controller's own rate)
@@ -366,6 +412,8 @@ class URArm:
         if self.link is not None and self.connected:
             self.link.send('stop', self.config.stop_deceleration)
         self.goal, self._moved_since_stop = None, False
+        # once reset, nothing moves until commanded: an operator clears a fault
+        self._commanded_at, self.returning = None, False
 
     def _poll(self, now) -> bool:
         """Read what came up the link; whether a robot sample not reported before came."""
@@ -385,6 +433,7 @@ class URArm:
                 self._on_state(body[0])
             elif kind == 'deadman':
                 self.goal = None
+                self.returning = False  # (its own return stopped: it starts again)
                 self.counts['deadman_stops'] += 1
                 self.counts['deadman_silence_ms'] = 1e3 * body[0]
                 self.log.warning(

@@ -2,7 +2,8 @@
 The pour state machine, ROS-free.
 
 IDLE -> POURING -> STOPPING -> RETURNING -> DONE, or ABORTED (and tilted back) on stale
-perception, a timeout, "no reading" during a pour, or an arm fault. The node feeds it readings
+perception, a timeout, "no reading" during a pour, readings that cannot be the level
+(plausibility.py), or an arm fault. The node feeds it readings
 and joint states with their times; tick() returns a fresh Move or Stop each tick while the arm
 moves (the arm's deadman stops it when they stop coming).
 
@@ -27,6 +28,7 @@ import numpy as np
 
 from . import ur5
 from .containers import Container
+from .plausibility import Plausibility
 from .stop_lead import MAX_STOP_LEAD_S
 from .stop_lead import plausible_lead
 from .stop_lead import SettledLevel
@@ -38,10 +40,12 @@ STALL_SHARE = 0.5
 # s between readings that breaks a run of them (6 frames), before the pour is heard and
 # after the stop: a lone drop or clatter is not the pour.
 HEARD_GAP_S = 0.1
-# what moves the arm: while it pours or returns, these stay as they were at the start
-MOTION_FIELDS = ('start_pose', 'tilt_joint', 'max_tilt')
+# where the arm goes and how fast it tilts: while it pours or returns, these stay as they
+# were at the start (a faster tilt mid-pour pours faster than the stop can catch)
+MOTION_FIELDS = ('start_pose', 'tilt_joint', 'max_tilt', 'tilt_speed', 'approach_speed')
 APPROACH_RATE_WINDOW_S = 0.5  # s of readings for the rate that steers the approach's tilt
 CONTROL_RATE_HZ = 100.0  # ticks a second: commands, the arm's heartbeat, the timeouts
+RECOVER_SPEED = 0.3  # rad/s at most: recover() moves every joint, from wherever the arm is
 
 
 class PourState(str, enum.Enum):
@@ -183,6 +187,7 @@ class PourController:
         self._newest_heard = None  # the newest stamp of any air_column message
         self._settling = SettledLevel()  # the level heard since the stop
         self._phase = MotionPhase.REST
+        self._recovering = False  # the return is recover()'s, at RECOVER_SPEED
         self._last_tick = None
         # (tick, s): the last stalls, ending at that tick, and how far beyond STALL_SHARE
         self._stalls = deque(maxlen=8)
@@ -191,6 +196,7 @@ class PourController:
         self.bad_joint_states = 0  # joint_states dropped for non-finite values
         self._stale_lag = None  # s: how late the stale readings since the last fresh one came
         self.stop_lead = stop_lead or StopLead(cfg.stop_lead_time)  # learned across pours
+        self.plausibility = Plausibility()
 
     # --- inputs -----------------------------------------------------------
     def configure(self, cfg: PourConfig, lead_set=False) -> None:
@@ -292,6 +298,8 @@ class PourController:
         while self._readings and self._readings[0][0] < heard_at - self.cfg.rate_window:
             self._readings.popleft()
         self._rate_dirty = True
+        if self.state == PourState.POURING:
+            self.plausibility.judge(heard_at, air_column, self.rate(), self.cfg.container)
 
     def start(self, now) -> None:
         if self.state in (PourState.POURING, PourState.STOPPING, PourState.RETURNING):
@@ -308,7 +316,8 @@ class PourController:
         if off[joint] > self.cfg.position_tolerance:
             raise PourError(
                 f'the arm is not at start_pose: joint {joint} is {off[joint]:.3f} rad from it '
-                f'(position_tolerance {self.cfg.position_tolerance} rad); move it there first'
+                f'(position_tolerance {self.cfg.position_tolerance} rad); `recover` moves it '
+                'there'
             )
         if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
             raise PourError(
@@ -320,9 +329,30 @@ class PourController:
         self._settling = SettledLevel()
         self._heard_at = self._run_since = self._last_reading_at = self._counted_since = None
         self._newest_heard = None
+        self.plausibility.reset()
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = MotionPhase.TILT
+
+    def recover(self, now) -> str:
+        """
+        Move the arm back to start_pose, at most RECOVER_SPEED, from where it rests.
+
+        For an arm left elsewhere: a controller restarted after one died mid-pour,
+        an arm faulted and reset. Returns what it does; PourError if it cannot.
+        """
+        if self._phase is not MotionPhase.REST:
+            raise PourError(f'the arm is moving ({self.state.value}): abort first')
+        if self._arm_fault:
+            raise PourError(f'the arm is not ready: {self._arm_fault}')
+        if not self._joints_fresh(now):
+            raise PourError('no fresh joint_states from the arm')
+        off = max(abs(q - s) for q, s in zip(self._joints[1], self.cfg.start_pose))
+        if off <= self.cfg.position_tolerance:
+            return 'the arm is at start_pose'
+        self._phase, self._recovering = MotionPhase.RETURN, True
+        speed = min(self.cfg.return_speed, RECOVER_SPEED)
+        return f'returning to start_pose at {speed:.2f} rad/s ({off:.3f} rad off)'
 
     def _settle(self, air_column, after_break) -> None:
         if self.result.settled:
@@ -469,7 +499,7 @@ class PourController:
         heard = self._heard_at is not None
         if heard and self._newest_heard - self._last_reading_at > cfg.no_reading_timeout:
             return f'no reading for more than {cfg.no_reading_timeout:.2f} s during the pour'
-        return None
+        return self.plausibility.fault()
 
     def tick(self, now) -> Optional[Command]:
         """Advance the state machine; the command to send now (None: nothing)."""
@@ -522,12 +552,13 @@ class PourController:
                 err <= cfg.position_tolerance
                 and max(map(abs, self._joints[2])) < cfg.settled_velocity
             ):
-                self._phase = MotionPhase.REST
+                self._phase, self._recovering = MotionPhase.REST, False
                 if self.state == PourState.RETURNING:
                     self.state = self.result.state = PourState.DONE
                     self._conclude_if_settled()
                 return Stop()
-            return self._move_toward(cfg.start_pose, cfg.return_speed)
+            speed = min(cfg.return_speed, RECOVER_SPEED) if self._recovering else cfg.return_speed
+            return self._move_toward(cfg.start_pose, speed)
         return None
 
     def _clock_went_back(self, now, by) -> None:

@@ -74,7 +74,9 @@ class ModelReadout:
         reading = self.spikes(ha if presence >= self.cfg.presence_threshold else None)
         if self.tracker is not None:
             self.physics_mm = self.tracker.step(frame_db)
-            reading = fuse(reading, self.physics_mm, self.tracker_weight)
+            reading = fuse(
+                reading, self.physics_mm, self.tracker_weight, self.tracker.ceiling_mm
+            )
         return reading, presence
 
 

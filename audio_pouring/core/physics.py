@@ -14,6 +14,7 @@ from scipy import sparse
 from scipy.ndimage import median_filter
 
 from .dsp import DspConfig
+from .plausibility import ABOVE_MARGIN_M
 
 END_CORRECTION = 0.62  # x mouth radius (open, unflanged end)
 SPEED_OF_SOUND = 343.0  # m/s at 20 C
@@ -188,9 +189,14 @@ class ResonanceTracker:
         """Build a tracker for a core.containers.Container: its mouth, height and mean taper."""
         height = container.height
         r_mouth, r_bottom = container.mouth_radius, float(container.profile[0][1])
-        kwargs.setdefault('span_mm', (0.0, 1000.0 * height + 10.0))
+        kwargs.setdefault('span_mm', (0.0, 1000.0 * (height + ABOVE_MARGIN_M)))
         kwargs.setdefault('taper', (r_mouth - r_bottom) / height)
         return cls(r_mouth, dsp, **kwargs)
+
+    @property
+    def ceiling_mm(self) -> float:
+        """The longest air column it reads (its span's top)."""
+        return float(self.grid_mm[-1])
 
     def reset(self) -> None:
         self._acc = None  # accumulated path score per candidate

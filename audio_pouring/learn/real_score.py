@@ -42,13 +42,14 @@ from ..core.fusion import fuse
 from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..core.model import load_model
 from ..core.physics import ResonanceTracker
+from ..core.plausibility import ABOVE_MARGIN_M
 from ..core.spikes import SpikeFilter
 from ..resources import real_model_path
 
 EDGE_S = 0.3
 STEP_S = 0.25
 RISE_MM = 2.0
-ABOVE_MM = 10.0
+ABOVE_MM = 1e3 * ABOVE_MARGIN_M  # a reading above the container + this is no level
 END_S = 1.0  # start / end error: mean residual over this long at each end
 CACHE = Path.home() / '.cache' / 'audio_pouring' / 'sow_frames.npz'
 
@@ -112,12 +113,15 @@ def physics_readings(frames_db: np.ndarray, container) -> np.ndarray:
     return out
 
 
-def fused_readings(network_mm, physics_mm, tracker_weight) -> np.ndarray:
-    """Return core.estimator.fuse frame by frame over reading arrays (nan: none)."""
+def fused_readings(network_mm, physics_mm, tracker_weight, container) -> np.ndarray:
+    """Return core.fusion.fuse frame by frame over reading arrays (nan: none)."""
     def opt(v):
         return None if np.isnan(v) else float(v)
 
-    out = [fuse(opt(n), opt(p), tracker_weight) for n, p in zip(network_mm, physics_mm)]
+    ceiling = ResonanceTracker.for_container(container).ceiling_mm
+    out = [
+        fuse(opt(n), opt(p), tracker_weight, ceiling) for n, p in zip(network_mm, physics_mm)
+    ]
     return np.array([np.nan if v is None else v for v in out])
 
 
@@ -130,7 +134,8 @@ def check_streaming(
     stream = np.array([np.nan if r is None else r for r, _ in map(ro.step, frames_db)])
     batch = readout(model, *network_outputs(model, frames_db, mouth_radius_m))
     if tracker_weight:
-        batch = fused_readings(batch, physics_readings(frames_db, container), tracker_weight)
+        phys = physics_readings(frames_db, container)
+        batch = fused_readings(batch, phys, tracker_weight, container)
     if not np.array_equal(np.isnan(stream), np.isnan(batch)):
         return float('inf')
     ok = ~np.isnan(stream)
@@ -336,7 +341,7 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
             ungated.append(clip_record(c, f, raw))
         if tracker_weight:
             network.append(clip_record(c, f, r))
-            r = fused_readings(r, raw, tracker_weight)
+            r = fused_readings(r, raw, tracker_weight, c.as_container())
         recs.append(clip_record(c, f, r, phys, p))
     out = score_records(recs)
     out['tracker_weight'] = tracker_weight

@@ -26,6 +26,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 
+from ..arm import Upright
 from ..core.contracts import DUMP_STACKS_SIGNAL
 
 # QoS per topic (README "Topics"): streams are sensor data, best effort, so a
@@ -168,7 +169,15 @@ def joint_limits_reason(values, n_joints):
         return 'joint limits must be finite'
     if any(lo >= hi for lo, hi in zip(lower, upper)):
         return 'each of lower_limits must be below its upper_limits'
+    j, q = values['upright_joint'], values['upright_position']
+    if not lower[j] <= q <= upper[j]:
+        return f'upright_position {q} rad is outside the limits of joint {j}'
     return None
+
+
+def upright_of(values) -> Upright:
+    """Return the arm's own return upright from its `upright_*` parameters."""
+    return Upright(values['upright_joint'], values['upright_position'], values['upright_speed'])
 
 
 def run(node_cls, args=None):

@@ -4,7 +4,8 @@ fake_arm_node: the arm interface of ur5_arm_node on a simulated UR5.
 JointTrajectory in (one point, the goal, its time_from_start the arrival
 time; no points = stop now with stop_deceleration; several are refused and
 the arm stops), JointState out at publish_rate. A deadman stops the arm when
-commands stop arriving.
+commands stop arriving and, once commanded, turns the source back upright
+(arm.Upright: `upright_*`). Its limits and speed caps are read-only.
 """
 
 from rclpy.node import Node
@@ -17,10 +18,10 @@ from .common import Diagnostics
 from .common import joint_limits_reason
 from .common import LATCHED_QOS
 from .common import OK
-from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
+from .common import upright_of
 from .common import WARN
 from .messages import joint_state
 from .messages import trajectory_goal
@@ -36,12 +37,10 @@ class FakeArmNode(Node):
         super().__init__('fake_arm_node', **node_kwargs)
         self.p = declare(self, FAKE_ARM)
         self.names = list(self.p['joint_names'])
-        self.arm = None
         reason = self.validate(self.p)
         if reason:
             raise ValueError(reason)
-        self.arm = SimArm(self.p['initial_positions'], self.limits(self.p))
-        on_set(self, lambda changes: self.validate({**self.p, **changes}), self.apply)
+        self.arm = SimArm(self.p['initial_positions'], self.limits(self.p), upright_of(self.p))
         self.rejected = 0
         self.last_error = ''
         self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
@@ -61,16 +60,15 @@ class FakeArmNode(Node):
         Diagnostics(self, self.diagnostics)
 
     def validate(self, values):
-        """Why these limits cannot be used where the arm is (or starts), or None."""
+        """Why these limits cannot be used where the arm starts, or None."""
         reason = joint_limits_reason(values, len(self.names))
         if reason:
             return reason
         lo, hi = values['lower_limits'], values['upper_limits']
-        where = self.arm.pos if self.arm is not None else values['initial_positions']
+        where = values['initial_positions']
         if len(where) != len(self.names):
             return f'initial_positions needs {len(self.names)} values'
         if any(not lo[i] <= q <= hi[i] for i, q in enumerate(where)):
-            # (set live, they would clamp the arm to them in one step)
             at = [round(float(q), 3) for q in where]
             return f'the arm at {at} is outside these joint limits'
         return None
@@ -85,10 +83,6 @@ class FakeArmNode(Node):
             lower=tuple(p['lower_limits']),
             upper=tuple(p['upper_limits']),
         )
-
-    def apply(self, changes):
-        self.p.update(changes)
-        self.arm.limits = self.limits(self.p)
 
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
@@ -130,6 +124,7 @@ class FakeArmNode(Node):
             self.last_error or ('moving' if self.arm.moving else 'still'),
             {
                 'deadman_stops': self.arm.deadman_stops,
+                'upright_returns': self.arm.upright_returns,
                 'limit_stops': self.arm.limit_stops,
                 'rejected_commands': self.rejected,
                 'max_speed_rad_s': float(abs(self.arm.vel).max()),

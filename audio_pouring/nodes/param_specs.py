@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 from typing import Optional
 
+from ..arm import Upright
 from ..arm.sim_arm import ArmLimits
 from ..core import ur5
 from ..core.control import CONTROL_RATE_HZ
@@ -20,6 +21,7 @@ from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..core.spikes import SPIKE_THRESHOLD_MM
 from ..core.stop_lead import MAX_STOP_LEAD_S
 from ..core.stop_lead import PRIOR_RATE
+from ..core.targets import MIN_AIR_COLUMN_M
 
 _POUR = PourConfig()
 _ARM = ArmLimits()
@@ -108,6 +110,13 @@ CONTROLLER = (
         'stop when the target holds this much (mL), through the container profile; '
         'when > 0 it is used instead of target_air_column; 0: unset',
         (0.0, 10000.0),
+    ),
+    Param(
+        'min_air_column',
+        MIN_AIR_COLUMN_M,
+        'a target (either kind) closer to the brim than this H_a (m) is refused: what lands '
+        'after the stop must not spill',
+        (0.005, 0.1),
     ),
     Param(
         'container',
@@ -251,34 +260,72 @@ CONTROLLER = (
     ),
 )
 
-# The arm interface: fake_arm_node and ur5_arm_node take the same commands.
+# The arm interface: fake_arm_node and ur5_arm_node take the same commands. Its limits
+# and speed caps are read-only: any node on the domain may call SetParameters.
 _ACCELERATION = Param(
     'acceleration',
     _ARM.acceleration,
     'joint acceleration while following goals (rad/s^2)',
     (0.1, 40.0),
+    read_only=True,
 )
 _STOP_DECELERATION = Param(
-    'stop_deceleration', _ARM.stop_deceleration, 'deceleration of a stop (rad/s^2)', (0.1, 40.0)
+    'stop_deceleration',
+    _ARM.stop_deceleration,
+    'deceleration of a stop (rad/s^2)',
+    (0.1, 40.0),
+    read_only=True,
 )
 _DEADMAN = Param(
     'deadman_timeout',
     _ARM.deadman_timeout,
     'stop when no command arrives for this long while moving (s)',
     (0.01, 5.0),
+    read_only=True,
 )
 
 # ur_rtde's moveJ refuses more than 3.14 rad/s (ValueError)
-_MAX_SPEED = Param('max_speed', 1.0, 'joint speed cap for every move (rad/s)', (0.01, 3.14))
+_MAX_SPEED = Param(
+    'max_speed', 1.0, 'joint speed cap for every move (rad/s)', (0.01, 3.14), read_only=True
+)
 _LOWER_LIMITS = Param(
     'lower_limits',
     list(_ARM.lower),
     'lowest joint positions a goal may have (rad); a goal outside is refused',
+    read_only=True,
 )
 _UPPER_LIMITS = Param(
     'upper_limits',
     list(_ARM.upper),
     'highest joint positions a goal may have (rad); a goal outside is refused',
+    read_only=True,
+)
+
+_UP = Upright()
+_UPRIGHT = (
+    Param(
+        'upright_joint',
+        _UP.joint,
+        "index into joint_names of the joint that tilts the source: the controller's tilt_joint",
+        (0, 5),
+        read_only=True,
+    ),
+    Param(
+        'upright_position',
+        _UP.position,
+        "rad of that joint where the source does not pour: start_pose's. Once commanded, the "
+        'arm turns that joint back there by itself when no command has come for '
+        'deadman_timeout (an arm stopped tilted keeps pouring)',
+        (-ur5.JOINT_RANGE, ur5.JOINT_RANGE),
+        read_only=True,
+    ),
+    Param(
+        'upright_speed',
+        _UP.speed,
+        'the speed of that return upright (rad/s)',
+        (0.05, 1.0),
+        read_only=True,
+    ),
 )
 
 FAKE_ARM = (
@@ -295,6 +342,7 @@ FAKE_ARM = (
     _MAX_SPEED,
     _LOWER_LIMITS,
     _UPPER_LIMITS,
+    *_UPRIGHT,
     Param(
         'publish_rate',
         250.0,
@@ -320,6 +368,7 @@ UR5_ARM = (
     ),
     _LOWER_LIMITS,
     _UPPER_LIMITS,
+    *_UPRIGHT,
     Param(
         'rtde_frequency',
         0.0,

@@ -3,12 +3,14 @@ pour_controller_node: tilts the source, stops when H_a reaches the target.
 
 A thin adapter over core.control.PourController: parameters become a
 PourConfig, messages become times and numbers, the commands it returns become
-JointTrajectory messages (an empty one = stop). The stop decision runs in the
+JointTrajectory messages (an empty one = stop). Services: `start`, `abort`,
+`recover` (back to start_pose from where the arm rests, slowly). The stop decision runs in the
 air_column callback itself, so a stop leaves within the callback that saw the
 reading; the timer keeps the heartbeat and the timeouts going.
 """
 
 import dataclasses
+import math
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from rclpy.node import Node
@@ -71,6 +73,7 @@ class PourControllerNode(Node):
         self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
         self.create_service(Trigger, 'start', self.on_start)
         self.create_service(Trigger, 'abort', self.on_abort)
+        self.create_service(Trigger, 'recover', self.on_recover)
         self.reset_client = self.create_client(Trigger, 'reset')
         self.create_timer(1.0 / self.p['control_rate'], self.on_timer)
         Diagnostics(self, self.diagnostics)
@@ -89,8 +92,13 @@ class PourControllerNode(Node):
         names = values['joint_names']
         if len(names) != len(ur5.JOINTS) or len(set(names)) != len(names):
             return f'joint_names needs {len(ur5.JOINTS)} different names, UR5 order'
-        if len(values['start_pose']) != len(ur5.JOINTS):
+        pose = values['start_pose']
+        if len(pose) != len(ur5.JOINTS):
             return f'start_pose needs {len(ur5.JOINTS)} joint positions'
+        if not all(math.isfinite(q) and abs(q) <= ur5.JOINT_RANGE for q in pose):
+            return f'start_pose must be finite joint positions within +-{ur5.JOINT_RANGE} rad'
+        if abs(pose[values['tilt_joint']] + values['max_tilt']) > ur5.JOINT_RANGE:
+            return f'the tilt joint at start_pose + max_tilt is beyond +-{ur5.JOINT_RANGE} rad'
         return None
 
     def validate_update(self, changes):
@@ -112,6 +120,7 @@ class PourControllerNode(Node):
             values['target_volume'],
             self.containers[name] if name else None,
             self.span_m,
+            values['min_air_column'],
         )
 
     def apply_update(self, changes):
@@ -189,6 +198,16 @@ class PourControllerNode(Node):
         response.message = self.ctl.state.value
         return response
 
+    def on_recover(self, request, response):
+        try:
+            response.message = self.ctl.recover(self.now())
+            response.success = True
+        except PourError as exc:
+            response.success, response.message = False, str(exc)
+        self.get_logger().info(f'recover: {response.message}')
+        self.step()
+        return response
+
     # --- outputs ----------------------------------------------------------
     def on_timer(self):
         self.step()
@@ -250,6 +269,7 @@ class PourControllerNode(Node):
                 'rate_m_s': self.ctl.rate() or 0.0,
                 'stop_lead_time_s': self.ctl.stop_lead_time,
                 'stale_readings': self.ctl.stale_readings,
+                'implausible_readings': self.ctl.plausibility.implausible,
                 'bad_joint_states': self.bad_joint_states + self.ctl.bad_joint_states,
                 'reason': r.reason,
             },

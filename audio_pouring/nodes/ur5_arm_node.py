@@ -14,8 +14,10 @@ A lost link also drops the connection and reconnects with back-off; a sample
 is published once, so while the robot's clock does not advance no
 joint_states are published (stale positions must not look fresh). `~/reset`
 clears a fault only while the robot is connected and seen. Every exit path
-stops the arm: a deadman when commands stop, and the child stops it when
-this node dies.
+stops the arm: a deadman when commands stop (then, once commanded, it turns
+the source upright at upright_speed: an arm stopped tilted keeps pouring),
+and the child stops it when this node dies (where it is: nothing is left to
+steer it upright).
 """
 
 import time
@@ -36,6 +38,7 @@ from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
+from .common import upright_of
 from .messages import joint_state
 from .messages import trajectory_goal
 from .param_specs import UR5_ARM
@@ -86,6 +89,7 @@ class UR5ArmNode(Node):
             retry_max_interval=p['retry_max_interval'],
             rtde_frequency=p['rtde_frequency'],
             stream_hz=p['publish_rate'],
+            upright=upright_of(p),
         )
 
     def apply(self, changes):

@@ -11,6 +11,7 @@ import shutil
 import signal
 import time
 
+from audio_pouring.arm import Upright
 from audio_pouring.core import ur5
 from audio_pouring.core.containers import load_containers
 from audio_pouring.core.control import PourConfig
@@ -109,10 +110,7 @@ def test_an_arm_whose_joints_have_other_names_pours_when_the_nodes_are_told_them
             assert s.node.joint_log[-1][1] > 0.01
 
 
-def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_meanwhile():
-    # Two CI runs aborted healthy pours on 'no joint_states for more than 0.2 s'
-    # on a slow host: after a stall of its own the controller judged the arm
-    # from a queue it had not read yet.
+def test_a_stalled_controller_resumes_and_the_arm_turns_upright_meanwhile():
     stall_s = 0.8
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass')
@@ -130,11 +128,16 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             controller.send_signal(signal.SIGCONT)
             resumed = n.t()
             s.spin_until(lambda: n.state.startswith(('DONE', 'ABORTED')), 60.0, 'the pour to end')
-            assert n.state == 'DONE', n.state
+            # Turned upright during the stall, the source stopped pouring: the pour goes on
+            # to DONE, or ends for want of sound, once the controller tilts it again. It
+            # must not end on its own stall: judged from a queue it had not read, the
+            # controller once aborted healthy pours on 'no joint_states'.
+            assert n.state == 'DONE' or 'no reading' in n.state, n.state
+            assert n.spilled == 0.0
             # The arm's own count says its deadman stopped it, and its own clock that
             # it kept publishing meanwhile. Two CI runs' test process heard no
             # joint_states of the stall's last 0.4 s (best effort, depth 5), by receipt
-            # times or by the arm's stamps; those it heard show the arm still.
+            # times or by the arm's stamps; those it heard show it stopped or turning upright.
             try:
                 s.spin_until(
                     lambda: int(arm['fake_arm_node'][2]['deadman_stops']) > deadman_stops,
@@ -160,11 +163,14 @@ def test_a_stalled_controller_resumes_its_pour_and_the_deadman_holds_the_arm_mea
             print(f'longest gap in the joint_states heard near it: {gaps.max(initial=0):.3f} s')
             fastest = max(during, default=0.0)
             print(f'{len(during)} joint_states heard late in the stall, max speed {fastest:.4f}')
-            assert fastest < 1e-4
+            # stopped by the deadman, then on its own way upright, no faster than that
+            assert int(arm['fake_arm_node'][2]['upright_returns']) >= 1
+            assert fastest <= Upright().speed * 1.05
 
 
-def test_killing_the_controller_lets_the_deadman_stop_the_arm():
+def test_killing_the_controller_stops_the_arm_then_turns_it_upright_without_a_spill():
     deadman, decel = 0.2, 4.0
+    upright = Upright()  # fake_arm_node's defaults: start_pose's tilt joint, 0.3 rad/s
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass', arm={'deadman_timeout': deadman, 'stop_deceleration': decel})
         with Session(procs) as s:
@@ -175,26 +181,35 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm():
             procs.kill('pour_controller_node', signal.SIGKILL)
             killed = n.t()
             s.spin_until(
-                lambda: n.joint_log[-1][0] > killed and n.joint_log[-1][1] < 1e-4,
-                5.0,
-                'the arm to stop',
+                lambda: n.joint_log[-1][0] > killed
+                and abs(n.joint_log[-1][2][upright.joint] - upright.position) <= upright.tolerance
+                and n.joint_log[-1][1] < 1e-4,
+                15.0,
+                'the arm upright and still',
             )
+            s.spin_until(lambda: n.flow == 0.0, 15.0, 'the flow to end')
             # on the arm's own stamps (same clock), so that a stall of this process
             # does not count: a CI run once heard the stop 3 s late here
             stamps = np.array([j[3] for j in n.joint_log])
             q = np.array([j[2] for j in n.joint_log])
             k = int(np.searchsorted(stamps, killed))  # the first state after the kill
-            still = next(i for i in range(k, len(stamps)) if n.joint_log[i][1] < 1e-4)
-            travel = float(np.abs(q[still] - q[max(k - 1, 0)]).max())
+            tilt = q[:, upright.joint]
+            peak = k + int(np.argmax(tilt[k:]))  # where the deadman's stop left it
+            # (the arm's own velocities: its stamps are its timer's, which jitters)
+            back = max(j[1] for j in n.joint_log[peak:])
             print(
-                f'arm still {(stamps[still] - killed) * 1e3:.0f} ms and {travel * 1e3:.1f} mrad '
-                'after the controller died (arm stamps)'
+                f'tilt peaked {(stamps[peak] - killed) * 1e3:.0f} ms after the controller died '
+                f'(arm stamps), {(tilt[peak] - tilt[k]) * 1e3:.1f} mrad on; back upright at '
+                f'{back:.3f} rad/s; H_a {n.truth * 1e3:.1f} mm, spilled {n.spilled * 1e6:.2f} mL'
             )
             # the last command's deadline + braking from the tilt speed, + one message;
             # and no further than the tilt speed goes in that time
             allowed_s = deadman + 0.05 / decel + 0.05
-            assert stamps[still] - killed <= allowed_s
-            assert travel <= PourConfig().tilt_speed * allowed_s
+            assert stamps[peak] - killed <= allowed_s
+            assert tilt[peak] - tilt[k] <= PourConfig().tilt_speed * allowed_s
+            assert back <= upright.speed + 1e-6
+            assert np.allclose(q[-1][:5], q[k][:5], atol=1e-4)  # only the tilt joint turned
+            assert n.spilled == 0.0 and n.truth > 0.0
 
 
 def _rejected(results):

@@ -13,6 +13,7 @@ import socket
 import threading
 import time
 
+from audio_pouring.arm import Upright
 from audio_pouring.arm.ur_standin import STOPS
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.core.control import PourConfig
@@ -170,7 +171,7 @@ def test_a_dropped_link_is_a_fault_within_100_ms_and_no_motion_until_reset(stand
 # 0.6 s: longer than a leg of the move (move_horizon / 2), which must not
 # count as a sign of life
 @pytest.mark.parametrize('deadman', [0.2, 0.6])
-def test_killing_the_controller_lets_the_deadman_stop_the_arm(standin, deadman):
+def test_killing_the_controller_stops_the_arm_then_turns_it_upright(standin, deadman):
     with NodeProcesses() as procs:
         pour_graph(procs, 'glass', controller=CONTROLLER, arm_node=None)
         with Session(procs) as s:
@@ -182,10 +183,6 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm(standin, deadman):
             deadman_stops = int(diagnostics['ur5_arm_node'][2]['deadman_stops'])
             killed = time.monotonic()  # the clock the stand-in logs its commands on
             procs.kill('pour_controller_node', signal.SIGKILL)
-            while standin.moving:
-                assert time.monotonic() - killed < 2.0, 'the arm kept moving'
-                s.spin_for(0.005)
-            still = time.monotonic() - killed
             s.spin_until(
                 lambda: int(diagnostics['ur5_arm_node'][2]['deadman_stops']) > deadman_stops,
                 5.0,
@@ -198,10 +195,21 @@ def test_killing_the_controller_lets_the_deadman_stop_the_arm(standin, deadman):
                 default=None,
             )
             assert stop_at is not None, f'no stop reached the robot: {standin.commands[-5:]}'
+            # then ur5_arm_node turns the source upright by itself
+            up = Upright()
+            while abs(standin.q[up.joint] - up.position) > up.tolerance or standin.moving:
+                assert time.monotonic() - killed < 15.0, f'not upright: {standin.q}'
+                s.spin_for(0.05)
+            upright_at = time.monotonic() - killed
+            s.spin_until(
+                lambda: int(diagnostics['ur5_arm_node'][2]['upright_returns']) >= 1,
+                5.0,
+                "the return upright in the arm's diagnostics",
+            )
             print(
                 f'deadman fired after {silence * 1e3:.0f} ms without a command; after the kill '
                 f'its stop reached the robot at {1e3 * (stop_at - killed):.0f} ms, the arm was '
-                f'still at {still * 1e3:.0f} ms; {arm}'
+                f'upright and still at {upright_at * 1e3:.0f} ms; {arm}'
             )
             # The deadman's own decision, timed in the ur_rtde child. What the kill adds
             # before it (commands still queued for the node) and after it (ur_rtde to

@@ -4,6 +4,7 @@ import array
 import math
 import time
 
+from audio_pouring.core import ur5
 from audio_pouring.core.dsp import Resampler
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.graph.monitor import spin_until
@@ -341,6 +342,45 @@ def test_pour_controller_node_refuses_a_target_air_column_that_a_volume_override
     node.destroy_node()
 
 
+@pytest.mark.parametrize('target', [0.0, 0.004, 0.0099])
+def test_pour_controller_node_refuses_targets_at_the_brim(graph, tiny_model, target):
+    node = _controller(tiny_model)  # (the model's span starts at 0.0)
+    result = node.set_parameters([Parameter('target_air_column', value=target)])[0]
+    assert not result.successful and 'min_air_column' in result.reason
+    assert node.ctl.cfg.target_air_column == 0.05
+    node.set_parameters([Parameter('container', value='glass')])
+    brim_ml = node.containers['glass'].capacity * 1e6 - 1.0  # 1 mL short of the brim
+    result = node.set_parameters([Parameter('target_volume', value=brim_ml)])[0]
+    assert not result.successful and 'min_air_column' in result.reason
+    assert node.set_parameters([Parameter('min_air_column', value=0.005)])[0].successful
+    assert not node.set_parameters([Parameter('target_air_column', value=0.004)])[0].successful
+    assert node.set_parameters([Parameter('target_air_column', value=0.006)])[0].successful
+    node.destroy_node()
+
+
+@pytest.mark.parametrize('pose, why', [
+    ([0.0, -1.571, 1.571, -1.571, -1.571, math.nan], 'finite'),
+    ([0.0, -1.571, 1.571, -1.571, 7.0, 0.8], 'within'),
+    ([0.0, -1.571, 1.571, -1.571, -1.571, 6.0], 'max_tilt'),  # the tilt would pass 6.28
+])
+def test_pour_controller_node_refuses_a_start_pose_the_arm_cannot_take(
+    graph, tiny_model, pose, why
+):
+    from audio_pouring.nodes.pour_controller_node import PourControllerNode
+
+    node = _controller(tiny_model)
+    result = node.set_parameters([Parameter('start_pose', value=pose)])[0]
+    assert not result.successful and why in result.reason
+    assert list(node.ctl.cfg.start_pose) == list(node.p['start_pose']) == list(ur5.HOME)
+    node.destroy_node()
+    with pytest.raises(ValueError, match=why):
+        PourControllerNode(
+            parameter_overrides=[
+                Parameter('model_path', value=str(tiny_model)), Parameter('start_pose', value=pose)
+            ]
+        )
+
+
 def test_pour_recorder_node_needs_pour_state_and_closes_a_bag_left_open(graph, tmp_path):
     from audio_pouring.nodes.pour_recorder_node import PourRecorderNode
     from rclpy.serialization import serialize_message
@@ -387,26 +427,34 @@ def test_fake_mic_node_follows_the_tilt_joint_by_name(graph):
     ({'lower_limits': [-6.28] * 5}, 'needs 6 values'),
     ({'lower_limits': [math.nan] * 6}, 'finite'),  # NaN passes every comparison
     ({'upper_limits': [-7.0] * 6}, 'below its upper_limits'),
+    ({'upper_limits': [6.28] * 5 + [0.5]}, 'outside'),  # the start pose, and upright
 ])
 def test_fake_arm_node_refuses_unusable_joint_limits(graph, limits, why):
     from audio_pouring.nodes.fake_arm_node import FakeArmNode
 
-    node = FakeArmNode()
-    result = node.set_parameters([Parameter(k, value=v) for k, v in limits.items()])[0]
-    assert not result.successful and why in result.reason
-    assert node.arm.limits.lower == (-6.28,) * 6 and node.arm.limits.upper == (6.28,) * 6
-    node.destroy_node()
     with pytest.raises(ValueError, match=why):
         FakeArmNode(parameter_overrides=[Parameter(k, value=v) for k, v in limits.items()])
 
 
-def test_fake_arm_node_refuses_live_limits_that_leave_the_arm_outside(graph):
+ARM_LIMITS_AT_RUN_TIME = (
+    ('upper_limits', [9.0] * 6),
+    ('lower_limits', [-9.0] * 6),
+    ('max_speed', 3.0),
+    ('acceleration', 30.0),
+    ('stop_deceleration', 0.2),
+    ('deadman_timeout', 5.0),
+)
+
+
+def test_fake_arm_node_limits_and_speed_caps_cannot_be_set_at_run_time(graph):
     from audio_pouring.nodes.fake_arm_node import FakeArmNode
 
-    node = FakeArmNode()  # at the start pose: wrist_3 at 0.8 rad
-    result = node.set_parameters([Parameter('upper_limits', value=[6.28] * 5 + [0.5])])[0]
-    assert not result.successful and 'outside these joint limits' in result.reason
-    assert node.arm.limits.upper == (6.28,) * 6
+    node = FakeArmNode()
+    limits = node.arm.limits
+    for name, value in ARM_LIMITS_AT_RUN_TIME:
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and 'read-only' in result.reason, name
+    assert node.arm.limits == limits
     node.destroy_node()
 
 
@@ -596,3 +644,12 @@ def test_a_trajectory_the_arm_cannot_follow_is_refused_and_the_arm_stops(ur5_nod
     arm.on_trajectory(_bad_trajectory(kind))
     assert arm.rejected == 1 and arm.arm._goal is None and why in arm.last_error
     arm.destroy_node()
+
+
+def test_ur5_arm_node_limits_and_speed_caps_cannot_be_set_at_run_time(ur5_node):
+    node, _, _ = ur5_node
+    config = node.arm.config
+    for name, value in ARM_LIMITS_AT_RUN_TIME:
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and 'read-only' in result.reason, name
+    assert node.arm.config == config and node.p['upper_limits'] == [6.28] * 6

@@ -753,11 +753,19 @@ def test_a_lead_beyond_what_a_pour_can_take_is_reported_not_learned(misheard):
 def test_where_the_arm_goes_cannot_change_while_it_moves():
     c = started()
     _, t = feed(c, 0.0, 1.0, lambda t: 0.09)
-    for change in ({'max_tilt': 0.5}, {'tilt_joint': 1}, {'start_pose': (0.0,) * 6}):
+    changes = (
+        {'max_tilt': 0.5},
+        {'tilt_joint': 1},
+        {'start_pose': (0.0,) * 6},
+        {'tilt_speed': 1.0},
+        {'approach_speed': 0.05},
+    )
+    for change in changes:
         with pytest.raises(PourError, match=next(iter(change))):
             c.configure(PourConfig(**{**c.cfg.__dict__, **change}))
         assert c.refusal(PourConfig(**{**c.cfg.__dict__, **change}))
     assert c.cfg.max_tilt == CFG.max_tilt and c.cfg.tilt_joint == CFG.tilt_joint
+    assert c.cfg.tilt_speed == CFG.tilt_speed
     c.configure(PourConfig(**{**c.cfg.__dict__, 'target_air_column': 0.06}))  # this may
     c.abort(t, 'abort requested')
     for k in range(3):  # it stops, and is back home
@@ -833,3 +841,51 @@ def test_a_result_sums_up_its_stop_and_its_settled_level_in_log_lines():
         'not learned (beyond 0-2 s: a misheard level)'
     )
     assert PourResult(PourState.DONE, settled=True).summary(0.05, 0.172) == []
+
+
+@pytest.mark.parametrize('why', ['above', 'rising'])
+def test_readings_that_cannot_be_the_level_abort_the_pour_and_tilt_back(why):
+    glass = cylinder('glass', 0.12, 0.03) if why == 'above' else None  # rising needs none
+    c = started(dataclasses.replace(CFG, container=glass, target_air_column=0.03))
+    _, t = feed(c, 0.0, 2.0, lambda t: 0.10 - 0.005 * t)  # a level that falls: plausible
+    assert c.state == PourState.POURING and c.plausibility.implausible == 0
+    if why == 'above':  # (stereo sent as mono read 318 of 332 readings above the glass)
+        _, t = feed(c, t, t + 0.5, lambda t: 0.15 if int(t / 0.016) % 4 else 0.05)
+        assert c.state == PourState.POURING  # not yet a second of them
+        feed(c, t, t + 0.6, lambda t: 0.15 if int(t / 0.016) % 4 else 0.05)
+    else:
+        feed(c, t, t + 3.0, lambda t: 0.09 + 0.06 * (t - 2.0))  # 60 mm/s up
+    assert c.state == PourState.ABORTED and 'implausible readings' in c.result.reason
+    assert ('above the container' if why == 'above' else 'rising') in c.result.reason
+    assert c.plausibility.implausible > 0
+    assert c.result.stop_time is not None  # the tilt stops, then returns upright
+
+
+def test_a_few_readings_above_the_container_are_counted_and_do_not_abort():
+    glass = cylinder('glass', 0.12, 0.03)
+    c = started(dataclasses.replace(CFG, container=glass, target_air_column=0.03))
+    _, t = feed(c, 0.0, 4.0, lambda t: 0.2 if int(t / 0.016) % 5 == 0 else 0.10 - 0.005 * t)
+    assert c.state == PourState.POURING and c.plausibility.implausible > 20
+
+
+def test_recover_brings_an_arm_left_elsewhere_back_slowly_so_that_a_pour_can_start():
+    from audio_pouring.core.control import RECOVER_SPEED
+
+    c = PourController(CFG)  # a controller restarted after one died mid-pour
+    tilted = HOME[:5] + (HOME[5] + 0.6,)
+    c.on_joints(0.0, tilted, [0.0] * 6)
+    c.on_air_column(0.0, None)
+    with pytest.raises(PourError, match='recover'):
+        c.start(0.0)
+    assert 'returning' in c.recover(0.0)
+    cmd = c.tick(0.0)
+    assert isinstance(cmd, Move) and cmd.positions == HOME
+    assert cmd.duration == pytest.approx(0.6 / RECOVER_SPEED)
+    with pytest.raises(PourError, match='moving'):
+        c.recover(0.01)
+    c.on_joints(0.02, HOME, [0.0] * 6)  # there
+    assert isinstance(c.tick(0.02), Stop) and c.state == PourState.IDLE
+    assert c.recover(0.03) == 'the arm is at start_pose'
+    c.on_air_column(0.03, None)
+    c.start(0.03)
+    assert c.state == PourState.POURING

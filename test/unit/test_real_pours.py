@@ -47,9 +47,12 @@ def test_the_fused_reading_is_the_network_pulled_toward_the_tracker():
     assert fuse(60.0, None, 0.75) == 60.0  # the tracker has none: the network's
     assert fuse(None, 40.0, 0.75) is None  # the network hears no pour: none
     assert fuse(60.0, 40.0, 0.0) == 60.0
-    net = np.array([60.0, np.nan, 50.0])
-    fused = real_score.fused_readings(net, np.array([40.0, 30.0, np.nan]), 0.5)
+    assert fuse(160.0, 40.0, 0.75, ceiling_mm=130.0) == 40.0  # the network above the brim
+    net = np.array([60.0, np.nan, 50.0, 150.0])
+    cup = Container('cup', ((0.0, 0.03), (0.12, 0.03)))  # its tracker reads up to 130 mm
+    fused = real_score.fused_readings(net, np.array([40.0, 30.0, np.nan, 45.0]), 0.5, cup)
     assert fused[0] == pytest.approx(50.0) and np.isnan(fused[1]) and fused[2] == 50.0
+    assert fused[3] == 45.0
 
 
 @needs_sow

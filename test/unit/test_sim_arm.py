@@ -1,5 +1,6 @@
 """The simulated UR5 of fake_arm_node and the lockstep loop: limits and stops."""
 
+from audio_pouring.arm import Upright
 from audio_pouring.arm.sim_arm import ArmLimits
 from audio_pouring.arm.sim_arm import SimArm
 import numpy as np
@@ -67,7 +68,7 @@ def test_a_goal_too_near_to_brake_for_is_passed_and_come_back_to():
 
 
 def test_the_deadman_counts_a_stop_only_of_an_arm_that_was_moving():
-    arm = SimArm(HOME, ArmLimits())
+    arm = SimArm(HOME, ArmLimits(), upright=None)  # (it only stops)
     goal = HOME[:5] + (6.0,)
     # commands (due at 0.5 s) until the arm is there, then none: the deadman drops a
     # goal that the arm stands still on
@@ -76,3 +77,27 @@ def test_the_deadman_counts_a_stop_only_of_an_arm_that_was_moving():
     # commands that end mid-move: the deadman stops it, and says so
     run(arm, 1.0, lambda t: arm.move(t, HOME, 2.0) if t < 0.2 else None)
     assert arm.deadman_stops == 1 and not arm.moving and arm.pos[5] > HOME[5] + 0.01
+
+
+def test_when_the_commands_stop_the_arm_turns_the_source_upright_at_its_own_speed():
+    upright = Upright(joint=5, position=0.8, speed=0.3)
+    start = HOME[:5] + (0.8,)
+    arm = SimArm(start, ArmLimits(deadman_timeout=0.2), upright)
+    run(arm, 1.0, lambda t: None)  # never commanded: it stays where it is
+    assert arm.pos[5] == 0.8 and not arm.moving
+    tilt = start[:5] + (1.8,)
+    speeds = []
+
+    def pour_then_die(t):  # a controller tilting at 0.5 rad/s, killed at 1 s
+        if t < 1.0:
+            arm.move(t, tilt, (1.8 - arm.pos[5]) / 0.5)
+        else:
+            speeds.append(-arm.vel[5])  # toward upright
+
+    run(arm, 6.0, pour_then_die)
+    assert arm.deadman_stops == 1 and arm.upright_returns == 1 and arm.returning
+    assert abs(arm.pos[5] - 0.8) <= upright.tolerance and not arm.moving
+    assert 0.29 < max(speeds) <= upright.speed + 1e-9
+    assert np.allclose(arm.pos[:5], start[:5])  # only the tilt joint turned
+    arm.stop(6.0)  # a controller back: its commands win again
+    assert not arm.returning

@@ -139,7 +139,7 @@ def test_both_backends_implement_arm():
 
 
 def test_a_move_is_cut_into_legs_the_robot_cannot_outrun():
-    rig = Rig()
+    rig = Rig(upright=None)  # (the last second runs on without commands)
     link = rig.connect()
     reach = 0.5 * CONFIG.move_horizon  # 2 rad in 4 s: 0.5 rad/s
     due = rig.t + 4.0
@@ -155,7 +155,7 @@ def test_a_move_is_cut_into_legs_the_robot_cannot_outrun():
 
 
 def test_the_same_move_again_is_a_heartbeat_and_legs_are_not():
-    rig = Rig()
+    rig = Rig(upright=None)
     link = rig.connect()
     rig.arm.move(rig.t, GOAL, 4.0)
     rig.run(1.0)  # legs go on without the controller
@@ -337,3 +337,52 @@ def test_a_move_before_the_robot_is_connected_is_refused():
         rig.arm.move(rig.t, GOAL, 1.0)
     rig.tick()
     assert rig.tick().connecting == HOST
+
+
+def test_when_the_commands_stop_the_arm_turns_the_source_upright_and_beats_for_itself():
+    rig = Rig()
+    link = rig.connect()
+    tilt = ur5.HOME[:5] + (ur5.HOME[5] + 1.0,)
+    rig.run(1.0, lambda t: rig.arm.move(t, tilt, 1.0 / 0.3 - t))  # a pour at 0.3 rad/s
+    tilted = rig.robot.q[5]
+    assert tilted > ur5.HOME[5] + 0.2 and not rig.arm.returning
+    rig.run(0.3)  # the controller died: the move runs on until the child's deadman
+    assert not rig.arm.returning
+    rig.tick(('deadman', 0.201))  # it stopped the move
+    rig.until(lambda: rig.arm.returning, 0.1)
+    sent = max(i for i, (cmd, _) in enumerate(link.sent) if cmd[0] == 'move')  # its own
+    upright = CONFIG.upright
+    rig.until(lambda: abs(rig.robot.q[5] - upright.position) < 1e-6, 10.0)
+    moves = [cmd for cmd, _ in link.sent[sent:] if cmd[0] in ('move', 'leg')]
+    assert moves and all(cmd[2] == upright.speed for cmd in moves)
+    assert all(np.allclose(cmd[1][:5], ur5.HOME[:5]) for cmd in moves)  # the tilt joint only
+    assert 'beat' in link.kinds()[sent:]  # its own heartbeat, for the child's deadman
+    assert rig.arm.counts['upright_returns'] == 1
+    rig.run(1.0)
+    assert rig.arm.counts['upright_returns'] == 1 and rig.arm.goal is None  # upright: it stays
+
+
+def test_after_a_stop_the_arm_turns_upright_once_the_commands_stop_for_deadman_timeout():
+    rig = Rig()
+    rig.connect()
+    tilt = ur5.HOME[:5] + (ur5.HOME[5] + 1.0,)
+    rig.run(1.0, lambda t: rig.arm.move(t, tilt, 3.0 - t))
+    rig.arm.stop(rig.t)  # the controller's stop, then it died
+    stopped = rig.t
+    rig.until(lambda: rig.arm.returning, 1.0)
+    assert rig.t - stopped == pytest.approx(CONFIG.deadman_timeout, abs=2 * DT)
+    rig.until(lambda: abs(rig.robot.q[5] - ur5.HOME[5]) < 1e-6, 10.0)
+
+
+def test_after_a_fault_nothing_moves_by_itself_until_commanded():
+    rig = Rig()
+    rig.connect()
+    tilt = ur5.HOME[:5] + (ur5.HOME[5] + 1.0,)
+    rig.run(0.5, lambda t: rig.arm.move(t, tilt, 3.0 - t))
+    rig.flags['protective_stop'] = True
+    rig.run(0.1)
+    rig.flags['protective_stop'] = False  # cleared on the pendant
+    rig.tick()
+    assert rig.arm.reset(rig.t)[0]
+    rig.run(1.0)
+    assert not rig.arm.returning and rig.arm.counts['upright_returns'] == 0
