@@ -4,7 +4,10 @@
 It is how a user checks a recording of their own setup before trusting the
 robot with it: the CSV has one row per 16 ms frame (time, H_a or empty for no
 reading, the physics estimate when a mouth radius is given), and the plot puts
-the H_a track under the spectrogram it came from.
+the H_a track under the spectrogram it came from. The file is read and the CSV
+written as it streams, BLOCK_S at a time: hours of audio take the memory of
+seconds (a plot holds every frame, though). Audio that spectrogram_node would
+refuse is refused, saying where; the rows before it are kept.
 """
 
 import csv
@@ -13,51 +16,87 @@ from pathlib import Path
 import numpy as np
 import soundfile as sf
 
+from ..core.contracts import MAX_SAMPLE
+from ..core.contracts import sample_refusal
 from ..core.dsp import DspConfig
 from ..core.estimator import StreamingEstimator
 from ..core.model import load_model
 from ..core.spikes import SPIKE_THRESHOLD_MM
 
 CHUNK_S = 0.02  # fed in chunks like a microphone would deliver them
+BLOCK_S = 10.0  # read from the file this much at a time: memory stays bounded
 
 
-def read_mono(path):
-    """(float64 samples, rate): stereo and multichannel files are averaged."""
+def recording_info(path):
+    """Return soundfile's info on a recording, with errors that name the file."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f'recording not found: {path}')
     try:
-        x, rate = sf.read(str(path), dtype='float64', always_2d=True)
+        info = sf.info(str(path))
     except RuntimeError as exc:
         raise ValueError(f'{path}: not a readable audio file ({exc})') from exc
-    if len(x) == 0:
+    if info.frames == 0:
         raise ValueError(f'{path}: the recording is empty')
-    bad = ~np.isfinite(x).all(axis=1)
-    if bad.any():  # one would leave the network's state NaN, and every reading after it
-        raise ValueError(
-            f'{path}: {bad.sum()} samples are NaN or inf, the first at {bad.argmax() / rate:.3f} s'
-        )
-    return x.mean(axis=1), int(rate)
+    return info
+
+
+def mono_blocks(path, block_s=BLOCK_S):
+    """
+    Yield (start s, float64 mono samples) blocks of a recording, channels averaged.
+
+    Refused as spectrogram_node refuses audio (core.contracts.sample_refusal): a
+    ValueError that says where, once the blocks before it are out.
+    """
+    info = recording_info(path)
+    rate, at = info.samplerate, 0
+    blocksize = max(1, int(block_s * rate))
+    for block in sf.blocks(str(path), blocksize=blocksize, dtype='float64', always_2d=True):
+        x = block.mean(axis=1)
+        reason = sample_refusal(block)
+        if reason:
+            bad = ~np.isfinite(block).all(axis=1) | (np.abs(block) > MAX_SAMPLE).any(axis=1)
+            first = at + int(bad.argmax())
+            raise ValueError(f'{path}: {reason}, the first at {first / rate:.3f} s')
+        yield at / rate, x
+        at += len(x)
+
+
+def stream_readings(
+    recording, model_path, mouth_radius_m=None, spike_mm=SPIKE_THRESHOLD_MM, container=None,
+    tracker_weight=0.0,
+):
+    """Yield (Reading, dB frame) per frame of a recording, streamed as a microphone gives it."""
+    rate = recording_info(recording).samplerate
+    model = load_model(model_path, DspConfig())
+    est = StreamingEstimator(
+        model, rate, mouth_radius_m, spike_mm, container=container, tracker_weight=tracker_weight
+    )
+    chunk = max(1, int(CHUNK_S * rate))
+    for _, x in mono_blocks(recording):
+        for i in range(0, len(x), chunk):
+            for f in est.framer.push(est.resampler.push(x[i:i + chunk])):
+                yield est.step_frame(f), f
 
 
 def estimate(recording, model_path, mouth_radius_m=None, spike_mm=SPIKE_THRESHOLD_MM):
-    x, rate = read_mono(recording)
-    model = load_model(model_path, DspConfig())
-    est = StreamingEstimator(model, rate, mouth_radius_m, spike_mm)
-    chunk = max(1, int(CHUNK_S * rate))
+    """Return (readings, frames, model config) of a whole recording, held in memory."""
     readings, frames = [], []
-    for i in range(0, len(x), chunk):
-        block = est.framer.push(est.resampler.push(x[i:i + chunk]))
-        frames.extend(block)
-        readings.extend(est.step_frame(f) for f in block)
-    return readings, np.array(frames), model.cfg
+    for r, f in stream_readings(recording, model_path, mouth_radius_m, spike_mm):
+        readings.append(r)
+        frames.append(f)
+    return readings, np.array(frames), load_model(model_path, DspConfig()).cfg
 
 
-def write_csv(readings, path):
+def write_csv(readings, path) -> tuple:
+    """Write readings as they come; return (frames, frames with a reading)."""
+    n = n_read = 0
     with open(path, 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(['time_s', 'air_column_mm', 'pour_probability', 'physics_mm'])
         for r in readings:
+            n += 1
+            n_read += r.air_column_mm is not None
             w.writerow(
                 [
                     f'{r.time_s:.4f}',
@@ -66,6 +105,7 @@ def write_csv(readings, path):
                     '' if r.physics_mm is None else f'{r.physics_mm:.2f}',
                 ]
             )
+    return n, n_read
 
 
 def show_spectrogram(ax, frames, dsp, t0, t1, top_khz=5.0):

@@ -3,6 +3,8 @@
 from pathlib import Path
 import sys
 
+import numpy as np
+
 from ._args import mouth_radius_m
 from ._args import set_threads
 from ..resources import default_model_path
@@ -23,22 +25,31 @@ def add_arguments(p):
 
 
 def main(args):
-    import soundfile
-
-    from ..analysis.estimate import estimate
     from ..analysis.estimate import plot
+    from ..analysis.estimate import recording_info
+    from ..analysis.estimate import stream_readings
     from ..analysis.estimate import write_csv
     from ..core.dsp import band_limit_warning
+    from ..core.model_config import read_model_config
 
     set_threads(1)
-    readings, frames, cfg = estimate(args.recording, args.model, args.mouth_radius)
-    rate = soundfile.info(str(args.recording)).samplerate
+    rate = recording_info(args.recording).samplerate
+    cfg = read_model_config(args.model)
     warning = band_limit_warning(rate, cfg.dsp.sample_rate)
     if warning:
         print(f'warning: {args.recording}: {warning}', file=sys.stderr)
-    write_csv(readings, args.csv)
-    n = sum(r.air_column_mm is not None for r in readings)
-    print(f'{args.recording}: {len(readings)} frames, {n} with a reading -> {args.csv}')
+    readings, frames = [], []
+
+    def kept(stream):  # a plot needs every frame: only then are they held
+        for r, f in stream:
+            readings.append(r)
+            frames.append(f)
+            yield r
+
+    stream = stream_readings(args.recording, args.model, args.mouth_radius)
+    rows = kept(stream) if args.plot else (r for r, _ in stream)
+    n, n_read = write_csv(rows, args.csv)
+    print(f'{args.recording}: {n} frames, {n_read} with a reading -> {args.csv}')
     if args.plot:
-        plot(readings, frames, cfg, args.plot, title=Path(args.recording).name)
+        plot(readings, np.array(frames), cfg, args.plot, title=Path(args.recording).name)
         print(f'plot -> {args.plot}')

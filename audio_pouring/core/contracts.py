@@ -50,6 +50,9 @@ DUMP_STACKS_SIGNAL = signal.SIGUSR1
 # |sample| above which an audio chunk is refused: float audio is in [-1, 1]; integer PCM
 # sent unscaled reads 90 dB too loud (a pour heard in silence). The margin lets overs through.
 MAX_SAMPLE = 2.0
+# |sample| at or above which a sample counts as clipped: the input's gain is too high, and
+# a clipped resonance's harmonics are the clipping's (a full-scale square wave reads a level)
+CLIPPED_SAMPLE = 0.999
 
 
 class AudioMessageError(ValueError):
@@ -87,12 +90,27 @@ def unpack_audio(msg):
         raise AudioMessageError(
             f'layout says {msg.layout.dim[0].size} samples, data has {len(samples)}'
         )
-    if not np.all(np.isfinite(samples)):
-        raise AudioMessageError('audio contains NaN or inf')
-    peak = float(np.max(np.abs(samples)))
+    reason = sample_refusal(samples)
+    if reason:
+        raise AudioMessageError(reason)
+    return samples, rate
+
+
+def sample_refusal(samples) -> str:
+    """
+    Say why these float samples cannot be heard as audio, or ''.
+
+    NaN or inf would leave the network's state NaN, and every reading after it;
+    beyond MAX_SAMPLE it is integer PCM read as float (a pour heard in silence).
+    """
+    samples = np.asarray(samples)
+    bad = int(np.count_nonzero(~np.isfinite(samples)))
+    if bad:
+        return f'{bad} samples are NaN or inf'
+    peak = float(np.max(np.abs(samples))) if samples.size else 0.0
     if peak > MAX_SAMPLE:
-        raise AudioMessageError(
+        return (
             f'samples reach {peak:.6g}, beyond the [-1, 1] of float audio '
             '(integer PCM must be scaled: int16 / 32768)'
         )
-    return samples, rate
+    return ''

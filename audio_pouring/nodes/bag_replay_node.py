@@ -1,15 +1,16 @@
 """
-bag_replay_node: replays topics of any Jazzy bag, in real time or faster.
+bag_replay_node: replays topics of a Jazzy bag, in real time or faster.
 
 The recorded CDR bytes are published as they are (no decode/encode), on the
 recorded topic names (remap to publish elsewhere), read from the bag as they
 fall due: a long recording neither waits to load nor fills memory. Timing
 follows the bag's timestamps scaled by `rate`, driven by a 1 ms timer on the
 steady clock. When the bag is done (and its subscribers have acknowledged it)
-the node shuts down.
+the node shuts down. Only the message types of this graph are played
+(core.contracts.RECORDED_TOPICS): a bag names the module its types come from,
+and a foreign one would be imported.
 """
 
-import importlib
 from pathlib import Path
 import time
 
@@ -25,16 +26,13 @@ from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import run
 from .common import WARN
+from .messages import message_class
 from .param_specs import REPLAY
 from ..bags.reader import BagMessages
+from ..core.contracts import RECORDED_TOPICS
 
 SETTLE_S = 0.5
 ACK_TIMEOUT_S = 10.0  # at the end, for the subscribers to acknowledge the last messages
-
-
-def message_class(msgtype: str):
-    pkg, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 class BagReplayNode(Node):
@@ -52,6 +50,14 @@ class BagReplayNode(Node):
         if self.pending is None:
             self.bag.close()
             raise ValueError(f'{self.p["bag"]}: nothing to replay on {topics}')
+        known = set(RECORDED_TOPICS.values())
+        foreign = {t: ty for t, ty in self.bag.types.items() if ty not in known}
+        if foreign:
+            self.bag.close()
+            raise ValueError(
+                f'{self.p["bag"]}: {foreign} not replayed: only the message types of this '
+                f'graph are ({", ".join(sorted(known))})'
+            )
         # reliable serves best-effort and reliable subscribers alike
         self.pubs = {
             topic: self.create_publisher(

@@ -8,6 +8,7 @@ produce no frame and therefore no reading downstream.
 
 import time
 
+import numpy as np
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import Image
@@ -26,6 +27,7 @@ from .common import WARN
 from .messages import pack_spectrogram
 from .param_specs import SPECTROGRAM
 from ..core.contracts import AudioMessageError
+from ..core.contracts import CLIPPED_SAMPLE
 from ..core.contracts import unpack_audio
 from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
@@ -45,7 +47,9 @@ class SpectrogramNode(Node):
         self.resampler = None
         self.sample_clock = None  # when the samples were heard, per stream rate
         self.band_limit = None  # what the stream's rate lacks for the model
-        self.counts = {'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0}
+        self.counts = {
+            'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0, 'clipped_samples': 0
+        }
         self.last_chunk_at = None  # time.monotonic() of the last chunk taken
         self.last_error = ''
         self.proc_ms = 0.0
@@ -53,6 +57,7 @@ class SpectrogramNode(Node):
         self.pub = self.create_publisher(Image, 'spectrogram', qos)
         self.create_subscription(Float32MultiArray, 'audio', self.on_audio, qos)
         self.rejects = Growth()
+        self.clips = Growth()
         # Two publishers at different rates on `audio` restart the spectrogram at each
         # chunk: no frame ever completes, and diagnostics must say why.
         self.rate_flaps = Growth()
@@ -95,6 +100,13 @@ class SpectrogramNode(Node):
                 self.get_logger().warn(self.band_limit, throttle_duration_sec=2.0)
         self.counts['chunks'] += 1
         self.last_chunk_at = time.monotonic()
+        clipped = int(np.count_nonzero(np.abs(samples) >= CLIPPED_SAMPLE))
+        if clipped:
+            self.counts['clipped_samples'] += clipped
+            self.get_logger().warn(
+                f'{clipped} of {len(samples)} samples clipped: lower the input gain',
+                throttle_duration_sec=2.0,
+            )
         frames = self.framer.push(self.resampler.push(samples))
         # The newest sample was heard at `newest` (SampleClock); frame k ends `behind`
         # 16 kHz samples earlier. (Sim time starts at 0: no stamp before it.)
@@ -123,6 +135,11 @@ class SpectrogramNode(Node):
                 WARN,
                 f'{self.counts["rate_changes"]} audio rate changes (last '
                 f'{self.last_rate_change}); each restarts the spectrogram',
+            )
+        elif self.clips.recent(self.counts['clipped_samples']):
+            level, msg = (
+                WARN,
+                f'{self.counts["clipped_samples"]} samples clipped: lower the input gain',
             )
         elif self.band_limit:
             level, msg = WARN, self.band_limit

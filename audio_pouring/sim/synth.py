@@ -245,7 +245,8 @@ class PourSynth:
         self._direct_shape /= np.sqrt(np.mean(self._direct_shape**2))
         # Above 8 kHz (gone after resampling to 16 kHz) the air column is held
         # flat at its 8 kHz value: resonances there cost the most and matter least.
-        self._n_low = int(np.searchsorted(freqs, 8000.0)) + 1
+        # (below 16 kHz sampling every bin is below 8 kHz)
+        self._n_low = min(int(np.searchsorted(freqs, 8000.0)) + 1, len(freqs))
         self._responses = {}
         self._ir = _reverb_ir(sr, room.rt60_s, rng)
         self._bg = background(int(background_s * sr), sr, room.noise, rng)

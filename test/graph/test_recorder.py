@@ -173,6 +173,8 @@ def _audio_bag(path, chunks, msgtype='std_msgs/msg/Float32MultiArray'):
         for k, (samples, label) in enumerate(chunks):
             if msgtype == 'std_msgs/msg/String':
                 msg = T[msgtype](data='hello')
+            elif msgtype == 'std_msgs/msg/Int32':
+                msg = T[msgtype](data=7)
             else:
                 dim = T['std_msgs/msg/MultiArrayDimension']
                 dims = [] if label is None else [dim(label, len(samples), len(samples))]
@@ -190,7 +192,7 @@ def test_a_bag_that_is_not_a_whole_recorded_pour_is_one_clear_error(tmp_path):
     cases = {
         'no rate label': ([(ok, None)], 'expected one layout dimension'),
         'a NaN chunk': ([(ok, 'mono@44100Hz'), (ok + np.nan, 'mono@44100Hz')],
-                        'message 1: audio contains NaN'),
+                        'message 1: 441 samples are NaN or inf'),
         'two rates': ([(ok, 'mono@44100Hz'), (ok, 'mono@48000Hz')],
                       'rate changes from 44100 to 48000 Hz at message 1'),
     }
@@ -421,3 +423,13 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     tuned = load_model(tmp_path / 'ft_syn.pt').cfg.trained['fine_tuned']
     assert (tuned['synthetic_share'], tuned['synthetic_clips']) == (0.5, 2)
     assert len(list((tmp_path / 'cache').glob('train-*.npz'))) == 1
+
+
+def test_bag_replay_node_plays_only_the_message_types_of_this_graph(tmp_path, ros):
+    # a bag names the module of each type, and replaying imported it
+    from audio_pouring.nodes.bag_replay_node import BagReplayNode
+    from rclpy.parameter import Parameter
+
+    bag = _audio_bag(tmp_path / 'foreign', [(None, None)], msgtype='std_msgs/msg/Int32')
+    with pytest.raises(ValueError, match="'/audio': 'std_msgs/msg/Int32'.* not replayed"):
+        BagReplayNode(parameter_overrides=[Parameter('bag', value=str(bag))])

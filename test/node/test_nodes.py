@@ -126,6 +126,22 @@ def test_spectrogram_node_survives_and_counts_bad_audio(graph):
     node.destroy_node()
 
 
+def test_spectrogram_node_counts_clipped_samples_and_warns(graph):
+    from audio_pouring.nodes.common import OK
+    from audio_pouring.nodes.common import WARN
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    node = SpectrogramNode()
+    quiet = 0.1 * np.sin(np.arange(2000) / 5.0).astype(np.float32)
+    node.on_audio(pack_audio(quiet, 44100))
+    assert node.counts['clipped_samples'] == 0 and node.diagnostics()[0] == OK
+    square = np.sign(np.sin(np.arange(2000) / 5.0)).astype(np.float32)  # full scale
+    node.on_audio(pack_audio(square, 44100))
+    level, msg, values = node.diagnostics()
+    assert values['clipped_samples'] > 1900 and level == WARN and 'clipped' in msg
+    node.destroy_node()
+
+
 def test_spectrogram_node_warns_while_the_audio_rate_keeps_changing(graph):
     from audio_pouring.nodes.common import OK
     from audio_pouring.nodes.common import WARN

@@ -94,6 +94,19 @@ def test_estimate_refuses_a_recording_with_nan_samples(tmp_path, capsys, tiny_mo
     args = ['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)]
     assert main(args) == 2
     assert '1 samples are NaN or inf, the first at 0.500 s' in capsys.readouterr().err
+    assert (tmp_path / 'x.csv').is_file()  # (the rows before it are kept)
+
+
+def test_estimate_refuses_float_audio_beyond_full_scale_as_the_node_does(
+    tmp_path, capsys, tiny_model
+):
+    # int16 values in a float WAV: read as they are, a pour heard in silence
+    x = np.random.default_rng(0).normal(0.0, 3000.0, (16000, 1)).astype(np.float32)
+    path = tmp_path / 'int_as_float.wav'
+    sf.write(path, x, 16000, subtype='FLOAT')
+    args = ['estimate', str(path), '--csv', str(tmp_path / 'x.csv'), '--model', str(tiny_model)]
+    assert main(args) == 2
+    assert 'beyond the [-1, 1] of float audio' in capsys.readouterr().err
 
 
 def test_a_mouth_radius_in_millimetres_is_refused(stereo_wav, tmp_path, capsys):
@@ -262,3 +275,24 @@ def test_train_and_finetune_pass_on_only_what_was_given(monkeypatch):
 def test_demo_refuses_what_it_cannot_pour_before_starting_a_node(args, why, capsys):
     assert main(['demo'] + args) == 2
     assert why in capsys.readouterr().err
+
+
+def test_estimate_streams_a_long_recording_in_the_memory_of_a_short_one(tmp_path):
+    # it held the whole recording and every frame: a 3-hour WAV took 8.3 GB
+    import resource
+    import subprocess
+    import sys
+
+    def peak_after(seconds):
+        path = tmp_path / f'{seconds}s.wav'
+        rng = np.random.default_rng(0)
+        with sf.SoundFile(path, 'w', 16000, 1, 'PCM_16') as f:
+            for _ in range(seconds // 60 or 1):
+                f.write((0.01 * rng.standard_normal(16000 * min(seconds, 60))).astype(np.float32))
+        args = ['estimate', str(path), '--csv', str(tmp_path / 'x.csv')]
+        subprocess.run([sys.executable, '-m', 'audio_pouring.cli', *args], check=True)
+        return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # KiB, the largest yet
+
+    short = peak_after(60)
+    long = peak_after(900)  # 15 x longer: 56 000 frames
+    assert long - short < 40_000, (short, long)  # KiB

@@ -219,3 +219,12 @@ def test_dribbling_clips_are_pours_labelled_no_pour_after_their_end():
         assert ex.pouring.any()
         end = np.nonzero(ex.pouring)[0][-1]
         assert len(ex.pouring) - end > 0.5 / 0.016  # the tail of drops
+
+
+@pytest.mark.parametrize('rate', [8000, 12000, 192000])
+def test_the_scene_sounds_across_fake_mic_nodes_declared_rates(rate):
+    # at 8 and 12 kHz (inside its declared 8-192 kHz) it raised an IndexError
+    scene = PouringScene(cont.cylinder('glass', 0.12, 0.033), sample_rate=rate)
+    blocks = [scene.step(0.8 + 0.02 * k) for k in range(100)]
+    audio = np.concatenate(blocks)
+    assert len(audio) == sum(map(len, blocks)) > 0 and np.all(np.isfinite(audio))
