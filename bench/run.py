@@ -447,7 +447,10 @@ def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
     return out
 
 
-SECTIONS = ('perception', 'real', 'real_pours', 'accuracy', 'closed_loop', 'latency', 'mic', 'ur5')
+SECTIONS = (
+    'perception', 'real', 'real_pours', 'accuracy', 'closed_loop', 'faults', 'latency', 'mic',
+    'ur5',
+)
 
 
 def main(argv=None):
@@ -511,10 +514,15 @@ def main(argv=None):
         evaluate(models, out=RESULTS / 'accuracy.json')
         print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
     if 'closed_loop' in todo:
-
         cl = closed_loop(model, load_containers(default_containers_file()))
         write('closed_loop', cl)
         print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
+    if 'faults' in todo:
+        from .faults import campaign
+
+        summary, recs = campaign(model, load_containers(default_containers_file()))
+        write('faults', {**summary, 'per_pour': recs})
+        print(json.dumps({k: v for k, v in summary.items() if k != 'by_fault'}))
     if 'latency' in todo:
         write('latency', latency())
     if 'mic' in todo:

@@ -248,6 +248,28 @@ def markdown() -> str:
                 f'max |error| {_f(read["max_abs"])} mm.',
                 '',
             ]
+    faults = _load('faults.json')
+    if faults:
+        out += [
+            '### Faults (lockstep, `bench/faults.py`)',
+            '',
+            f'{faults["pours"]} simulated pours into the shipped containers, to random targets, '
+            'each broken once at a random time of the pour. Outcomes: DONE, ABORTED (with its '
+            'reason), KILLED (the controller dead), REFUSED (before any motion). In all: '
+            f'{faults["spills"]} spilled, {faults["done_past_target_3mm"]} DONE more than 3 mm '
+            f'past the target, {faults["not_upright"]} ended tilted; the arm stopped at most '
+            f'{_f(faults["max_stale_to_stop_ms"], ".0f")} ms after perception went stale.',
+            '',
+            '| fault | pours | outcomes | spilled | DONE past target | not upright |',
+            '|---|---|---|---|---|---|',
+        ]
+        for name, g in faults['by_fault'].items():
+            outcomes = ', '.join(f'{k} {v}' for k, v in sorted(g['outcomes'].items()))
+            out.append(
+                f'| {name.replace("_", " ")} | {g["pours"]} | {outcomes} | {g["spills"]} | '
+                f'{g["done_past_target_3mm"]} | {g["not_upright"]} |'
+            )
+        out.append('')
     lat = _load('latency.json')
     if lat:
         e2e = lat.get('e2e_ms') or {}

@@ -53,6 +53,8 @@ MAX_SAMPLE = 2.0
 # |sample| at or above which a sample counts as clipped: the input's gain is too high, and
 # a clipped resonance's harmonics are the clipping's (a full-scale square wave reads a level)
 CLIPPED_SAMPLE = 0.999
+# a chunk this share clipped is refused: it is the clipping's sound, no longer the pour's
+CLIPPED_SHARE = 0.25
 
 
 class AudioMessageError(ValueError):
@@ -101,7 +103,9 @@ def sample_refusal(samples) -> str:
     Say why these float samples cannot be heard as audio, or ''.
 
     NaN or inf would leave the network's state NaN, and every reading after it;
-    beyond MAX_SAMPLE it is integer PCM read as float (a pour heard in silence).
+    beyond MAX_SAMPLE it is integer PCM read as float (a pour heard in silence);
+    CLIPPED_SHARE clipped, the harmonics are the clipping's (a full-scale square
+    wave reads as a level that never falls).
     """
     samples = np.asarray(samples)
     bad = int(np.count_nonzero(~np.isfinite(samples)))
@@ -113,4 +117,7 @@ def sample_refusal(samples) -> str:
             f'samples reach {peak:.6g}, beyond the [-1, 1] of float audio '
             '(integer PCM must be scaled: int16 / 32768)'
         )
+    clipped = int(np.count_nonzero(np.abs(samples) >= CLIPPED_SAMPLE))
+    if samples.size and clipped >= CLIPPED_SHARE * samples.size:
+        return f'{100 * clipped / samples.size:.0f} % of the samples clipped: lower the input gain'
     return ''

@@ -44,3 +44,42 @@ class SampleClock:
             self.end += lag
             self._lags = deque((a, x - lag) for a, x in lags)
         return self.end
+
+
+# s of arrivals a stream's rate is judged over, and how far off its label it may come
+RATE_WINDOW_S = 4.0
+RATE_TOLERANCE = 0.5
+
+
+class RateCheck:
+    """
+    Whether a stream's samples come about as fast as its rate label says.
+
+    Interleaved stereo taken for mono comes at twice its label: the spectrogram then
+    hears every sound an octave low (H_a twice as long). Judged over RATE_WINDOW_S of
+    arrivals, within RATE_TOLERANCE (bursts of a loaded host average out; a mic's clock
+    is off by far less), and started over after a gap of GAP_S (a stall is no rate).
+    """
+
+    def __init__(self, rate: float):
+        self.rate = rate
+        self._chunks = deque()  # (arrival s, samples)
+
+    def push(self, arrival_s: float, n: int) -> str:
+        """Take a chunk of n samples that came at arrival_s; say why the rate is off, or ''."""
+        c = self._chunks
+        if c and not 0.0 <= arrival_s - c[-1][0] <= GAP_S:
+            c.clear()
+        c.append((arrival_s, n))
+        while len(c) > 1 and c[1][0] <= arrival_s - RATE_WINDOW_S:
+            c.popleft()
+        span = arrival_s - c[0][0]
+        if span < 0.75 * RATE_WINDOW_S:
+            return ''
+        came = sum(k for _, k in c) - c[0][1]  # the samples that came after the first chunk
+        if abs(came / span / self.rate - 1.0) <= RATE_TOLERANCE:
+            return ''
+        return (
+            f'samples come at {came / span:.0f} a second where the stream says {self.rate:.0f} '
+            'Hz: interleaved channels sent as mono, or a wrong rate label'
+        )

@@ -53,6 +53,14 @@ SPECTROGRAM = (
         'refuse audio at any other rate (Hz); 0 accepts any rate and resamples it',
         (0, 384000),
     ),
+    Param(
+        'check_rate',
+        True,
+        'refuse audio whose samples come faster or slower than its rate label by half '
+        '(interleaved stereo sent as mono hears every sound an octave low); false for a '
+        'bag replayed faster than real time',
+        read_only=True,
+    ),
     Param('frame_id', 'microphone', 'frame_id of the spectrogram header'),
 )
 

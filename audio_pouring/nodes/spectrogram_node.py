@@ -34,6 +34,7 @@ from ..core.dsp import DspConfig
 from ..core.dsp import Resampler
 from ..core.dsp import resampling_refusal
 from ..core.dsp import StftFramer
+from ..core.sample_clock import RateCheck
 from ..core.sample_clock import SampleClock
 
 
@@ -46,6 +47,7 @@ class SpectrogramNode(Node):
         self.framer = StftFramer(self.dsp)
         self.resampler = None
         self.sample_clock = None  # when the samples were heard, per stream rate
+        self.rate_check = None  # whether they come as fast as their label says
         self.band_limit = None  # what the stream's rate lacks for the model
         self.counts = {
             'chunks': 0, 'frames': 0, 'rejected': 0, 'rate_changes': 0, 'clipped_samples': 0
@@ -78,6 +80,12 @@ class SpectrogramNode(Node):
             refusal = new_rate and resampling_refusal(rate, self.dsp.sample_rate)
             if refusal:
                 raise AudioMessageError(refusal)
+            if self.p['check_rate']:
+                if self.rate_check is None or self.rate_check.rate != rate:
+                    self.rate_check = RateCheck(rate)
+                refusal = self.rate_check.push(now.nanoseconds * 1e-9, len(samples))
+                if refusal:
+                    raise AudioMessageError(refusal)
         except AudioMessageError as exc:
             self.counts['rejected'] += 1
             self.last_error = str(exc)

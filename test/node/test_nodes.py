@@ -135,10 +135,13 @@ def test_spectrogram_node_counts_clipped_samples_and_warns(graph):
     quiet = 0.1 * np.sin(np.arange(2000) / 5.0).astype(np.float32)
     node.on_audio(pack_audio(quiet, 44100))
     assert node.counts['clipped_samples'] == 0 and node.diagnostics()[0] == OK
-    square = np.sign(np.sin(np.arange(2000) / 5.0)).astype(np.float32)  # full scale
-    node.on_audio(pack_audio(square, 44100))
+    hot = np.clip(1.02 * np.sin(np.arange(2000) / 5.0), -1, 1).astype(np.float32)
+    node.on_audio(pack_audio(hot, 44100))  # its peaks clipped: heard, counted
     level, msg, values = node.diagnostics()
-    assert values['clipped_samples'] > 1900 and level == WARN and 'clipped' in msg
+    assert 100 < values['clipped_samples'] < 500 and level == WARN and 'clipped' in msg
+    square = np.sign(np.sin(np.arange(2000) / 5.0)).astype(np.float32)  # full scale
+    node.on_audio(pack_audio(square, 44100))  # the clipping's sound: refused
+    assert node.counts['rejected'] == 1 and '% of the samples clipped' in node.last_error
     node.destroy_node()
 
 

@@ -144,3 +144,19 @@ def test_the_sample_clock_catches_up_on_a_lost_chunk_within_its_window():
     assert late[:100].max() < 1e-9 and late[100:150].min() == pytest.approx(0.016)
     after = arrival >= arrival[100] + FOLLOW_WINDOW_S + 1e-9
     assert late[after].max() < 1e-9
+
+
+def test_a_stream_whose_samples_come_at_twice_its_rate_is_told_apart():
+    from audio_pouring.core.sample_clock import RateCheck
+
+    def run(per_chunk, bursty=False):
+        check, rng = RateCheck(44100), np.random.default_rng(0)
+        reasons = []
+        for k in range(500):  # 10 s of 20 ms chunks
+            arrival = 0.02 * k + (rng.uniform(0, 0.3) if bursty and k % 25 == 0 else 0.0)
+            reasons.append(check.push(arrival, per_chunk))
+        return reasons
+
+    assert not any(run(882)) and not any(run(882, bursty=True))
+    twice = run(2 * 882)  # interleaved stereo sent as mono
+    assert not any(twice[:100]) and all(twice[200:]) and 'interleaved' in twice[-1]

@@ -5,6 +5,7 @@ from audio_pouring.core.control import PourConfig
 from audio_pouring.core.model import load_model
 from audio_pouring.resources import default_containers_file
 from audio_pouring.resources import default_model_path
+from audio_pouring.sim.lockstep import Faults
 from audio_pouring.sim.lockstep import simulate_pour
 import numpy as np
 import pytest
@@ -33,3 +34,40 @@ def test_a_pour_stops_near_its_target_and_reports_the_reading_error_at_its_stop(
     assert o.final_m < at_stop  # it went on filling after the stop
     # and the controller learned its lead from this pour, for the bench's next one
     assert o.stop_lead_after != PourConfig().stop_lead_time
+
+
+class _KilledAt(Faults):
+    def __init__(self, at):
+        self.at = at
+
+    def controller_runs(self, t):
+        return t < self.at
+
+    def controller_killed(self, t):
+        return t >= self.at
+
+
+class _StereoAsMono(Faults):
+    def audio(self, t, samples):
+        return np.repeat(samples, 2) if t >= 3.0 else samples  # L R L R, read as mono
+
+
+def _upright(o):
+    cfg = PourConfig()
+    return abs(o.final_positions[cfg.tilt_joint] - cfg.start_pose[cfg.tilt_joint]) < 0.01
+
+
+def test_a_controller_killed_mid_pour_leaves_the_arm_upright_and_nothing_spilled(model):
+    # stopped, the arm kept pouring: 82 s in the glass, then a spill
+    glass = load_containers(default_containers_file())['glass']
+    o = simulate_pour(model, glass, 0.03, seed=1004, faults=_KilledAt(8.0))
+    assert o.state == 'POURING'  # (as the dead controller left it)
+    assert _upright(o) and o.spilled_m3 == 0.0 and o.final_m > 0.03
+
+
+def test_stereo_taken_for_mono_aborts_upright_and_never_ends_done_past_its_target(model):
+    # 318 of 332 readings above the glass, and a DONE pour 26 mm past its target
+    glass = load_containers(default_containers_file())['glass']
+    o = simulate_pour(model, glass, 0.05, seed=1004, faults=_StereoAsMono())
+    assert o.state == 'ABORTED' and 'implausible readings' in o.reason
+    assert _upright(o) and o.spilled_m3 == 0.0 and o.final_m > 0.05 - 0.003
