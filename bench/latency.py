@@ -89,8 +89,8 @@ class LatencyMonitor(Monitor):
     (chunk_publication) -> the frame's air_column -> a stop; and dds_floor's relays.
     """
 
-    def __init__(self, context=None):
-        super().__init__(context=context)
+    def __init__(self, context=None, namespace=''):
+        super().__init__(context=context, namespace=namespace)
         self.chunk_seq, self.chunk_src = [], []  # each audio chunk's publication: number, time
         self.chunk_shape = set()  # (samples, rate) of the chunks
         self.frame_no = {}  # spectrogram stamp -> its publication: (number, time)

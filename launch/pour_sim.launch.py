@@ -2,7 +2,7 @@
 Launch the simulated pour loop on a full ROS 2 install.
 
 `ros2 launch audio_pouring pour_sim.launch.py container:=glass target_air_column:=0.05`,
-then `ros2 service call /start std_srvs/srv/Trigger`.
+then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`.
 """
 
 from launch import LaunchDescription

@@ -35,11 +35,16 @@ def markdown_tables() -> str:
 
 
 def params_yaml(node: str) -> str:
-    """config/<node>.yaml: every parameter at its default, for --params-file."""
+    """
+    config/<node>.yaml: every parameter at its default, for --params-file.
+
+    Keyed /**/<node>: the node under any namespace reads it (a bare node name
+    matches only the root namespace, and a namespaced node ignored the file).
+    """
     import yaml
 
     body = yaml.safe_dump(
-        {node: {'ros__parameters': {p.name: p.default for p in NODES[node]}}},
+        {f'/**/{node}': {'ros__parameters': {p.name: p.default for p in NODES[node]}}},
         sort_keys=False,
         default_flow_style=None,
     )

@@ -98,8 +98,8 @@ class Record:
 class Monitor(Node):
     """An rclpy node in this process that watches the graph; fills `record` during a pour."""
 
-    def __init__(self, context=None):
-        super().__init__('pour_monitor', context=context)
+    def __init__(self, context=None, namespace=''):
+        super().__init__('pour_monitor', context=context, namespace=namespace)
         self.record = None
         self.state = ''
         self.truth = None
@@ -134,8 +134,8 @@ class Monitor(Node):
         self.diagnostics = {}  # node name -> (level, message, {key: value})
         self.diagnostics_count = {}
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 50)
-        self.start_client = self.create_client(Trigger, 'start')
-        self.abort_client = self.create_client(Trigger, 'abort')
+        self.start_client = self.create_client(Trigger, 'pour_controller_node/start')
+        self.abort_client = self.create_client(Trigger, 'pour_controller_node/abort')
         self.sim_reset_client = self.create_client(Trigger, 'sim/reset')
         self.param_client = self.create_client(
             SetParameters, 'pour_controller_node/set_parameters'
@@ -226,7 +226,7 @@ class Session:
         self.procs = procs
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = monitor_class(context=self.context)
+        self.node = monitor_class(context=self.context, namespace=procs.namespace)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 

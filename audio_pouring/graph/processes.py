@@ -68,7 +68,9 @@ class NodeProcesses:
     with keep_logs.
     """
 
-    def __init__(self, domain_id=None, workdir=None, keep_logs=False):
+    def __init__(self, domain_id=None, workdir=None, keep_logs=False, namespace=''):
+        """namespace: start every node in it (a Session's monitor joins it)."""
+        self.namespace = namespace
         self._remove_workdir = workdir is None and not keep_logs
         self.workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_graph_'))
         self.env = ros_env(domain_id, self.workdir)
@@ -91,6 +93,8 @@ class NodeProcesses:
             self.one_shot.add(name)
         module = module or NODE_MODULES[exe]
         args = [sys.executable, '-m', module, '--ros-args', '-r', f'__node:={name}']
+        if self.namespace:
+            args += ['-r', f'__ns:={self.namespace}']
         for k, v in (params or {}).items():
             args += ['-p', f'{k}:={ros_arg(v)}']
         for a, b in (remaps or {}).items():

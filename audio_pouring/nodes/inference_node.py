@@ -1,7 +1,7 @@
 """
 inference_node: one PouringNet step per spectrogram frame -> air_column.
 
-The LSTM state is kept between frames and cleared by the `reset` service
+The LSTM state is kept between frames and cleared by the `~/reset` service
 (the controller calls it at each pour start). Spikes are filtered out
 (core.estimator.SpikeFilter, `spike_threshold`). Told the container and a
 `tracker_weight`, the reading is pulled toward the resonance tracker's
@@ -92,7 +92,7 @@ class InferenceNode(Node):
         self.create_subscription(
             Image, 'spectrogram', self.on_spectrogram, stream_qos(self.p['lossless'])
         )
-        self.create_service(Trigger, 'reset', self.on_reset)
+        self.create_service(Trigger, '~/reset', self.on_reset)
         Diagnostics(self, self.diagnostics)
         self.get_logger().info(
             f'model {path} ({self.readout.net.n_members} x {self.cfg.kind}, '

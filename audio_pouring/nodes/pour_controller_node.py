@@ -3,10 +3,12 @@ pour_controller_node: tilts the source, stops when H_a reaches the target.
 
 A thin adapter over core.control.PourController: parameters become a
 PourConfig, messages become times and numbers, the commands it returns become
-JointTrajectory messages (an empty one = stop). Services: `start`, `abort`,
-`recover` (back to start_pose from where the arm rests, slowly). The stop decision runs in the
-air_column callback itself, so a stop leaves within the callback that saw the
-reading; the timer keeps the heartbeat and the timeouts going.
+JointTrajectory messages (an empty one = stop). Services: `~/start`, `~/abort`,
+`~/recover` (back to start_pose from where the arm rests, slowly); it calls
+`inference_node/reset` at each start (remap it for an inference node named
+otherwise). The stop decision runs in the air_column callback itself, so a
+stop leaves within the callback that saw the reading; the timer keeps the
+heartbeat and the timeouts going.
 """
 
 import dataclasses
@@ -71,10 +73,11 @@ class PourControllerNode(Node):
         self.create_subscription(Range, 'air_column', self.on_air_column, RELIABLE_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
-        self.create_service(Trigger, 'start', self.on_start)
-        self.create_service(Trigger, 'abort', self.on_abort)
-        self.create_service(Trigger, 'recover', self.on_recover)
-        self.reset_client = self.create_client(Trigger, 'reset')
+        # node-private, as a namespaced graph expects; inference_node's beside it
+        self.create_service(Trigger, '~/start', self.on_start)
+        self.create_service(Trigger, '~/abort', self.on_abort)
+        self.create_service(Trigger, '~/recover', self.on_recover)
+        self.reset_client = self.create_client(Trigger, 'inference_node/reset')
         self.create_timer(1.0 / self.p['control_rate'], self.on_timer)
         Diagnostics(self, self.diagnostics)
         self.published_state = None

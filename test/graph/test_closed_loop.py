@@ -99,6 +99,20 @@ def test_killing_the_mic_aborts_within_perception_timeout():
             assert took <= timeout + 0.05
 
 
+def test_the_graph_pours_under_a_namespace():
+    # services at the root (/start, /reset) collided between two cells on one domain
+    with NodeProcesses(namespace='/cell_2') as procs:
+        pour_graph(procs, 'glass')
+        with Session(procs) as s:
+            s.wait_connected()
+            services = dict(s.node.get_service_names_and_types())
+            assert '/cell_2/pour_controller_node/start' in services
+            assert '/cell_2/inference_node/reset' in services and '/start' not in services
+            rec = s.pour(0.07)
+            assert rec.final_state == 'DONE', rec.final_state
+            assert abs(rec.final_m - 0.07) < TOLERANCE_M
+
+
 def test_an_arm_whose_joints_have_other_names_pours_when_the_nodes_are_told_them():
     names = [f'ur5_{n}' for n in ur5.JOINTS]  # a driver with a tf prefix
     with NodeProcesses() as procs:

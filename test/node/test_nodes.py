@@ -195,7 +195,7 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     assert sum(math.isnan(v) for v in values) == 1  # the malformed image: REP 117 invalid
     assert node.counts['frames'] == 12
     assert all(m.radiation_type == Range.ULTRASOUND for m in probe.ranges)
-    cli = probe.create_client(Trigger, 'reset')
+    cli = probe.create_client(Trigger, 'inference_node/reset')
     spin_until(ex, cli.service_is_ready)
     fut = cli.call_async(Trigger.Request())
     spin_until(ex, fut.done)
@@ -672,3 +672,21 @@ def test_ur5_arm_node_limits_and_speed_caps_cannot_be_set_at_run_time(ur5_node):
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and 'read-only' in result.reason, name
     assert node.arm.config == config and node.p['upper_limits'] == [6.28] * 6
+
+
+def test_a_namespaced_node_reads_its_shipped_params_file(graph, tiny_model, tmp_path):
+    # keyed by the bare node name, a file was ignored under a namespace: 0.25 read back 0.18
+    import yaml
+
+    from audio_pouring.nodes.pour_controller_node import PourControllerNode
+    from tools.params_docs import params_yaml
+
+    values = yaml.safe_load(params_yaml('pour_controller_node'))
+    (key, body), = values.items()
+    body['ros__parameters'].update(tilt_speed=0.04, model_path=str(tiny_model))
+    path = tmp_path / 'pour_controller_node.yaml'
+    path.write_text(yaml.safe_dump(values))
+    args = ['--ros-args', '--params-file', str(path)]
+    node = PourControllerNode(namespace='cell_2', cli_args=args)
+    assert node.get_namespace() == '/cell_2' and node.p['tilt_speed'] == 0.04
+    node.destroy_node()
