@@ -18,6 +18,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
@@ -25,14 +26,13 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-soundfile</exec_depend>
-  <exec_depend>python3-pytorch-pip</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
   <!-- bags.py, recording.py: bag_replay_node, pour_recorder_node, report, finetune -->
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- mic_node; rosdep installs PortAudio with it -->
+  <!-- mic_node: sounddevice and the PortAudio library it loads -->
   <exec_depend>python3-sounddevice-pip</exec_depend>
-  <exec_depend>libportaudio2</exec_depend>
-  <!-- ur5_arm_node: the ur_rtde Python bindings (PyPI ur-rtde) -->
-  <exec_depend>python3-ur-rtde-pip</exec_depend>
+  <exec_depend>portaudio19-dev</exec_depend>
+  <!-- ur5_arm_node needs ur_rtde, which has no rosdep key: `pip install ur-rtde` (README) -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

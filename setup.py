@@ -78,7 +78,8 @@ setup(
     maintainer_email='audio-pouring@example.com',
     description='Closed-loop robotic pouring by sound (PouringNet) for ROS 2 Jazzy.',
     license='MIT',
-    extras_require={'test': ['pytest']},
+    # mic_node and ur5_arm_node only: `pip install .[mic,ur]` (ur-rtde has no rosdep key)
+    extras_require={'mic': ['sounddevice'], 'ur': ['ur-rtde'], 'test': ['pytest']},
     entry_points={
         'console_scripts': ['audio-pouring = audio_pouring.cli:main']
         + [f'{node} = audio_pouring.nodes.{node}:main' for node in NODES],

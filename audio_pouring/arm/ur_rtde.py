@@ -86,7 +86,10 @@ def _run(conn, host, frequency, stream_hz, probe_timeout):
     try:
         import rtde_control
         import rtde_receive
-
+    except ImportError:
+        conn.send(('error', 'ur_rtde is not installed: pip install ur-rtde (audio_pouring[ur])'))
+        return
+    try:
         rcv = rtde_receive.RTDEReceiveInterface(host, frequency)
         ctl = rtde_control.RTDEControlInterface(host, frequency)
     except RuntimeError as exc:

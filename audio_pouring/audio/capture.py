@@ -28,8 +28,12 @@ class DeviceError(RuntimeError):
 def _sounddevice():
     try:
         import sounddevice
+    except ImportError as exc:
+        raise DeviceError(
+            'sounddevice is not installed: pip install sounddevice (or audio_pouring[mic])'
+        ) from exc
     except OSError as exc:  # the PortAudio library itself is missing
-        raise DeviceError(f'{exc} (install libportaudio2)') from exc
+        raise DeviceError(f'{exc} (install PortAudio: apt install libportaudio2)') from exc
     return sounddevice
 
 

@@ -175,3 +175,52 @@ def test_the_install_holds_the_package_and_no_repository_tooling():
     source = {p.relative_to(ROOT).as_posix() for p in (ROOT / 'audio_pouring').rglob('*.py')}
     assert not {f for f in installed if f.split('/')[0] in ('bench', 'tools', 'test')}
     assert installed == source, f'stale install (`make setup`): {sorted(installed ^ source)}'
+
+
+# Each third-party module the package imports: its rosdep key (as in ros/rosdistro's
+# rosdep yaml; None: it has none) and its pip distribution
+THIRD_PARTY = {
+    'numpy': ('python3-numpy', 'numpy'),
+    'scipy': ('python3-scipy', 'scipy'),
+    'yaml': ('python3-yaml', 'PyYAML'),
+    'tqdm': ('python3-tqdm', 'tqdm'),
+    'matplotlib': ('python3-matplotlib', 'matplotlib'),
+    'soundfile': ('python3-soundfile', 'soundfile'),
+    'torch': ('python3-torch', 'torch'),
+    'rosbags': ('python3-rosbags-pip', 'rosbags'),
+    'sounddevice': ('python3-sounddevice-pip', 'sounddevice'),
+    'rtde_control': (None, 'ur-rtde'),
+    'rtde_receive': (None, 'ur-rtde'),
+}
+# not rosdep keys, or deprecated ones: `rosdep install` stopped on this package
+NOT_KEYS = {'python3-pytorch-pip', 'libportaudio2', 'python3-ur-rtde-pip'}
+ROS_PACKAGES = {
+    'rclpy', 'ament_index_python', 'launch', 'launch_ros', 'builtin_interfaces',
+    'diagnostic_msgs', 'geometry_msgs', 'rcl_interfaces', 'sensor_msgs', 'std_msgs',
+    'std_srvs', 'trajectory_msgs',
+}
+
+
+def test_rosdep_keys_and_pip_requirements_agree_with_the_imports():
+    declared = {e.text for e in ET.parse(ROOT / 'package.xml').getroot() if 'depend' in e.tag}
+    setup_src = (ROOT / 'setup.py').read_text()
+    tree = ast.parse(setup_src)
+    kw = {k.arg: k.value for c in ast.walk(tree) if isinstance(c, ast.Call)
+          for k in c.keywords if k.arg in ('install_requires', 'extras_require')}
+    pip = set(ast.literal_eval(kw['install_requires']))
+    pip |= {d for deps in ast.literal_eval(kw['extras_require']).values() for d in deps}
+    imported = set()
+    for path in (ROOT / 'audio_pouring').rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split('.')[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                imported.add(node.module.split('.')[0])
+    third = imported - set(sys.stdlib_module_names) - ROS_PACKAGES - {'audio_pouring'}
+    assert third <= set(THIRD_PARTY), f'undeclared imports: {sorted(third - set(THIRD_PARTY))}'
+    for module in sorted(third):
+        key, dist = THIRD_PARTY[module]
+        assert key is None or key in declared, f'{module}: rosdep key {key} not in package.xml'
+        assert dist in pip, f'{module}: {dist} not in setup.py install_requires or extras'
+    assert not declared & NOT_KEYS, declared & NOT_KEYS
+    assert 'ros2launch' in declared  # the README's `ros2 launch`

@@ -37,3 +37,13 @@ def test_the_level_is_of_the_last_second_and_none_once_blocks_stop(monkeypatch):
     clock = SimpleNamespace(monotonic=lambda: later, time=time.time)
     monkeypatch.setattr(capture_module, 'time', clock)
     assert cap.level_dbfs == float('-inf')  # a stream that stopped shows no level
+
+
+def test_a_missing_sounddevice_is_a_device_error_with_the_install_line(monkeypatch):
+    import sys
+
+    from audio_pouring.audio import capture
+
+    monkeypatch.setitem(sys.modules, 'sounddevice', None)  # import raises ImportError
+    with pytest.raises(capture.DeviceError, match='pip install sounddevice'):
+        capture._sounddevice()

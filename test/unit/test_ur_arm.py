@@ -386,3 +386,22 @@ def test_after_a_fault_nothing_moves_by_itself_until_commanded():
     assert rig.arm.reset(rig.t)[0]
     rig.run(1.0)
     assert not rig.arm.returning and rig.arm.counts['upright_returns'] == 0
+
+
+def test_a_missing_ur_rtde_is_reported_up_the_link_with_the_install_line(monkeypatch):
+    import multiprocessing
+    import signal
+    import sys
+
+    from audio_pouring.arm import ur_rtde
+
+    monkeypatch.setitem(sys.modules, 'rtde_control', None)  # import raises ImportError
+    monkeypatch.setattr(ur_rtde, 'probe', lambda host, timeout: '')  # (a robot that answers)
+    here, child = multiprocessing.Pipe()
+    handler = signal.getsignal(signal.SIGTERM)
+    try:
+        ur_rtde._run(child, HOST, -1.0, 250.0, 0.1)  # (the child's body, in this process)
+    finally:
+        signal.signal(signal.SIGTERM, handler)
+    kind, reason = here.recv()
+    assert kind == 'error' and 'pip install ur-rtde' in reason
