@@ -13,4 +13,5 @@
     upright_joint: 5
     upright_position: 0.8
     upright_speed: 0.3
+    trajectory_controller: false
     publish_rate: 250.0

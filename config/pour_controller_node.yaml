@@ -30,3 +30,5 @@
     rate_window: 1.5
     lock_on_time: 0.5
     control_rate: 100.0
+    arm_driver: audio_pouring
+    goal_horizon: 0.2

@@ -5,8 +5,13 @@ JointTrajectory in (one point, the goal, its time_from_start the arrival
 time; no points = stop now with stop_deceleration; several are refused and
 the arm stops), JointState out at publish_rate. A deadman stops the arm when
 commands stop arriving and, once commanded, turns the source back upright
-(arm.Upright: `upright_*`). Its limits and speed caps are read-only.
+(arm.Upright: `upright_*`). Its limits and speed caps are read-only. With
+`trajectory_controller` it behaves as ros2_control's joint trajectory
+controller does (the UR ROS 2 driver's): an empty trajectory is refused and
+ignored, and there is no deadman.
 """
+
+import math
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -40,7 +45,10 @@ class FakeArmNode(Node):
         reason = self.validate(self.p)
         if reason:
             raise ValueError(reason)
-        self.arm = SimArm(self.p['initial_positions'], self.limits(self.p), upright_of(self.p))
+        jtc = self.p['trajectory_controller']
+        self.arm = SimArm(
+            self.p['initial_positions'], self.limits(self.p), None if jtc else upright_of(self.p)
+        )
         self.rejected = 0
         self.last_error = ''
         self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
@@ -75,11 +83,13 @@ class FakeArmNode(Node):
 
     @staticmethod
     def limits(p) -> ArmLimits:
+        # (a trajectory controller follows its last goal to the end: no deadman)
+        deadman = math.inf if p['trajectory_controller'] else p['deadman_timeout']
         return ArmLimits(
             max_speed=tuple(min(v, p['max_speed']) for v in ur5.MAX_SPEED),
             acceleration=p['acceleration'],
             stop_deceleration=p['stop_deceleration'],
-            deadman_timeout=p['deadman_timeout'],
+            deadman_timeout=deadman,
             lower=tuple(p['lower_limits']),
             upper=tuple(p['upper_limits']),
         )
@@ -89,6 +99,12 @@ class FakeArmNode(Node):
 
     def on_trajectory(self, msg):
         now = self.now()
+        if self.p['trajectory_controller'] and not msg.points:
+            # as joint_trajectory_controller: refused, and the arm goes on with its last goal
+            self.rejected += 1
+            self.last_error = 'Empty trajectory received.'
+            self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
+            return
         try:
             command = trajectory_goal(
                 msg, self.names, self.p['lower_limits'], self.p['upper_limits']

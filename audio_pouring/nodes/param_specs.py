@@ -14,6 +14,7 @@ from typing import Optional
 from ..arm import Upright
 from ..arm.sim_arm import ArmLimits
 from ..core import ur5
+from ..core.control import ARM_DRIVERS
 from ..core.control import CONTROL_RATE_HZ
 from ..core.control import HEARD_GAP_S
 from ..core.control import PourConfig
@@ -266,6 +267,24 @@ CONTROLLER = (
         (10.0, 500.0),
         read_only=True,
     ),
+    Param(
+        'arm_driver',
+        ARM_DRIVERS[0],
+        f'what takes joint_trajectory: {ARM_DRIVERS[0]!r} (fake_arm_node, ur5_arm_node: an '
+        f'empty trajectory stops, the arm has a deadman) or {ARM_DRIVERS[1]!r} (the UR ROS 2 '
+        "driver's scaled_joint_trajectory_controller, which refuses an empty trajectory and "
+        'has no deadman: a stop holds where the arm is, and no goal is sent further ahead '
+        'than goal_horizon)',
+        read_only=True,
+    ),
+    Param(
+        'goal_horizon',
+        0.2,
+        f'with arm_driver {ARM_DRIVERS[1]!r}: the longest a goal is sent ahead (s), so how long '
+        'the arm runs on if this node dies',
+        (0.02, 2.0),
+        read_only=True,
+    ),
 )
 
 # The arm interface: fake_arm_node and ur5_arm_node take the same commands. Its limits
@@ -351,6 +370,14 @@ FAKE_ARM = (
     _LOWER_LIMITS,
     _UPPER_LIMITS,
     *_UPRIGHT,
+    Param(
+        'trajectory_controller',
+        False,
+        "behave as ros2_control's joint trajectory controller (the UR ROS 2 driver's): an "
+        'empty trajectory is refused and ignored, no deadman, no return upright; for '
+        "pour_controller_node's arm_driver ur_driver",
+        read_only=True,
+    ),
     Param(
         'publish_rate',
         250.0,

@@ -41,6 +41,8 @@ from ..core import ur5
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.contracts import ARM_READY
+from ..core.control import ARM_DRIVERS
+from ..core.control import for_trajectory_controller
 from ..core.control import Move
 from ..core.control import PourConfig
 from ..core.control import PourController
@@ -92,6 +94,8 @@ class PourControllerNode(Node):
         _, reason = self.target(values)
         if reason:
             return reason
+        if values['arm_driver'] not in ARM_DRIVERS:
+            return f'arm_driver {values["arm_driver"]!r} is none of {ARM_DRIVERS}'
         names = values['joint_names']
         if len(names) != len(ur5.JOINTS) or len(set(names)) != len(names):
             return f'joint_names needs {len(ur5.JOINTS)} different names, UR5 order'
@@ -217,6 +221,8 @@ class PourControllerNode(Node):
 
     def step(self):
         cmd = self.ctl.tick(self.now())
+        if cmd is not None and self.p['arm_driver'] == ARM_DRIVERS[1]:
+            cmd = for_trajectory_controller(cmd, self.ctl.positions, self.p['goal_horizon'])
         if cmd is not None:
             self.traj_pub.publish(self.trajectory(cmd))
         self.publish_state()

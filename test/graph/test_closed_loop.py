@@ -113,6 +113,22 @@ def test_the_graph_pours_under_a_namespace():
             assert abs(rec.final_m - 0.07) < TOLERANCE_M
 
 
+def test_the_loop_pours_through_a_trajectory_controller_that_refuses_empty_trajectories():
+    # the UR ROS 2 driver's scaled_joint_trajectory_controller: the stop must hold the arm
+    with NodeProcesses() as procs:
+        pour_graph(
+            procs, 'glass', controller={'arm_driver': 'ur_driver'},
+            arm={'trajectory_controller': True},
+        )
+        with Session(procs) as s:
+            s.wait_connected()
+            rec = s.pour(0.07)
+            assert rec.final_state == 'DONE', rec.final_state
+            assert abs(rec.final_m - 0.07) < TOLERANCE_M
+            arm = s.node.diagnostics['fake_arm_node'][2]
+            assert int(arm['rejected_commands']) == 0  # no empty trajectory was sent
+
+
 def test_an_arm_whose_joints_have_other_names_pours_when_the_nodes_are_told_them():
     names = [f'ur5_{n}' for n in ur5.JOINTS]  # a driver with a tf prefix
     with NodeProcesses() as procs:

@@ -690,3 +690,25 @@ def test_a_namespaced_node_reads_its_shipped_params_file(graph, tiny_model, tmp_
     node = PourControllerNode(namespace='cell_2', cli_args=args)
     assert node.get_namespace() == '/cell_2' and node.p['tilt_speed'] == 0.04
     node.destroy_node()
+
+
+def test_a_fake_arm_as_a_trajectory_controller_ignores_an_empty_trajectory(graph):
+    # the UR ROS 2 driver's controller does: "Empty trajectory received."; no deadman either
+    from audio_pouring.nodes.fake_arm_node import FakeArmNode
+    from trajectory_msgs.msg import JointTrajectory
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    node = FakeArmNode(parameter_overrides=[Parameter('trajectory_controller', value=True)])
+    goal = list(ur5.HOME[:5]) + [ur5.HOME[5] + 0.5]
+    move = JointTrajectory(joint_names=list(ur5.JOINTS))
+    move.points = [JointTrajectoryPoint(positions=goal)]
+    move.points[0].time_from_start.sec = 5
+    t0 = node.now()  # (the node's clock dates the commands)
+    node.on_trajectory(move)
+    for k in range(100):
+        node.arm.step(t0 + k * 0.004, 0.004)
+    node.on_trajectory(JointTrajectory(joint_names=list(ur5.JOINTS)))  # the stop
+    for k in range(100, 400):  # and 1.2 s without a command
+        node.arm.step(t0 + k * 0.004, 0.004)
+    assert node.rejected == 1 and node.arm.moving and node.arm.deadman_stops == 0
+    node.destroy_node()

@@ -889,3 +889,20 @@ def test_recover_brings_an_arm_left_elsewhere_back_slowly_so_that_a_pour_can_sta
     c.on_air_column(0.03, None)
     c.start(0.03)
     assert c.state == PourState.POURING
+
+
+def test_for_a_trajectory_controller_a_stop_holds_where_the_arm_is_and_goals_are_near():
+    from audio_pouring.core.control import for_trajectory_controller
+    from audio_pouring.core.control import HOLD_S
+
+    here = HOME[:5] + (HOME[5] + 0.1,)
+    # an empty trajectory (the stop) is refused by ros2_control's controller: hold here
+    assert for_trajectory_controller(Stop(), here, 0.2) == Move(here, HOLD_S)
+    assert for_trajectory_controller(Stop(), None, 0.2) is None  # (nowhere to hold)
+    far = Move(HOME[:5] + (HOME[5] + 1.1,), 20.0)  # 1 rad in 20 s
+    near = for_trajectory_controller(far, here, 0.2)  # no deadman there: 0.2 s of it
+    assert near.duration == 0.2
+    assert near.positions[5] == pytest.approx(here[5] + 1.0 * 0.2 / 20.0)
+    assert near.positions[:5] == pytest.approx(HOME[:5])
+    short = Move(HOME, 0.1)
+    assert for_trajectory_controller(short, here, 0.2) == short
