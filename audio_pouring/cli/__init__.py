@@ -1,6 +1,7 @@
 """The `audio-pouring` command: one module per verb, each with add_arguments and main."""
 
 import argparse
+from importlib import metadata
 import sys
 
 from . import demo
@@ -26,8 +27,16 @@ VERBS = {
 }
 
 
+def version() -> str:
+    try:
+        return metadata.version('audio_pouring')
+    except metadata.PackageNotFoundError:  # a source tree that was never installed
+        return 'not installed'
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog='audio-pouring', description=__doc__.split(':')[0])
+    p.add_argument('--version', action='version', version=f'%(prog)s {version()}')
     sub = p.add_subparsers(dest='command', required=True)
     for name, verb in VERBS.items():
         verb.add_arguments(sub.add_parser(name, help=verb.HELP, description=verb.__doc__))

@@ -23,6 +23,14 @@ def mouth_radius_m(text) -> float:
     return r
 
 
+def count(text) -> int:
+    """Return a whole number >= 1 (steps, clips, threads): 0 would run and save nothing."""
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f'{text}: must be 1 or more')
+    return n
+
+
 def given(args, names) -> dict:
     """Return the options given on the command line, for a function with its own defaults."""
     return {n: getattr(args, n) for n in names if getattr(args, n) is not None}

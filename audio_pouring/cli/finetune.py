@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+from ._args import count
 from ._args import given
 from ._args import set_threads
 
@@ -17,11 +18,11 @@ def add_arguments(p):
     p.add_argument('bags', nargs='+', help='pour_recorder_node bags with a scale')
     p.add_argument('--init', required=True, help='the model to fine-tune')
     p.add_argument('--out', required=True, help='where to save the model (.pt)')
-    p.add_argument('--steps', type=int, help='(default 400)')
-    p.add_argument('--batch', type=int, help='clips per step (default 16)')
+    p.add_argument('--steps', type=count, help='(default 400)')
+    p.add_argument('--batch', type=count, help='clips per step (default 16)')
     p.add_argument('--lr', type=float, help='peak learning rate (default 3e-4)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--threads', type=int, default=2)
+    p.add_argument('--threads', type=count, default=2)
     p.add_argument('--held-out', nargs='+', help='bags to score on (default: the last quarter)')
     p.add_argument('--hold-out-every', type=int, metavar='N', help='score on every N-th bag')
     p.add_argument('--synthetic', type=float, help='share of each batch simulated (default 0)')

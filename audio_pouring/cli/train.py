@@ -1,5 +1,6 @@
 """Train a model on simulated pours."""
 
+from ._args import count
 from ._args import given
 from ._args import set_threads
 
@@ -9,10 +10,10 @@ OPTIONAL = ('steps', 'batch', 'lr', 'kind', 'tilting', 'dribble')
 
 def add_arguments(p):
     p.add_argument('--kind', choices=['lstm', 'gru', 'fc'], help='(default lstm)')
-    p.add_argument('--steps', type=int, help='(default 12000)')
-    p.add_argument('--batch', type=int, help='clips per step (default 32)')
+    p.add_argument('--steps', type=count, help='(default 12000)')
+    p.add_argument('--batch', type=count, help='clips per step (default 32)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--threads', type=int, default=2)
+    p.add_argument('--threads', type=count, default=2)
     p.add_argument('--out', required=True, help='where to save the model (.pt)')
     p.add_argument('--init', help='a model to go on training')
     p.add_argument(

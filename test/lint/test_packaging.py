@@ -224,3 +224,10 @@ def test_rosdep_keys_and_pip_requirements_agree_with_the_imports():
         assert dist in pip, f'{module}: {dist} not in setup.py install_requires or extras'
     assert not declared & NOT_KEYS, declared & NOT_KEYS
     assert 'ros2launch' in declared  # the README's `ros2 launch`
+
+
+def test_the_license_is_one_across_license_package_xml_and_setup_py():
+    text = (ROOT / 'LICENSE').read_text()
+    assert text.startswith('MIT License') and 'Copyright (c)' in text
+    assert ET.parse(ROOT / 'package.xml').getroot().findtext('license') == 'MIT'
+    assert "license='MIT'" in (ROOT / 'setup.py').read_text()

@@ -296,3 +296,17 @@ def test_estimate_streams_a_long_recording_in_the_memory_of_a_short_one(tmp_path
     short = peak_after(60)
     long = peak_after(900)  # 15 x longer: 56 000 frames
     assert long - short < 40_000, (short, long)  # KiB
+
+
+def test_version_is_the_installed_one_and_steps_0_is_refused_before_any_work(capsys, tmp_path):
+    from importlib import metadata
+
+    with pytest.raises(SystemExit) as exit_:
+        main(['--version'])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f'audio-pouring {metadata.version("audio_pouring")}'
+    for verb in ('train', 'finetune'):
+        with pytest.raises(SystemExit) as exit_:
+            main([verb, '--steps', '0', '--out', str(tmp_path / 'm.pt')])
+        assert exit_.value.code == 2 and 'must be 1 or more' in capsys.readouterr().err
+    assert not (tmp_path / 'm.pt').exists()
