@@ -231,3 +231,32 @@ def test_the_license_is_one_across_license_package_xml_and_setup_py():
     assert text.startswith('MIT License') and 'Copyright (c)' in text
     assert ET.parse(ROOT / 'package.xml').getroot().findtext('license') == 'MIT'
     assert "license='MIT'" in (ROOT / 'setup.py').read_text()
+
+
+@pytest.mark.parametrize('launch_file', sorted(p.name for p in (ROOT / 'launch').glob('*.py')))
+def test_a_launch_file_starts_nodes_that_exist_with_parameters_they_declare(launch_file):
+    # (no `launch` package here: read its Node(...) calls, and the dicts they pass)
+    tree = ast.parse((ROOT / 'launch' / launch_file).read_text())
+    named = {
+        t.id: a.value for a in ast.walk(tree) if isinstance(a, ast.Assign)
+        for t in a.targets if isinstance(t, ast.Name)
+    }
+
+    def keys(node):
+        node = named.get(node.id, node) if isinstance(node, ast.Name) else node
+        out = set()
+        for k, v in zip(node.keys, node.values) if isinstance(node, ast.Dict) else ():
+            out |= keys(v) if k is None else {k.value}  # (None: a ** of another dict)
+        return out
+
+    started = 0
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, 'id', '') == 'Node':
+            kw = {k.arg: k.value for k in call.keywords}
+            exe = kw['executable'].value
+            assert exe in NODES, f'{launch_file}: no node {exe}'
+            declared = {p.name for p in NODES[exe]}
+            for d in getattr(kw.get('parameters'), 'elts', []):
+                assert keys(d) <= declared, f'{launch_file}: {exe} has no {keys(d) - declared}'
+            started += 1
+    assert started >= 5

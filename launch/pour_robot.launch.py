@@ -1,0 +1,78 @@
+"""
+Launch a pour on real hardware: a microphone and a UR5 (README, "A first real pour").
+
+`ros2 launch audio_pouring pour_robot.launch.py robot_ip:=192.168.1.10 container:=glass`
+drives the arm through ur_rtde (ur5_arm_node); with `arm:=ur_driver` the UR ROS 2
+driver, already running, takes the trajectories instead (ur5_arm_node is not started).
+Then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
+from launch.conditions import UnlessCondition
+from launch.substitutions import LaunchConfiguration
+from launch.substitutions import PathJoinSubstitution
+from launch.substitutions import PythonExpression
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+from launch_ros.substitutions import FindPackageShare
+
+# the UR ROS 2 driver's controller that takes joint trajectories
+DRIVER_TRAJECTORY = '/scaled_joint_trajectory_controller/joint_trajectory'
+
+
+def generate_launch_description():
+    arg = LaunchConfiguration
+    driver = PythonExpression(["'", arg('arm'), "' == 'ur_driver'"])
+    model = [PathJoinSubstitution([FindPackageShare('audio_pouring'), 'models', arg('model')])]
+    target = ParameterValue(arg('target_air_column'), value_type=float)
+    weight = ParameterValue(arg('tracker_weight'), value_type=float)
+    controller = {
+        'container': arg('container'),
+        'target_air_column': target,
+        'model_path': model[0],
+    }
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument('robot_ip', default_value=''),
+            DeclareLaunchArgument(
+                'arm', default_value='ur_rtde', choices=['ur_rtde', 'ur_driver']
+            ),
+            DeclareLaunchArgument('device', default_value='', description='input device'),
+            DeclareLaunchArgument('container', description='a profile of containers.yaml'),
+            DeclareLaunchArgument('target_air_column', default_value='0.05'),
+            DeclareLaunchArgument('model', default_value='pouringnet_lstm_real.pt'),
+            DeclareLaunchArgument('tracker_weight', default_value='0.75'),
+            Node(package='audio_pouring', executable='mic_node',
+                 parameters=[{'device': arg('device')}]),
+            Node(package='audio_pouring', executable='spectrogram_node'),
+            Node(
+                package='audio_pouring',
+                executable='inference_node',
+                parameters=[
+                    {'container': arg('container'), 'model_path': model[0],
+                     'tracker_weight': weight}
+                ],
+            ),
+            Node(
+                package='audio_pouring',
+                executable='ur5_arm_node',
+                parameters=[{'robot_ip': arg('robot_ip')}],
+                condition=UnlessCondition(driver),
+            ),
+            Node(
+                package='audio_pouring',
+                executable='pour_controller_node',
+                parameters=[controller],
+                condition=UnlessCondition(driver),
+            ),
+            Node(
+                package='audio_pouring',
+                executable='pour_controller_node',
+                parameters=[{**controller, 'arm_driver': 'ur_driver'}],
+                remappings=[('joint_trajectory', DRIVER_TRAJECTORY)],
+                condition=IfCondition(driver),
+            ),
+        ]
+    )
