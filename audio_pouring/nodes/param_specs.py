@@ -171,7 +171,12 @@ CONTROLLER = (
         'tilt beyond the start pose at which the tilt ends (rad)',
         (0.05, 3.0),
     ),
-    Param('tilt_speed', _POUR.tilt_speed, 'tilt speed while pouring (rad/s)', (0.005, 1.0)),
+    Param(
+        'tilt_speed',
+        _POUR.tilt_speed,
+        'tilt speed while pouring (rad/s); faster, the flow outruns the stop (docs/decisions.md)',
+        (0.005, 0.1),
+    ),
     Param(
         'approach_time',
         _POUR.approach_time,

@@ -712,3 +712,12 @@ def test_a_fake_arm_as_a_trajectory_controller_ignores_an_empty_trajectory(graph
         node.arm.step(t0 + k * 0.004, 0.004)
     assert node.rejected == 1 and node.arm.moving and node.arm.deadman_stops == 0
     node.destroy_node()
+
+
+def test_a_tilt_faster_than_the_stop_can_catch_is_refused(graph, tiny_model):
+    # set at rest to 0.2 rad/s, a pour ended DONE 17.6 mm past its target
+    node = _controller(tiny_model)
+    result = node.set_parameters([Parameter('tilt_speed', value=0.2)])[0]
+    assert not result.successful and node.ctl.cfg.tilt_speed == 0.05
+    assert node.set_parameters([Parameter('tilt_speed', value=0.1)])[0].successful
+    node.destroy_node()
