@@ -46,10 +46,6 @@ MOTION_FIELDS = ('start_pose', 'tilt_joint', 'max_tilt', 'tilt_speed', 'approach
 APPROACH_RATE_WINDOW_S = 0.5  # s of readings for the rate that steers the approach's tilt
 CONTROL_RATE_HZ = 100.0  # ticks a second: commands, the arm's heartbeat, the timeouts
 RECOVER_SPEED = 0.3  # rad/s at most: recover() moves every joint, from wherever the arm is
-# what takes the commands: this package's arms, or ros2_control's joint trajectory controller
-# (the UR ROS 2 driver's), which refuses an empty trajectory (the stop) and has no deadman
-ARM_DRIVERS = ('audio_pouring', 'ur_driver')
-HOLD_S = 0.05  # s: a stop for a trajectory controller, a goal where the arm is, reached in this
 
 
 class PourState(str, enum.Enum):
@@ -117,25 +113,6 @@ class Stop:
 
 
 Command = Union[Move, Stop]
-
-
-def for_trajectory_controller(cmd: Command, here, horizon_s: float) -> Optional[Move]:
-    """
-    Return cmd as a trajectory controller takes it, from the arm at `here`.
-
-    A Stop becomes a Move to where the arm is (a controller without a deadman holds
-    it); a Move is cut to horizon_s of its travel, so that the arm runs on that
-    long at most once the commands stop. None: a Stop with the arm not heard.
-    """
-    if here is None:
-        return None if isinstance(cmd, Stop) else cmd
-    if isinstance(cmd, Stop):
-        return Move(tuple(here), HOLD_S)
-    if cmd.duration <= horizon_s:
-        return cmd
-    share = horizon_s / cmd.duration
-    goal = tuple(h + (g - h) * share for g, h in zip(cmd.positions, here))
-    return Move(goal, horizon_s)
 
 
 @dataclass

@@ -14,7 +14,6 @@ from typing import Optional
 from ..arm import Upright
 from ..arm.sim_arm import ArmLimits
 from ..core import ur5
-from ..core.control import ARM_DRIVERS
 from ..core.control import CONTROL_RATE_HZ
 from ..core.control import HEARD_GAP_S
 from ..core.control import PourConfig
@@ -23,6 +22,7 @@ from ..core.spikes import SPIKE_THRESHOLD_MM
 from ..core.stop_lead import MAX_STOP_LEAD_S
 from ..core.stop_lead import PRIOR_RATE
 from ..core.targets import MIN_AIR_COLUMN_M
+from ..core.trajectory_controller import ARM_DRIVERS
 
 _POUR = PourConfig()
 _ARM = ArmLimits()

@@ -41,8 +41,6 @@ from ..core import ur5
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.contracts import ARM_READY
-from ..core.control import ARM_DRIVERS
-from ..core.control import for_trajectory_controller
 from ..core.control import Move
 from ..core.control import PourConfig
 from ..core.control import PourController
@@ -50,6 +48,8 @@ from ..core.control import PourError
 from ..core.control import PourState
 from ..core.model_config import read_model_config
 from ..core.targets import resolve_target
+from ..core.trajectory_controller import ARM_DRIVERS
+from ..core.trajectory_controller import for_trajectory_controller
 from ..resources import default_containers_file
 from ..resources import default_model_path
 

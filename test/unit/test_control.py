@@ -892,8 +892,8 @@ def test_recover_brings_an_arm_left_elsewhere_back_slowly_so_that_a_pour_can_sta
 
 
 def test_for_a_trajectory_controller_a_stop_holds_where_the_arm_is_and_goals_are_near():
-    from audio_pouring.core.control import for_trajectory_controller
-    from audio_pouring.core.control import HOLD_S
+    from audio_pouring.core.trajectory_controller import for_trajectory_controller
+    from audio_pouring.core.trajectory_controller import HOLD_S
 
     here = HOME[:5] + (HOME[5] + 0.1,)
     # an empty trajectory (the stop) is refused by ros2_control's controller: hold here

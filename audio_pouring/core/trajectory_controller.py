@@ -1,0 +1,36 @@
+"""
+The controller's commands as ros2_control's joint trajectory controller takes them.
+
+That controller (the UR ROS 2 driver's scaled_joint_trajectory_controller) refuses
+an empty trajectory, this package's stop, and has no deadman: it follows its last
+goal to the end. pour_controller_node's `arm_driver: ur_driver` sends through this.
+"""
+
+from typing import Optional
+
+from .control import Command
+from .control import Move
+from .control import Stop
+
+# what takes the commands: this package's arms, or a joint trajectory controller
+ARM_DRIVERS = ('audio_pouring', 'ur_driver')
+HOLD_S = 0.05  # s: a stop for a trajectory controller, a goal where the arm is, reached in this
+
+
+def for_trajectory_controller(cmd: Command, here, horizon_s: float) -> Optional[Move]:
+    """
+    Return cmd as a trajectory controller takes it, from the arm at `here`.
+
+    A Stop becomes a Move to where the arm is (a controller without a deadman holds
+    it); a Move is cut to horizon_s of its travel, so that the arm runs on that
+    long at most once the commands stop. None: a Stop with the arm not heard.
+    """
+    if here is None:
+        return None if isinstance(cmd, Stop) else cmd
+    if isinstance(cmd, Stop):
+        return Move(tuple(here), HOLD_S)
+    if cmd.duration <= horizon_s:
+        return cmd
+    share = horizon_s / cmd.duration
+    goal = tuple(h + (g - h) * share for g, h in zip(cmd.positions, here))
+    return Move(goal, horizon_s)
