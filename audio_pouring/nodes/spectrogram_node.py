@@ -57,7 +57,7 @@ class SpectrogramNode(Node):
         self.proc_ms = 0.0
         qos = stream_qos(self.p['lossless'])
         self.pub = self.create_publisher(Image, 'spectrogram', qos)
-        self.create_subscription(Float32MultiArray, 'audio', self.on_audio, qos)
+        self.create_subscription(Float32MultiArray, 'audio', self.on_audio_message, qos)
         self.rejects = Growth()
         self.clips = Growth()
         # Two publishers at different rates on `audio` restart the spectrogram at each
@@ -66,7 +66,11 @@ class SpectrogramNode(Node):
         self.last_rate_change = ''
         Diagnostics(self, self.diagnostics)
 
-    def on_audio(self, msg):
+    def on_audio_message(self, msg, info):
+        self.on_audio(msg, 1e-9 * info['source_timestamp'])
+
+    def on_audio(self, msg, sent_s=None):
+        """Take a chunk; sent_s: when its publisher sent it (DDS), by default now."""
         t0 = time.perf_counter()
         now = self.get_clock().now()
         try:
@@ -83,7 +87,10 @@ class SpectrogramNode(Node):
             if self.p['check_rate']:
                 if self.rate_check is None or self.rate_check.rate != rate:
                     self.rate_check = RateCheck(rate)
-                refusal = self.rate_check.push(now.nanoseconds * 1e-9, len(samples))
+                # by the publisher's send times: a consumer that stalled and catches up
+                # on a reliable queue takes chunks faster than they came, and is no rate
+                sent = now.nanoseconds * 1e-9 if sent_s is None else sent_s
+                refusal = self.rate_check.push(sent, len(samples))
                 if refusal:
                     raise AudioMessageError(refusal)
         except AudioMessageError as exc:

@@ -721,3 +721,18 @@ def test_a_tilt_faster_than_the_stop_can_catch_is_refused(graph, tiny_model):
     assert not result.successful and node.ctl.cfg.tilt_speed == 0.05
     assert node.set_parameters([Parameter('tilt_speed', value=0.1)])[0].successful
     node.destroy_node()
+
+
+def test_spectrogram_node_refuses_a_stream_that_comes_at_twice_its_rate(graph):
+    # interleaved stereo sent as mono: every sound an octave low, H_a read twice as long
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    node = SpectrogramNode()
+    chunk = 0.01 * np.random.default_rng(0).standard_normal(882).astype(np.float32)
+    for k in range(250):  # 5 s of 20 ms chunks, by their publisher's send times
+        node.on_audio(pack_audio(chunk, 44100), sent_s=100.0 + 0.02 * k)
+    assert node.counts['rejected'] == 0
+    for k in range(250):
+        node.on_audio(pack_audio(np.repeat(chunk, 2), 44100), sent_s=105.0 + 0.02 * k)
+    assert node.counts['rejected'] > 100 and 'interleaved' in node.last_error
+    node.destroy_node()
