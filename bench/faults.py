@@ -127,7 +127,9 @@ def pour_with_fault(model, container, target, kind, at, duration, seed):
                       max_s=90.0)
     start_tilt = cfg.start_pose[cfg.tilt_joint]
     upright = abs(o.final_positions[cfg.tilt_joint] - start_tilt) <= UPRIGHT_TOLERANCE
-    outcome = 'KILLED' if fault.controller_killed(o.stop_time_s + 1e9) else o.state
+    # a controller killed before its pour ended leaves it as it was: KILLED
+    ended = o.state in ('DONE', 'ABORTED')
+    outcome = o.state if ended or kind != 'controller_kill' else 'KILLED'
     rec.update(
         outcome=outcome,
         reason=o.reason or fault.meddled,
