@@ -21,6 +21,7 @@ from ..core.contracts import sample_refusal
 from ..core.dsp import DspConfig
 from ..core.estimator import StreamingEstimator
 from ..core.model import load_model
+from ..core.model_config import read_model_config
 from ..core.spikes import SPIKE_THRESHOLD_MM
 
 CHUNK_S = 0.02  # fed in chunks like a microphone would deliver them
@@ -85,7 +86,7 @@ def estimate(recording, model_path, mouth_radius_m=None, spike_mm=SPIKE_THRESHOL
     for r, f in stream_readings(recording, model_path, mouth_radius_m, spike_mm):
         readings.append(r)
         frames.append(f)
-    return readings, np.array(frames), load_model(model_path, DspConfig()).cfg
+    return readings, np.array(frames), read_model_config(model_path)  # (no second load)
 
 
 def write_csv(readings, path) -> tuple:
