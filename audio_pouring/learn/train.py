@@ -38,6 +38,15 @@ VAL_SEEDS = range(500000, 500200)
 DEFAULT_LR = 2e-3
 TILTING_SEED0 = 700000  # tilting pours (sim.dataset.tilting_profile) draw seeds from here
 DRIBBLE_SEED0 = 800000  # pours with a dribbling end draw seeds from here
+# The model's span is where its training pours were heard: outside the middle 99.8 % of
+# their labels it heard too few frames to be trusted near the brim (docs/decisions.md)
+SPAN_QUANTILES = (0.001, 0.999)
+
+
+def label_span_mm(air_mm) -> tuple:
+    """Return the H_a span (mm, whole) of the training labels between SPAN_QUANTILES."""
+    lo, hi = np.quantile(np.asarray(air_mm, float), SPAN_QUANTILES)
+    return float(np.floor(lo)), float(np.ceil(hi))
 
 
 def norm_stats(fs: FrameSet, dsp: DspConfig = DspConfig()):
@@ -153,13 +162,12 @@ def train(
         kind, cfg, init_trained = model.cfg.kind, model.cfg, model.cfg.trained
     else:
         mean, std = norm_stats(fs)
-        air = fs.air_mm[fs.pouring]
         cfg = ModelConfig(
             kind=kind,
             dsp=dsp,
             norm_mean=tuple(map(float, mean)),
             norm_std=tuple(map(float, std)),
-            span_mm=(float(np.floor(air.min())), float(np.ceil(air.max()))),
+            span_mm=label_span_mm(fs.air_mm[fs.pouring]),
         )
         model, init_trained = PouringNet(cfg), None
     if tilting:

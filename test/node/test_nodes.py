@@ -363,7 +363,7 @@ def test_pour_controller_node_refuses_a_target_air_column_that_a_volume_override
 
 @pytest.mark.parametrize('target', [0.0, 0.004, 0.0099])
 def test_pour_controller_node_refuses_targets_at_the_brim(graph, tiny_model, target):
-    node = _controller(tiny_model)  # (the model's span starts at 0.0)
+    node = _controller(tiny_model)  # (its span starts at 5 mm: min_air_column refuses first)
     result = node.set_parameters([Parameter('target_air_column', value=target)])[0]
     assert not result.successful and 'min_air_column' in result.reason
     assert node.ctl.cfg.target_air_column == 0.05

@@ -162,3 +162,22 @@ def test_the_mouth_radius_input_matters_and_unknown_is_not_zero():
         r30 = m(x, torch.tensor([0.03]))  # the reference radius scales to 0, flag 1
         r45 = m(x, torch.tensor([0.045]))
     assert not torch.allclose(unknown, r30) and not torch.allclose(r30, r45)
+
+
+def test_a_models_span_is_where_its_training_labels_lie_not_their_extremes():
+    from audio_pouring.learn.train import label_span_mm
+
+    # a few frames at the brim among many from 20 to 200 mm: the span leaves them out
+    air = np.concatenate([np.linspace(20.0, 200.0, 5000), [0.0, 0.5, 1.0]])
+    assert label_span_mm(air) == (20.0, 200.0)
+    assert label_span_mm(np.full(100, 7.3)) == (7.0, 8.0)  # whole mm, rounded outward
+
+
+@pytest.mark.parametrize('name', ['pouringnet_lstm.pt', 'pouringnet_lstm_real.pt',
+                                  'audio_gru.pt', 'audio_fc.pt'])
+def test_no_shipped_model_claims_the_brim(name):
+    # their training pours stop short of the brim; a span from 0.0 let targets reach it
+    from audio_pouring.core.targets import MIN_AIR_COLUMN_M
+
+    lo, hi = read_model_config(default_model_path().parent / name).span_m
+    assert 0.005 <= lo <= MIN_AIR_COLUMN_M and hi < 0.26
