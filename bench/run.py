@@ -427,6 +427,7 @@ def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
     out['network']['by_tenth'] = lco['network']['by_tenth']
     tracker = lco['physics_ungated']
     out['physics'] = {k: tracker[k] for k in ('coverage', 'median_mae_mm', 'mean_mae_mm')}
+    out['label_floor'] = lco['label_floor']
     out['stop_replay'] = {
         'pours': replay['pours'],
         'aborts': replay['aborts'],

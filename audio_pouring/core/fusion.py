@@ -17,12 +17,15 @@ def fuse(network_mm, physics_mm, tracker_weight: float, ceiling_mm=math.inf):
     Return the network's reading pulled toward the tracker's by tracker_weight.
 
     None where the network has none: its presence says whether a pour is heard,
-    and the tracker coasts through silence. The network's alone where the
-    tracker has none; the tracker's alone where the network reads above
-    ceiling_mm (the container's height + a margin: no level is up there).
+    and the tracker coasts through silence. Where the network reads above
+    ceiling_mm (the container's height + a margin: no level is up there), the
+    tracker's alone, or none. Elsewhere the network's alone where the tracker
+    has none.
     """
-    if network_mm is None or physics_mm is None or not tracker_weight:
+    if network_mm is None or not tracker_weight:
         return network_mm
     if network_mm > ceiling_mm:
         return physics_mm
+    if physics_mm is None:
+        return network_mm
     return tracker_weight * physics_mm + (1.0 - tracker_weight) * network_mm

@@ -18,6 +18,9 @@ from .plausibility import ABOVE_MARGIN_M
 
 END_CORRECTION = 0.62  # x mouth radius (open, unflanged end)
 SPEED_OF_SOUND = 343.0  # m/s at 20 C
+# Told the container, the tracker looks for its first reading this far below the top (mm):
+# a pour starts in an empty container (docs/decisions.md, real pours)
+START_WINDOW_MM = 40.0
 G = 9.81  # m/s^2 (local gravity is 9.78-9.83; a scale read with it is off < 0.3 %)
 
 
@@ -104,7 +107,10 @@ class ResonanceTracker:
     during the first `warmup` frames, and after coasting for more than
     `max_coast_s`. `span_mm` (the container's height, where known) and `taper`
     (dr/dz of its wall, > 0 wider at the mouth) make it markedly better on
-    real pours (docs/real_vs_sim.md).
+    real pours (docs/real_vs_sim.md). `start_window_mm`, given with the height:
+    the first reading is the best candidate within that far below the span's
+    top unless one lower wins by `start_margin` (in sd of the evidence): a pour
+    starts in an empty container, and a first pick on a harmonic reads short.
     """
 
     def __init__(
@@ -136,6 +142,8 @@ class ResonanceTracker:
         quiet_db=20.0,
         max_coast_s=5.0,
         warmup=10,
+        start_window_mm=None,
+        start_margin=2.0,
         min_level_db=-80.0,
         silence_dbfs=-80.0,
         taper=0.0,
@@ -153,6 +161,11 @@ class ResonanceTracker:
         w2 = 0.375 * dsp.n_fft
         self._silence_db = silence_dbfs + 10.0 * np.log10(dsp.n_fft / 2 * w2)
         self.leak, self.min_confidence, self.warmup = leak, min_confidence, int(warmup)
+        self._start_lo = (
+            0 if start_window_mm is None
+            else int(np.searchsorted(grid, grid[-1] - start_window_mm))
+        )
+        self.start_margin = start_margin
         self.clip_db, self.quiet_db = clip_db, quiet_db
         self.window_mm, self.rise_tol_mm = window_mm, rise_tol_mm
         self.jump_margin, self.jump_frames = jump_margin, int(jump_frames)
@@ -191,6 +204,7 @@ class ResonanceTracker:
         r_mouth, r_bottom = container.mouth_radius, float(container.profile[0][1])
         kwargs.setdefault('span_mm', (0.0, 1000.0 * (height + ABOVE_MARGIN_M)))
         kwargs.setdefault('taper', (r_mouth - r_bottom) / height)
+        kwargs.setdefault('start_window_mm', START_WINDOW_MM)
         return cls(r_mouth, dsp, **kwargs)
 
     @property
@@ -272,6 +286,9 @@ class ResonanceTracker:
         if self._h is None:
             if self._frames < self.warmup:
                 return None
+            j, h_top = self._peak(acc, self._start_lo, len(acc))
+            if (acc[g] - acc[j]) / sd < self.start_margin:
+                h_glob = h_top
             self._h, self._v = h_glob, 0.0
             self._h0, self._n = h_glob, 0
             return self._h

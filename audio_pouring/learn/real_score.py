@@ -51,6 +51,7 @@ STEP_S = 0.25
 RISE_MM = 2.0
 ABOVE_MM = 1e3 * ABOVE_MARGIN_M  # a reading above the container + this is no level
 END_S = 1.0  # start / end error: mean residual over this long at each end
+AGREE_MM = 5.0  # the network and the tracker within this of each other: they agree
 CACHE = Path.home() / '.cache' / 'audio_pouring' / 'sow_frames.npz'
 
 
@@ -256,6 +257,35 @@ def by_tenth(recs, key='reading') -> list:
     return out
 
 
+def label_floor(network_recs, tracker_recs, agree_mm=AGREE_MM) -> dict:
+    """
+    How far the label is from the level where two readings built apart agree.
+
+    The network (learnt) and the resonance tracker (physics, untrained) err in
+    different ways; on frames where they agree within agree_mm, their mean is
+    a level that the label's own error dominates the distance to.
+    """
+    dev, per_clip, frames = [], [], 0
+    for n, p in zip(network_recs, tracker_recs):
+        a, b = n['reading'], p['reading']
+        frames += len(a)
+        with np.errstate(invalid='ignore'):
+            ok = np.abs(a - b) < agree_mm  # False where either is nan
+        d = np.abs(0.5 * (a + b) - n['label'])[ok]
+        dev.append(d)
+        if len(d):
+            per_clip.append(float(np.mean(d)))
+    v = np.concatenate(dev) if dev else np.zeros(0)
+    out = {
+        'agree_mm': agree_mm,
+        'share_of_frames': len(v) / frames if frames else None,
+        'median_clip_mae_mm': _nanmed(per_clip),
+    }
+    for name, q in (('median_mm', 50), ('p90_mm', 90), ('p95_mm', 95)):
+        out[name] = float(np.percentile(v, q)) if len(v) else None
+    return out
+
+
 def _groups(recs, field) -> dict:
     out = {}
     for name in sorted({r[field] for r in recs}):
@@ -349,6 +379,7 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
         out['physics_ungated'] = {**summarise(ungated), 'by_tenth': by_tenth(ungated)}
     if network:
         out['network'] = {**summarise(network), 'by_tenth': by_tenth(network)}
+        out['label_floor'] = label_floor(network, ungated)
     return out
 
 

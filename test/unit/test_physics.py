@@ -93,3 +93,38 @@ def test_an_estimator_told_the_container_tracks_within_it(tiny_model):
     told, unknown = ModelReadout(model, 0.0475).step(frame), ModelReadout(model).step(frame)
     presence = est.readout.step(frame)[1]  # the network is told the cup's mouth too
     assert presence == pytest.approx(told[1]) and presence != pytest.approx(unknown[1])
+
+
+def _two_columns(*columns_m, seconds=0.5, r=0.03, sr=16000):
+    """Frames of a stream with each air column's three lowest resonances (cylinder)."""
+    t = np.arange(int(sr * seconds)) / sr
+    x = 0.01 * np.random.default_rng(0).standard_normal(len(t))
+    for h in columns_m:
+        for k in (1, 2, 3):
+            x += np.sin(2 * np.pi * physics.resonance_hz(h, r, k) * t) / k
+    return spectrogram_db(x)
+
+
+def _first_reading(tracker, frames):
+    return next(r for r in map(tracker.step, frames) if r is not None)
+
+
+def test_told_the_container_the_tracker_starts_near_its_top_when_the_top_is_heard():
+    # a resonance near the top and one lower, as a harmonic can be: a pour starts empty
+    from audio_pouring.core.containers import Container
+
+    glass = Container('glass', ((0.0, 0.03), (0.12, 0.03)))
+    frames = _two_columns(0.115, 0.07)
+    assert _first_reading(ResonanceTracker.for_container(glass), frames) == pytest.approx(
+        115.0, abs=2.0
+    )
+    anywhere = ResonanceTracker.for_container(glass, start_window_mm=None)
+    assert _first_reading(anywhere, frames) == pytest.approx(70.0, abs=2.0)
+
+
+def test_a_container_that_starts_part_full_is_read_where_it_is():
+    from audio_pouring.core.containers import Container
+
+    glass = Container('glass', ((0.0, 0.03), (0.12, 0.03)))
+    tracker = ResonanceTracker.for_container(glass)
+    assert _first_reading(tracker, _two_columns(0.07)) == pytest.approx(70.0, abs=2.0)

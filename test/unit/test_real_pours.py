@@ -48,11 +48,24 @@ def test_the_fused_reading_is_the_network_pulled_toward_the_tracker():
     assert fuse(None, 40.0, 0.75) is None  # the network hears no pour: none
     assert fuse(60.0, 40.0, 0.0) == 60.0
     assert fuse(160.0, 40.0, 0.75, ceiling_mm=130.0) == 40.0  # the network above the brim
+    assert fuse(160.0, None, 0.75, ceiling_mm=130.0) is None  # ... and no tracker reading
+    assert fuse(160.0, None, 0.0, ceiling_mm=130.0) == 160.0  # not fusing: the network's
     net = np.array([60.0, np.nan, 50.0, 150.0])
     cup = Container('cup', ((0.0, 0.03), (0.12, 0.03)))  # its tracker reads up to 130 mm
     fused = real_score.fused_readings(net, np.array([40.0, 30.0, np.nan, 45.0]), 0.5, cup)
     assert fused[0] == pytest.approx(50.0) and np.isnan(fused[1]) and fused[2] == 50.0
     assert fused[3] == 45.0
+
+
+def test_the_label_floor_is_measured_only_where_the_two_readings_agree():
+    label = np.array([100.0, 90.0, 80.0, 70.0])
+    network = {'reading': np.array([110.0, 90.0, np.nan, 50.0]), 'label': label}
+    tracker = {'reading': np.array([108.0, 70.0, 80.0, 52.0])}
+    floor = real_score.label_floor([network], [tracker], agree_mm=5.0)
+    # frames 0 and 3 agree (mean 109 and 51: 9 and 19 from the label); 1 and 2 do not
+    assert floor['share_of_frames'] == 0.5
+    assert floor['median_mm'] == pytest.approx(14.0)
+    assert floor['median_clip_mae_mm'] == pytest.approx(14.0)
 
 
 @needs_sow
