@@ -109,7 +109,7 @@ def load_pour(path, dsp: DspConfig = DspConfig()) -> RecordedPour:
             states.append((t, msg.data))
         elif topic == '/diagnostics':
             for st in msg.status:
-                if st.hardware_id == 'pour_controller_node':
+                if st.name.rsplit('/', 1)[-1] == 'pour_controller_node':
                     meta.update({kv.key: kv.value for kv in st.values})
     if not chunks:
         raise ValueError(f'{path}: no /audio in the bag')

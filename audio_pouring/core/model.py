@@ -267,6 +267,7 @@ class StreamingModel:
     def __init__(self, model, mouth_radius_m=None):
         self.cfg = model.cfg
         self._nets = [_NetStream(net) for net in members_of(model)]
+        self.variance_mm2 = 0.0
         self.set_mouth_radius(mouth_radius_m)
 
     @property
@@ -285,8 +286,17 @@ class StreamingModel:
             net.reset()
 
     def step(self, frame_db: np.ndarray):
+        """
+        Return (H_a mm, presence) of one frame; `variance_mm2` holds the members' spread.
+
+        variance_mm2: the sample variance of the members' H_a (mm^2); 0.0 for one
+        model, which has no spread to give (a Range's 0 variance: unknown).
+        """
         frame_db = np.asarray(frame_db, np.float32)
         ys = [net.step(frame_db) for net in self._nets]
         y0 = sum(y[0] for y in ys) / len(ys)
         presence = sum(_sigmoid(y[1]) for y in ys) / len(ys)
+        if len(ys) > 1:
+            spread = sum((float(y[0]) - y0) ** 2 for y in ys) / (len(ys) - 1)
+            self.variance_mm2 = spread * self.cfg.ha_scale_mm ** 2
         return float(y0 * self.cfg.ha_scale_mm + self.cfg.ha_offset_mm), float(presence)

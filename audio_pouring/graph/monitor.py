@@ -133,6 +133,7 @@ class Monitor(Node):
         self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
         self.diagnostics = {}  # node name -> (level, message, {key: value})
         self.diagnostics_count = {}
+        self.hardware = {}  # node name -> the hardware_id it names
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 50)
         self.start_client = self.create_client(Trigger, 'pour_controller_node/start')
         self.abort_client = self.create_client(Trigger, 'pour_controller_node/abort')
@@ -202,13 +203,14 @@ class Monitor(Node):
 
     def on_diagnostics(self, msg):
         for st in msg.status:
-            name = st.hardware_id
+            name = st.name.rsplit('/', 1)[-1]  # the node's name, whatever its namespace
             self.diagnostics[name] = (
                 st.level[0] if isinstance(st.level, bytes) else st.level,
                 st.message,
                 {kv.key: kv.value for kv in st.values},
             )
             self.diagnostics_count[name] = self.diagnostics_count.get(name, 0) + 1
+            self.hardware[name] = st.hardware_id
 
     def on_pour_end(self, rec):
         """Session.pour hands each finished pour's record here (for a subclass)."""

@@ -102,11 +102,20 @@ def on_set(node, validate, apply):
 DIAGNOSTICS_TOPIC = '/diagnostics'
 
 
-class Diagnostics:
-    """Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz."""
+# hardware_id of a node that drives no device (diagnostic_updater's usual word)
+NO_HARDWARE = 'none'
 
-    def __init__(self, node, values_fn, period=1.0):
-        self._node, self._values = node, values_fn
+
+class Diagnostics:
+    """
+    Publishes one DiagnosticStatus for the node on /diagnostics at 1 Hz.
+
+    Its name is the node's fully qualified name; its hardware_id the device the
+    node drives, from hardware_fn (called at each publish: a device opens late).
+    """
+
+    def __init__(self, node, values_fn, period=1.0, hardware_fn=lambda: NO_HARDWARE):
+        self._node, self._values, self._hardware = node, values_fn, hardware_fn
         self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         node.create_timer(period, self.publish)
 
@@ -116,7 +125,7 @@ class Diagnostics:
             level=level,
             name=self._node.get_fully_qualified_name(),
             message=message,
-            hardware_id=self._node.get_name(),
+            hardware_id=self._hardware(),
         )
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
         arr = DiagnosticArray(status=[status])

@@ -65,7 +65,7 @@ class FakeArmNode(Node):
         self.max_tick_gap = 0.0
         self.was_moving = False
         self.create_timer(self.dt, self.on_timer)
-        Diagnostics(self, self.diagnostics)
+        Diagnostics(self, self.diagnostics, hardware_fn=lambda: 'simulated UR5')
 
     def validate(self, values):
         """Why these limits cannot be used where the arm starts, or None."""

@@ -88,7 +88,7 @@ class FakeMicNode(Node):
             self.scale_rng = np.random.default_rng(p['seed'] + 1)
             self.create_timer(1.0 / p['scale_rate'], self.on_scale)
         self.create_timer(self.scene.block_s, self.on_timer)
-        Diagnostics(self, self.diagnostics)
+        Diagnostics(self, self.diagnostics, hardware_fn=lambda: 'simulated microphone')
 
     def on_reset(self, request, response):
         """Empty the target and refill the source, for the next pour."""

@@ -149,14 +149,18 @@ class InferenceNode(Node):
             self.last_presence = presence
             self.counts['frames'] += 1
             self.last_frame_at = time.monotonic()
+            variance = 0.0
             if ha_mm is not None:
                 self.counts['readings'] += 1
                 value = ha_mm / 1000.0
+                variance = self.readout.net.variance_mm2 / 1e6
             else:
                 self.counts['no_reading'] += 1
                 value = NO_READING
             self.pub.publish(
-                air_column_range(msg.header.stamp, value, self.span_m, self.p['frame_id'])
+                air_column_range(
+                    msg.header.stamp, value, self.span_m, self.p['frame_id'], variance
+                )
             )
 
     def count_lost_frames(self, stamp, n_frames):

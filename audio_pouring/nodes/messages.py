@@ -68,7 +68,10 @@ def unpack_spectrogram(msg: Image, n_bins: int) -> np.ndarray:
     return data.reshape(msg.height, msg.width).T
 
 
-def air_column_range(stamp, air_column_m: float, span_m, frame_id='container_mouth') -> Range:
+def air_column_range(
+    stamp, air_column_m: float, span_m, frame_id='container_mouth', variance_m2=0.0
+) -> Range:
+    """Return inference_node's reading as a Range; variance_m2 0.0: unknown (the message's)."""
     msg = Range()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -76,6 +79,7 @@ def air_column_range(stamp, air_column_m: float, span_m, frame_id='container_mou
     msg.field_of_view = 0.0
     msg.min_range, msg.max_range = float(span_m[0]), float(span_m[1])
     msg.range = float(air_column_m)
+    msg.variance = float(variance_m2)
     return msg
 
 

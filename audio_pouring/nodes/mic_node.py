@@ -52,7 +52,7 @@ class MicNode(Node):
         # the first tick opens the device: blocks queued before the executor
         # spins would count as lost
         self.trouble = Growth()  # of clipped samples + lost time
-        Diagnostics(self, self.diagnostics)
+        Diagnostics(self, self.diagnostics, hardware_fn=self.hardware_id)
 
     def publish_blocks(self):
         for block in self.capture.read():
@@ -84,6 +84,11 @@ class MicNode(Node):
         self.error = reason
         wait = self.retry.failed(time.monotonic())
         self.get_logger().error(f'{reason} (next try in {wait:.1f} s)')
+
+    def hardware_id(self) -> str:
+        """Name the input device: PortAudio's name once open, else the one asked for."""
+        name = self.capture.device_name
+        return f'PortAudio input {name!r}' if name else f'PortAudio input {self.p["device"]!r}'
 
     def diagnostics(self):
         cap = self.capture

@@ -67,7 +67,7 @@ class UR5ArmNode(Node):
         )
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_timer(1.0 / self.p['publish_rate'], self.on_timer)
-        Diagnostics(self, self.diagnostics)
+        Diagnostics(self, self.diagnostics, hardware_fn=lambda: f'UR5 at {self.p["robot_ip"]}')
         if not self.p['robot_ip']:
             raise ValueError('robot_ip is not set (-p robot_ip:=<the UR controller address>)')
         self.set_status('CONNECTING: ' + self.p['robot_ip'])

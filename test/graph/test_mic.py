@@ -134,6 +134,7 @@ def test_a_missing_device_is_a_clear_error_and_the_node_keeps_running(source):
             assert level == 2, message
             assert "no input device matching 'no-such-microphone'" in message
             assert "'pulse'" in message  # the devices that do exist are listed
+            assert s.node.hardware['mic_node'] == "PortAudio input 'no-such-microphone'"
             seen = s.node.diagnostics_count['mic_node']
             s.spin_until(
                 lambda: s.node.diagnostics_count['mic_node'] >= seen + 2, 10.0, 'more diagnostics'
@@ -156,6 +157,7 @@ def test_a_stalled_source_shows_up_as_lost_time(source, stall_s, params, lost_s)
             _diag(s, 'mic_node', lambda lv, m, v: int(v['blocks']) > 50, 30.0, 'capture')
             level, _, values = s.node.diagnostics['mic_node']
             assert float(values['lost_time_s']) == 0.0, values
+            assert s.node.hardware['mic_node'] == f"PortAudio input {values['device']!r}"
             source.pause(stall_s)
             _, _, values = _diag(
                 s,

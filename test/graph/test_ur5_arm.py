@@ -180,6 +180,7 @@ def test_killing_the_controller_stops_the_arm_then_turns_it_upright(standin, dea
             assert standin.moving
             diagnostics = s.node.diagnostics
             s.spin_until(lambda: 'ur5_arm_node' in diagnostics, 10.0, 'the arm diagnostics')
+            assert s.node.hardware['ur5_arm_node'] == f'UR5 at {standin.host}'
             deadman_stops = int(diagnostics['ur5_arm_node'][2]['deadman_stops'])
             killed = time.monotonic()  # the clock the stand-in logs its commands on
             procs.kill('pour_controller_node', signal.SIGKILL)

@@ -32,7 +32,7 @@ def wait_matched(executor, pub, timeout=10.0):
 class Probe(Node):
     def __init__(self):
         super().__init__('probe')
-        self.frames, self.ranges, self.diag, self.status = [], [], {}, {}
+        self.frames, self.ranges, self.diag, self.status, self.hardware = [], [], {}, {}, {}
         self.audio = self.create_publisher(Float32MultiArray, 'audio', STREAM_QOS)
         self.spec_pub = self.create_publisher(Image, 'spectrogram', STREAM_QOS)
         self.create_subscription(Image, 'spectrogram', lambda m: self.frames.append(m), STREAM_QOS)
@@ -43,8 +43,10 @@ class Probe(Node):
 
     def on_diag(self, msg):
         for s in msg.status:
-            self.diag[s.hardware_id] = {kv.key: kv.value for kv in s.values}
-            self.status[s.hardware_id] = (s.level, s.message)
+            node = s.name.rsplit('/', 1)[-1]
+            self.diag[node] = {kv.key: kv.value for kv in s.values}
+            self.status[node] = (s.level, s.message)
+            self.hardware[node] = s.hardware_id
 
 
 @pytest.fixture
@@ -207,6 +209,40 @@ def test_inference_node_reads_each_frame_and_resets(graph, tiny_model):
     node.destroy_node()
 
 
+def test_inference_node_gives_its_readings_the_ensembles_spread_as_variance(graph, tmp_path):
+    from audio_pouring.core.model import ensemble
+    from audio_pouring.core.model import ModelConfig
+    from audio_pouring.core.model import PouringNet
+    from audio_pouring.core.model import save_model
+    from audio_pouring.nodes.inference_node import InferenceNode
+    from audio_pouring.nodes.messages import pack_spectrogram
+    import torch
+
+    cfg = ModelConfig(  # presence threshold 0: a reading on every frame
+        norm_mean=tuple([-60.0] * 257), norm_std=tuple([20.0] * 257), presence_threshold=0.0
+    )
+    members = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        members.append(PouringNet(cfg).eval())
+    path = tmp_path / 'pair.pt'
+    save_model(ensemble(members), path)
+    ex, probe = graph
+    node = InferenceNode(parameter_overrides=[
+        Parameter('model_path', value=str(path)), Parameter('spike_threshold', value=0.0),
+    ])
+    ex.add_node(node)
+    wait_matched(ex, probe.spec_pub)
+    frames = np.random.default_rng(1).normal(-60, 20, (5, 257)).astype(np.float32)
+    for f in frames:
+        probe.spec_pub.publish(pack_spectrogram(f[None], node.get_clock().now().to_msg()))
+    spin_until(ex, lambda: len(probe.ranges) == 5)
+    assert all(math.isfinite(m.range) for m in probe.ranges)
+    assert all(m.variance > 0.0 for m in probe.ranges)
+    assert probe.ranges[-1].variance == pytest.approx(node.readout.net.variance_mm2 / 1e6)
+    node.destroy_node()
+
+
 def test_inference_node_fuses_the_tracker_only_when_told_the_container(graph, tiny_model):
     from audio_pouring.nodes.inference_node import InferenceNode
 
@@ -272,7 +308,24 @@ def test_spectrogram_node_diagnostics_warn_once_its_audio_stops(graph):
     # a microphone that died: said in /diagnostics, not first by an aborted pour
     spin_until(ex, lambda: probe.status['spectrogram_node'][0] == WARN, timeout=5)
     assert probe.status['spectrogram_node'][1].startswith('no audio for')
+    assert probe.hardware['spectrogram_node'] == 'none'  # it drives no device
     node.destroy_node()
+
+
+def test_the_simulated_devices_say_so_in_their_diagnostics(graph):
+    from audio_pouring.nodes.fake_arm_node import FakeArmNode
+    from audio_pouring.nodes.fake_mic_node import FakeMicNode
+
+    ex, probe = graph
+    nodes = [FakeArmNode(), FakeMicNode()]
+    for node in nodes:
+        ex.add_node(node)
+    spin_until(ex, lambda: {'fake_arm_node', 'fake_mic_node'} <= set(probe.hardware), timeout=5)
+    assert probe.hardware['fake_arm_node'] == 'simulated UR5'
+    assert probe.hardware['fake_mic_node'] == 'simulated microphone'
+    for node in nodes:
+        ex.remove_node(node)
+        node.destroy_node()
 
 
 def test_pour_recorder_node_under_a_namespace_still_hears_the_absolute_diagnostics(graph):

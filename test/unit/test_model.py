@@ -85,6 +85,19 @@ def test_ensemble_is_the_mean_of_its_members_and_round_trips(tmp_path):
     assert not torch.allclose(e2.to_mm(y), members[0].to_mm(ys[0]))
 
 
+def test_a_streamed_ensemble_says_how_far_apart_its_members_read():
+    members = [_model('lstm', seed) for seed in range(3)]
+    frame = np.random.default_rng(0).normal(-45, 25, 257).astype(np.float32)
+    alone = [StreamingModel(m).step(frame)[0] for m in members]
+    both = StreamingModel(ensemble(members))
+    assert both.step(frame)[0] == pytest.approx(np.mean(alone), abs=1e-3)
+    assert both.variance_mm2 == pytest.approx(np.var(alone, ddof=1), rel=1e-3)
+    assert both.variance_mm2 > 0.0
+    one = StreamingModel(members[0])
+    one.step(frame)
+    assert one.variance_mm2 == 0.0  # one model has no spread: unknown
+
+
 def test_ensemble_of_mismatched_configs_is_refused():
     other = PouringNet(ModelConfig(hidden=64, norm_mean=tuple([-40.0] * 257)))
     with pytest.raises(ModelConfigError, match=r"differ in \['hidden', 'norm_std'\]"):
