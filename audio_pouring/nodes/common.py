@@ -45,6 +45,10 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 SENSOR_QOS = qos_profile_sensor_data
+# joint_states as ros2_control's joint_state_broadcaster publishes it (reliable, keep last
+# 10): a reliable reader (robot_state_publisher, MoveIt) hears no best-effort writer, while
+# the best-effort readers here hear either
+JOINT_STATES_QOS = RELIABLE_QOS
 # Replays and tests: reliable, and transient-local so that a reader the writer
 # has matched before the reader has matched the writer (discovery is not
 # symmetric; under load the gap was ~0.8 s) still gets what was sent meanwhile.

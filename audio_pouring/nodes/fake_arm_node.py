@@ -21,11 +21,11 @@ from trajectory_msgs.msg import JointTrajectory
 from .common import declare
 from .common import Diagnostics
 from .common import joint_limits_reason
+from .common import JOINT_STATES_QOS
 from .common import LATCHED_QOS
 from .common import OK
 from .common import RELIABLE_QOS
 from .common import run
-from .common import SENSOR_QOS
 from .common import upright_of
 from .common import WARN
 from .messages import joint_state
@@ -51,7 +51,7 @@ class FakeArmNode(Node):
         )
         self.rejected = 0
         self.last_error = ''
-        self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.pub = self.create_publisher(JointState, 'joint_states', JOINT_STATES_QOS)
         # the simulated arm never faults: it is ready from the start
         self.state_pub = self.create_publisher(String, 'arm_state', LATCHED_QOS)
         self.state_pub.publish(String(data=ARM_READY))

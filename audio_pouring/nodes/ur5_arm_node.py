@@ -32,12 +32,12 @@ from .common import declare
 from .common import Diagnostics
 from .common import ERROR
 from .common import joint_limits_reason
+from .common import JOINT_STATES_QOS
 from .common import LATCHED_QOS
 from .common import OK
 from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
-from .common import SENSOR_QOS
 from .common import upright_of
 from .messages import joint_state
 from .messages import trajectory_goal
@@ -60,7 +60,7 @@ class UR5ArmNode(Node):
         self.arm = URArm(self.config(self.p), URLink, self.get_logger())
         self.status = ''
         self.counts = {'rejected_commands': 0, 'ticks': 0}
-        self.pub = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.pub = self.create_publisher(JointState, 'joint_states', JOINT_STATES_QOS)
         self.state_pub = self.create_publisher(String, 'arm_state', LATCHED_QOS)
         self.create_subscription(
             JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS

@@ -312,6 +312,23 @@ def test_spectrogram_node_diagnostics_warn_once_its_audio_stops(graph):
     node.destroy_node()
 
 
+def test_joint_states_reach_a_reliable_reader_as_ros2_controls_do(graph):
+    # robot_state_publisher and MoveIt read joint_states reliably: a best-effort writer
+    # would match none of them
+    from audio_pouring.nodes.fake_arm_node import FakeArmNode
+    from sensor_msgs.msg import JointState
+
+    ex, probe = graph
+    got = []
+    probe.create_subscription(JointState, 'joint_states', got.append, RELIABLE_QOS)
+    node = FakeArmNode()
+    ex.add_node(node)
+    spin_until(ex, lambda: len(got) >= 3, timeout=5)
+    assert list(got[-1].name) == list(UR5)
+    ex.remove_node(node)
+    node.destroy_node()
+
+
 def test_the_simulated_devices_say_so_in_their_diagnostics(graph):
     from audio_pouring.nodes.fake_arm_node import FakeArmNode
     from audio_pouring.nodes.fake_mic_node import FakeMicNode
