@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Where the shipped config and models are: the source tree, or share/ of an install."""
 
 from pathlib import Path

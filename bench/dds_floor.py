@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The floor under the latency bench: the pipeline's two DDS hops with no work in them.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Launch a pour on real hardware: a microphone and a UR5 (README, "A first real pour").
 

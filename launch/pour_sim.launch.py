@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Launch the simulated pour loop on a full ROS 2 install.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 import os
 
 # Deterministic, quiet thread use on a shared 2-core machine.

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Comment and docstring lines as a share of the non-blank lines of Python files.
 

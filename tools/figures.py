@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The README's figures, from bench/results/*.json (written by `make bench`).
 

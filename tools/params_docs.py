@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The README's parameter tables and config/<node>.yaml, generated from nodes/param_specs.py.
 

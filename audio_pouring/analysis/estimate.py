@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 `audio-pouring estimate REC.wav`: run the streaming pipeline over a recording.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 `audio-pouring report`: one recorded pour as a picture, or many as a table.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The arm behind one interface: move toward a goal by a time, or stop now.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 A simulated UR5-like arm: joint speed and acceleration limits and a deadman.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The UR5 through ur_rtde: URLink runs ur_rtde in a child process, URArm drives it.
 

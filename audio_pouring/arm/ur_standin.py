@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 A loopback stand-in for a UR5 controller that the real ur_rtde client drives.
 

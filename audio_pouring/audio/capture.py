@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Microphone capture through sounddevice (PortAudio), without ROS.
 

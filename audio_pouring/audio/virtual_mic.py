@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 A PulseAudio virtual microphone: what is played into it, mic_node hears.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Jazzy rosbag2 files (MCAP) without rosbag2: PyPI `rosbags` reads and writes them.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 A recorded pour (a pour_recorder_node bag), read back for labels, reports and fine-tuning.
 

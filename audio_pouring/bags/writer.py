@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 A rosbag2 (Jazzy, MCAP) writer that a SIGKILL cannot ruin.
 

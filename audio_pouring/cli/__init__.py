@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The `audio-pouring` command: one module per verb, each with add_arguments and main."""
 
 import argparse

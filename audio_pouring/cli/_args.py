@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """What the verbs share: thread counts, argparse types, options given."""
 
 import argparse

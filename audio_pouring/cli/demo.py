@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The simulated closed-loop pour (`make demo`, `audio-pouring demo`).
 

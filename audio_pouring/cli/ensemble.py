@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Combine models trained from different seeds into one model file."""
 
 import datetime

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Run the streaming estimator over a recording."""
 
 from pathlib import Path

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Score models on the held-out synthetic test set."""
 
 from ._args import set_threads

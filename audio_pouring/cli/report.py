@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Plot a recorded pour, or tabulate many."""
 
 HELP = 'plot a recorded pour, or tabulate many (--summary)'

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Score a model on recorded, scale-labelled pours."""
 
 import json

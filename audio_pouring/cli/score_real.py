@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Score a model on real pours laid out as Sound of Water's clips (clips.csv + audio/)."""
 
 import json

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Retry with a doubling back-off: after each failure wait twice as long, up to a cap."""
 
 FIRST_RETRY_S = 0.5

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Container geometry: an axisymmetric inner profile, volume <-> level <-> H_a.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The message contracts of DESIGN.md section 3 that need no ROS: one copy each.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Streaming resampler and STFT framer, with batch twins that they must equal.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 One reading from two: the network's, pulled toward the resonance tracker's.
 

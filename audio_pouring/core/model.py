@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 PouringNet (Liang et al. 2019) and the paper's baselines, plus streaming.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Could a reading be the level? A pour's readings judged as they are counted.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Spike filtering of the network's H_a readings, frame by frame."""
 
 from collections import deque

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The pour's target: H_a in metres, or a volume in mL that a container profile turns into H_a."""
 
 from typing import Optional

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The controller's commands as ros2_control's joint trajectory controller takes them.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The UR5's facts that the controller, both arms and the UR stand-in share: one copy."""
 
 JOINTS = (

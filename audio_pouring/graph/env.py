@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The environment every ROS process of a test, demo or benchmark gets.
 

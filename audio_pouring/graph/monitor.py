@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Watch and drive a node graph from this process: the monitor node, a pour's record, a session.
 

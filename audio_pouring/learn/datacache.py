@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Simulated data sets cached on disk as one .npz each (frames as float16 dB).
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 `audio-pouring evaluate`: the held-out synthetic test set, scored like the paper.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Fine-tuning on a user's own recorded pours (`audio-pouring train --bags`).
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Fine-tune PouringNet on real SoW pours (weak label) mixed with simulated ones.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The real-audio score: how the streaming readings track SoW's real pours.
 

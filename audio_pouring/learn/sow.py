@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The Sound of Water clips (as ../shared/data/sow_train lays them out) and weak labels.
 

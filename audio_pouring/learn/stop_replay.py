@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The stop decision on real recordings: each clip replayed through the nodes' code.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The synthetic bars on evaluate.py's held-out set, by the batch path.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 `audio-pouring train`: fit PouringNet (or a baseline) on simulated pours.
 

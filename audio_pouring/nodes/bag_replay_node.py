@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 bag_replay_node: replays topics of a Jazzy bag, in real time or faster.
 

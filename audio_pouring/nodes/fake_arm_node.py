@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 fake_arm_node: the arm interface of ur5_arm_node on a simulated UR5.
 

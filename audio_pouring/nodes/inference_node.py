@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 inference_node: one PouringNet step per spectrogram frame -> air_column.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The ROS side of the message contracts (DESIGN.md section 3): pack and read messages.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 mic_node: a microphone (sounddevice/PortAudio) publishing `audio` like fake_mic_node.
 

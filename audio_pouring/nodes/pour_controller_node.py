@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 pour_controller_node: tilts the source, stops when H_a reaches the target.
 

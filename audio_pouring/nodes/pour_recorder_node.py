@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 pour_recorder_node: every pour, from POURING to DONE or ABORTED, in its own bag.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 spectrogram_node: audio (any rate) -> 16 kHz -> one dB STFT frame per hop.
 

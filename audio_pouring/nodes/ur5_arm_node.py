@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 ur5_arm_node: the arm interface of fake_arm_node on a real UR5, through ur_rtde.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 Liquid flow and level dynamics of one pour into a target container.
 

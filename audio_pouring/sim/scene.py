@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 A pouring scene: the liquid world and its sound, one audio block per step.
 

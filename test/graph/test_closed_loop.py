@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The whole loop, every node in its own process, over real DDS (loopback).
 

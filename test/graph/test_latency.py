@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The latency bench's bookkeeping: which audio chunk completed each spectrogram frame."""
 
 from audio_pouring.core.dsp import DspConfig

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 mic_node on a real capture stream: PortAudio reading a PulseAudio virtual source.
 

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The orchestrator's own care: what a killed node leaves behind on this machine."""
 
 from pathlib import Path

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 ur5_arm_node with the real ur_rtde client, against the loopback UR stand-in.
 

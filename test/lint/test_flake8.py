@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 from ament_flake8.main import main_with_errors
 import pytest
 

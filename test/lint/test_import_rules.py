@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The layout's one-way imports (README, How the code is laid out), checked on the AST."""
 
 import ast

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Packaging: what `ros2 run`, colcon and a pip install rely on."""
 
 import ast

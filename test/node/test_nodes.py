@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Node tests: one node in this process, a fresh context, real DDS loopback."""
 
 import array

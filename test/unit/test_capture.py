@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """Capture's bookkeeping, fed blocks the way PortAudio's callback hands them over."""
 
 import time

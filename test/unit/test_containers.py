@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 from audio_pouring.core import containers as cont
 import numpy as np
 import pytest

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.dsp import resample_batch
 from audio_pouring.core.dsp import Resampler

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The lockstep closed loop (sim/lockstep.py), which the closed-loop bench runs."""
 
 from audio_pouring.core.containers import load_containers

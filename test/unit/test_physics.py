@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 from audio_pouring.core import physics
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.core.physics import ResonanceTracker

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The real-pour score's pieces: the weak label, the folds, the batch path, a real clip."""
 
 import os

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 from dataclasses import replace
 
 from audio_pouring.core import containers as cont

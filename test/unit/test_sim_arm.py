@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The simulated UR5 of fake_arm_node and the lockstep loop: limits and stops."""
 
 from audio_pouring.arm import Upright

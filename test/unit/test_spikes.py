@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The spike filter on H_a readings: spikes go, trends and real changes stay."""
 
 from audio_pouring.core.spikes import SpikeFilter

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """The stop replay: a recorded pour through the nodes' code, its stop scored by the label."""
 
 from dataclasses import replace

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """URArm, the UR5 behind the Arm interface, against a fake URLink: no DDS, no sockets."""
 
 import dataclasses

@@ -1,3 +1,5 @@
+# Copyright 2026 audio_pouring team
+# SPDX-License-Identifier: MIT
 """
 The UR5 stand-in, driven by the real ur_rtde client.
 
