@@ -744,7 +744,10 @@ class URStandInProcess:
 
 def main(argv=None):
     """Serve a stand-in until SIGINT or SIGTERM."""
-    parser = argparse.ArgumentParser(description='Loopback UR5 controller for ur_rtde.')
+    parser = argparse.ArgumentParser(
+        description='Loopback UR5 controller for ur_rtde.',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     parser.add_argument('--host', default='127.0.0.1', help='address to bind every port on')
     args = parser.parse_args(argv)
     # Blocked before any thread starts, so that only sigwait() below receives them.

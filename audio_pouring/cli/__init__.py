@@ -15,6 +15,7 @@ from . import report
 from . import score_bags
 from . import score_real
 from . import train
+from ..core.help_format import HelpFormatter
 
 VERBS = {
     'train': train,
@@ -41,7 +42,9 @@ def build_parser():
     p.add_argument('--version', action='version', version=f'%(prog)s {version()}')
     sub = p.add_subparsers(dest='command', required=True)
     for name, verb in VERBS.items():
-        verb.add_arguments(sub.add_parser(name, help=verb.HELP, description=verb.__doc__))
+        verb.add_arguments(sub.add_parser(
+            name, help=verb.HELP, description=verb.__doc__, formatter_class=HelpFormatter
+        ))
     return p
 
 

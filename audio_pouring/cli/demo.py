@@ -141,9 +141,9 @@ HELP = 'the simulated closed-loop pour, every node its own process'
 
 
 def add_arguments(p):
-    p.add_argument('--container', default='glass')
+    p.add_argument('--container', default='glass', help='a container of config/containers.yaml')
     p.add_argument('--target', type=float, default=0.05, help='target air column H_a (m)')
-    p.add_argument('--png', default='pour_demo.png')
+    p.add_argument('--png', default='pour_demo.png', help='where to draw the pour')
     p.add_argument('--record', metavar='FOLDER', help='record each pour to a bag in FOLDER')
     p.add_argument(
         '--pours', type=int, default=1, help='pour N times, to targets spread +-50 %% around'

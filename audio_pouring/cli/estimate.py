@@ -16,9 +16,9 @@ HELP = 'run the streaming estimator over a recording'
 
 def add_arguments(p):
     p.add_argument('recording', help='a WAV/FLAC/OGG file, any common rate, mono or stereo')
-    p.add_argument('--csv', required=True)
+    p.add_argument('--csv', required=True, help='where to write a row per frame')
     p.add_argument('--plot', help='write a PNG of spectrogram and H_a')
-    p.add_argument('--model', default=str(default_model_path()))
+    p.add_argument('--model', default=str(default_model_path()), help='the model file')
     p.add_argument(
         '--mouth-radius',
         type=mouth_radius_m,

@@ -14,7 +14,7 @@ HELP = 'score a model on recorded, scale-labelled pours'
 
 def add_arguments(p):
     p.add_argument('bags', nargs='+', help='pour_recorder_node bags with a scale')
-    p.add_argument('--model', default=str(default_model_path()))
+    p.add_argument('--model', default=str(default_model_path()), help='the model file')
     p.add_argument('--container', help="the bags' container (default: as recorded)")
     p.add_argument('--json', help='write the figures here')
 

@@ -40,6 +40,7 @@ from .train import MONO_WEIGHT
 from .train import RADIUS_KNOWN
 from ..core.dsp import DspConfig
 from ..core.dsp import frame_end_s
+from ..core.help_format import HelpFormatter
 from ..core.model import ensemble
 from ..core.model import load_model
 from ..core.model import members_of
@@ -286,7 +287,9 @@ def _save(model, nets, out, init, init_trained, clips, steps, at_step, t0, lr, n
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.split('\n\n')[0], formatter_class=HelpFormatter
+    )
     ap.add_argument('--init', default='models/pouringnet_lstm.pt')
     ap.add_argument('--data', required=True, help='the clips, as ../shared/data/sow_train')
     ap.add_argument('--steps', type=int, default=1200)

@@ -42,6 +42,7 @@ from ..core.dsp import spectrogram_db
 from ..core.estimator import ModelReadout
 from ..core.fusion import fuse
 from ..core.fusion import REAL_TRACKER_WEIGHT
+from ..core.help_format import HelpFormatter
 from ..core.model import load_model
 from ..core.physics import ResonanceTracker
 from ..core.plausibility import ABOVE_MARGIN_M
@@ -432,7 +433,9 @@ def table(s: dict) -> str:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.split('\n\n')[0], formatter_class=HelpFormatter
+    )
     ap.add_argument('--model', default=str(real_model_path()))
     ap.add_argument('--data', required=True, help='the clips, as ../shared/data/sow_train')
     ap.add_argument('--folds', help='directory with folds.json and the fold models')

@@ -40,6 +40,7 @@ from ..core.dsp import Resampler
 from ..core.dsp import StftFramer
 from ..core.estimator import ModelReadout
 from ..core.fusion import REAL_TRACKER_WEIGHT
+from ..core.help_format import HelpFormatter
 from ..core.model import load_model
 from ..core.physics import ResonanceTracker
 from ..core.targets import resolve_target
@@ -344,7 +345,9 @@ def model_chooser(path):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.strip().splitlines()[0], formatter_class=HelpFormatter
+    )
     ap.add_argument('--model', required=True, help='a model file, or a folds.json')
     ap.add_argument('--data', required=True, help='a folder with clips.csv and audio/')
     ap.add_argument('--limit', type=int, default=0, help='only the first N clips; 0: all')

@@ -21,6 +21,7 @@ from .evaluate import accuracy_stats
 from .evaluate import PAPER_RANGE_MM
 from .evaluate import scored_mask
 from .evaluate import test_sets
+from ..core.help_format import HelpFormatter
 from ..core.model import load_model
 
 
@@ -67,7 +68,9 @@ def _stats(err, truth):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.split('\n\n')[0], formatter_class=HelpFormatter
+    )
     ap.add_argument('models', nargs='+')
     ap.add_argument('--json')
     args = ap.parse_args(argv)

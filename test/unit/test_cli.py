@@ -312,3 +312,54 @@ def test_version_is_the_installed_one_and_steps_0_is_refused_before_any_work(cap
             main([verb, '--steps', '0', '--out', str(tmp_path / 'm.pt')])
         assert exit_.value.code == 2 and 'must be 1 or more' in capsys.readouterr().err
     assert not (tmp_path / 'm.pt').exists()
+
+
+def _options_help(verb):
+    """{dest: (default, help as --help prints it)} of a verb's options."""
+    from audio_pouring.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == 'command').choices[verb]
+    fmt = sub._get_formatter()
+    return {
+        a.dest: (a.default, fmt._expand_help(a) if a.help else '')
+        for a in sub._actions if a.option_strings and a.dest != 'help'
+    }
+
+
+def test_help_shows_each_default_a_user_could_pass():
+    opts = _options_help('train')
+    assert opts['seed'][1].endswith('(default: 0)') and opts['threads'][1].endswith('(default: 2)')
+    assert '(default' not in opts['out'][1]  # required: it has none
+    assert 'default: glass' in _options_help('demo')['container'][1]
+
+
+@pytest.mark.parametrize('verb, function', [
+    ('train', 'audio_pouring.learn.train:train'),
+    ('finetune', 'audio_pouring.learn.finetune:finetune'),
+])
+def test_help_says_the_defaults_the_training_functions_have(verb, function):
+    # these options pass only when given (cli._args.given): the function's default is the
+    # one that runs, and the help must say that one
+    import importlib
+    import inspect
+    import re
+
+    module, name = function.split(':')
+    params = inspect.signature(getattr(importlib.import_module(module), name)).parameters
+    verb_module = importlib.import_module(f'audio_pouring.cli.{verb}')
+    checked = 0
+    for dest, (_, text) in _options_help(verb).items():
+        if dest not in verb_module.OPTIONAL:
+            continue
+        said = re.search(r'\(default:? ([^)]*)\)', text)
+        real = params[dest].default
+        if real is None:  # nothing to say but what None means
+            continue
+        assert said, f'{verb} --{dest}: its help does not say its default {real!r}'
+        value = said.group(1)
+        if isinstance(real, str):
+            assert value == real, (dest, value, real)
+        else:
+            assert float(value) == pytest.approx(float(real)), (dest, value, real)
+        checked += 1
+    assert checked >= 3
