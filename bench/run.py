@@ -472,7 +472,11 @@ def main(argv=None):
     def write(name, res):
         (RESULTS / f'{name}.json').write_text(json.dumps(res, indent=2))
 
+    def started(section):
+        print(f'bench: {section} ...', flush=True)  # sections run for minutes
+
     if 'perception' in todo:  # first, while nothing else runs
+        started('perception')
         res = perception(model)
         write('perception', res)
         print(
@@ -490,12 +494,14 @@ def main(argv=None):
         # (it lives in ../shared beside a source checkout, not in the package)
         print(f'real recording: {REAL_RECORDING} not found; real_audio.json left as it was')
     elif 'real' in todo:
+        started('real')
         real = score_known_pour(REAL_RECORDING, REAL_POUR_S, model_path)
         write('real_audio', real)
         print('real recording:', json.dumps(real))
     if 'real_pours' in todo and not (SOW_TRAIN / 'clips.csv').is_file():
         print(f'real pours: {SOW_TRAIN} not found; real.json left as it was')
     elif 'real_pours' in todo:
+        started('real_pours')
         res = real_pours(shipped=model_path)
         write('real', res)
         print(
@@ -507,6 +513,7 @@ def main(argv=None):
             f" mm, {res['stop_replay']['aborts']} aborts"
         )
     if 'accuracy' in todo:
+        started('accuracy')
         from audio_pouring.learn.evaluate import evaluate
         from tools.model_card import write_card
 
@@ -517,20 +524,25 @@ def main(argv=None):
         evaluate(models, out=RESULTS / 'accuracy.json')
         print(f'model card -> {write_card(model_path.parent, RESULTS / "accuracy.json")}')
     if 'closed_loop' in todo:
+        started('closed_loop')
         cl = closed_loop(model, load_containers(default_containers_file()))
         write('closed_loop', cl)
         print(json.dumps({k: cl[k] for k in ('compensated', 'uncompensated')}, indent=1))
     if 'faults' in todo:
+        started('faults')
         from .faults import campaign
 
         summary, recs = campaign(model, load_containers(default_containers_file()))
         write('faults', {**summary, 'per_pour': recs})
         print(json.dumps({k: v for k, v in summary.items() if k != 'by_fault'}))
     if 'latency' in todo:
+        started('latency')
         write('latency', latency())
     if 'mic' in todo:
+        started('mic')
         write('mic_latency', mic_latency())
     if 'ur5' in todo:
+        started('ur5')
         write('ur5_loop', ur5_loop())
     return 0
 

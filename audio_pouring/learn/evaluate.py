@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from .datacache import cached
 from ..core.dsp import DspConfig
@@ -120,7 +121,7 @@ def streamed(make, fs, mask=scored_mask):
     make(mouth_radius_m, container_name) builds a fresh streaming estimator for one clip.
     """
     out = []
-    for i in range(len(fs)):
+    for i in tqdm(range(len(fs)), desc='clips', leave=False, mininterval=2.0):
         frames, air, pouring = fs.example(i)
         m = mask(pouring)
         out.append((run_stream(make(float(fs.radii[i]), str(fs.names[i])), frames)[m], air[m]))

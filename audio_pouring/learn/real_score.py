@@ -34,6 +34,7 @@ import time
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from . import sow
 from ..core.dsp import DspConfig
@@ -357,7 +358,7 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
     else:
         models, folds = {None: model}, None
     recs, ungated, network = [], [], []
-    for c in clips:
+    for c in tqdm(clips, desc='real clips', leave=False, mininterval=2.0):
         m = model_for(models, folds, c.container)
         f = frames[c.item]
         ha, p = network_outputs(m, f, c.mouth_radius_m)

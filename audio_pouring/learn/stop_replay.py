@@ -25,6 +25,7 @@ from pathlib import Path
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 from .real_score import load_folds
 from .sow import load_clips
@@ -264,7 +265,7 @@ def stop_replay(
     container's height) is skipped and counted, with why.
     """
     per_pour, skipped, silent, aborted = [], Counter(), 0, Counter()
-    for clip in clips:
+    for clip in tqdm(clips, desc='stop replay', leave=False, mininterval=2.0):
         model = model_for(clip)
         container = clip.as_container()
         targets = []

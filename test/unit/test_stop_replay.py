@@ -126,3 +126,10 @@ def test_targets_the_node_would_refuse_are_skipped_and_counted(silence, model):
     assert s['skipped'] == {'70%': 1}
     assert s['pours'] == 2
     assert s['by_target']['70%']['pours'] == 0
+
+
+def test_the_replay_shows_its_progress(silence, model, capsys):
+    # the whole set takes minutes: a silent command looks hung
+    stop_replay([silence, silence], lambda clip: model)
+    err = capsys.readouterr().err
+    assert 'stop replay:' in err and '/2 ' in err  # the bar, with the clips in all
