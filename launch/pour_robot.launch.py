@@ -32,6 +32,7 @@ def generate_launch_description():
     weight = ParameterValue(arg('tracker_weight'), value_type=float)
     controller = {
         'container': arg('container'),
+        'containers_file': arg('containers_file'),
         'target_air_column': target,
         'model_path': model[0],
     }
@@ -42,7 +43,11 @@ def generate_launch_description():
                 'arm', default_value='ur_rtde', choices=['ur_rtde', 'ur_driver']
             ),
             DeclareLaunchArgument('device', default_value='', description='input device'),
-            DeclareLaunchArgument('container', description='a profile of containers.yaml'),
+            DeclareLaunchArgument('container', description='a profile of containers_file'),
+            DeclareLaunchArgument(
+                'containers_file', default_value='',
+                description='your measured container profiles (YAML); empty: the shipped ones',
+            ),
             DeclareLaunchArgument('target_air_column', default_value='0.05'),
             DeclareLaunchArgument('model', default_value='pouringnet_lstm_real.pt'),
             DeclareLaunchArgument('tracker_weight', default_value='0.75'),
@@ -53,8 +58,8 @@ def generate_launch_description():
                 package='audio_pouring',
                 executable='inference_node',
                 parameters=[
-                    {'container': arg('container'), 'model_path': model[0],
-                     'tracker_weight': weight}
+                    {'container': arg('container'), 'containers_file': arg('containers_file'),
+                     'model_path': model[0], 'tracker_weight': weight}
                 ],
             ),
             Node(

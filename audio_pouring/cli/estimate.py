@@ -24,6 +24,19 @@ def add_arguments(p):
         type=mouth_radius_m,
         help='container mouth radius (m): adds the physics estimate',
     )
+    p.add_argument(
+        '--container',
+        help='a profile of --containers-file, as inference_node is told it: its mouth, and '
+        'the resonance tracker its height and taper (instead of --mouth-radius)',
+    )
+    p.add_argument(
+        '--containers-file', help='container profiles YAML (default: the shipped ones)'
+    )
+    p.add_argument(
+        '--tracker-weight', type=float, default=0.0,
+        help="the tracker's share in the reading, as inference_node's tracker_weight (a real "
+        'robot: 0.75); needs --container',
+    )
 
 
 def main(args):
@@ -35,6 +48,21 @@ def main(args):
     from ..core.model_config import read_model_config
 
     set_threads(1)
+    container = None
+    if args.container:
+        from ..core.containers import load_containers
+        from ..core.containers import unknown_container
+        from ..resources import default_containers_file
+
+        known = load_containers(args.containers_file or default_containers_file())
+        reason = unknown_container(known, args.container)
+        if reason:
+            raise ValueError(reason)
+        container = known[args.container]
+    if not 0.0 <= args.tracker_weight <= 1.0:
+        raise ValueError(f'--tracker-weight {args.tracker_weight} is outside 0..1')
+    if args.tracker_weight and container is None:
+        raise ValueError('--tracker-weight needs --container: the tracker reads its profile')
     rate = recording_info(args.recording).samplerate
     cfg = read_model_config(args.model)
     warning = band_limit_warning(rate, cfg.dsp.sample_rate)
@@ -48,7 +76,10 @@ def main(args):
             frames.append(f)
             yield r
 
-    stream = stream_readings(args.recording, args.model, args.mouth_radius)
+    stream = stream_readings(
+        args.recording, args.model, args.mouth_radius, container=container,
+        tracker_weight=args.tracker_weight,
+    )
     rows = kept(stream) if args.plot else (r for r, _ in stream)
     n, n_read = write_csv(rows, args.csv)
     print(f'{args.recording}: {n} frames, {n_read} with a reading -> {args.csv}')

@@ -15,6 +15,7 @@ from audio_pouring.graph.processes import NODE_MODULES
 from audio_pouring.graph.processes import pour_graph
 from audio_pouring.nodes.param_specs import NODES
 import pytest
+from tools.launch_nodes import nodes as launch_nodes
 from tools.params_docs import params_yaml
 from tools.params_docs import readme_with_tables
 
@@ -34,28 +35,20 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks():
 
 
 def test_the_launch_file_starts_the_nodes_the_orchestrator_does_with_their_container():
-    # (no `launch` package here: read the file's Node(...) calls)
-    tree = ast.parse((ROOT / 'launch' / 'pour_sim.launch.py').read_text())
-    launched = {}
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, 'id', '') == 'Node':
-            kw = {k.arg: k.value for k in call.keywords}
-            params = kw.get('parameters', ast.List(elts=[]))
-            launched[kw['executable'].value] = {
-                key.value for d in params.elts for key in d.keys
-            }
+    launched = {n.executable: n.parameters for n in launch_nodes(
+        ROOT / 'launch' / 'pour_sim.launch.py', {'container': 'mug'})}
 
     class Started:
         nodes = {}
 
         def start(self, exe, params=None):
-            self.nodes[exe] = set(params or {})
+            self.nodes[exe] = dict(params or {})
 
-    pour_graph(Started(), 'glass')
+    pour_graph(Started(), 'mug')
     assert set(launched) == set(Started.nodes)
     for exe, params in Started.nodes.items():
         if 'container' in params:
-            assert 'container' in launched[exe], exe
+            assert launched[exe].get('container') == 'mug', exe
 
 
 def test_every_imported_ros_package_is_declared_in_package_xml():
@@ -235,30 +228,28 @@ def test_the_license_is_one_across_license_package_xml_and_setup_py():
     assert "license='MIT'" in (ROOT / 'setup.py').read_text()
 
 
-@pytest.mark.parametrize('launch_file', sorted(p.name for p in (ROOT / 'launch').glob('*.py')))
-def test_a_launch_file_starts_nodes_that_exist_with_parameters_they_declare(launch_file):
-    # (no `launch` package here: read its Node(...) calls, and the dicts they pass)
-    tree = ast.parse((ROOT / 'launch' / launch_file).read_text())
-    named = {
-        t.id: a.value for a in ast.walk(tree) if isinstance(a, ast.Assign)
-        for t in a.targets if isinstance(t, ast.Name)
-    }
+# every way a launch file can be taken: its arguments' choices
+LAUNCHES = [
+    ('pour_sim.launch.py', {}),
+    ('pour_robot.launch.py', {'container': 'glass', 'robot_ip': '192.168.1.10'}),
+    ('pour_robot.launch.py', {'container': 'glass', 'arm': 'ur_driver'}),
+]
 
-    def keys(node):
-        node = named.get(node.id, node) if isinstance(node, ast.Name) else node
-        out = set()
-        for k, v in zip(node.keys, node.values) if isinstance(node, ast.Dict) else ():
-            out |= keys(v) if k is None else {k.value}  # (None: a ** of another dict)
-        return out
 
-    started = 0
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, 'id', '') == 'Node':
-            kw = {k.arg: k.value for k in call.keywords}
-            exe = kw['executable'].value
-            assert exe in NODES, f'{launch_file}: no node {exe}'
-            declared = {p.name for p in NODES[exe]}
-            for d in getattr(kw.get('parameters'), 'elts', []):
-                assert keys(d) <= declared, f'{launch_file}: {exe} has no {keys(d) - declared}'
-            started += 1
-    assert started >= 5
+def test_every_launch_file_is_taken_every_way():
+    assert {f for f, _ in LAUNCHES} == {p.name for p in (ROOT / 'launch').glob('*.py')}
+
+
+@pytest.mark.parametrize('launch_file, args', LAUNCHES)
+def test_a_launch_file_starts_nodes_that_exist_with_parameters_they_declare(launch_file, args):
+    started = launch_nodes(ROOT / 'launch' / launch_file, args)
+    for n in started:
+        assert n.package == 'audio_pouring' and n.executable in NODES, n
+        declared = {p.name: p for p in NODES[n.executable]}
+        unknown = set(n.parameters) - set(declared)
+        assert not unknown, (n.executable, unknown)
+        for name, value in n.parameters.items():
+            kind = type(declared[name].default)
+            assert isinstance(value, kind) or (kind is float and isinstance(value, int)), (
+                n.executable, name, value, kind)
+    assert len(started) >= 4  # (with the UR driver, no arm node)

@@ -363,3 +363,14 @@ def test_help_says_the_defaults_the_training_functions_have(verb, function):
             assert float(value) == pytest.approx(float(real)), (dest, value, real)
         checked += 1
     assert checked >= 3
+
+
+def test_estimate_reads_as_a_robot_told_its_container_does(stereo_wav, tmp_path, tiny_model):
+    out = tmp_path / 'told.csv'
+    args = ['estimate', str(stereo_wav), '--csv', str(out), '--model', str(tiny_model)]
+    assert main(args + ['--container', 'glass', '--tracker-weight', '0.75']) == 0
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    assert any(r['physics_mm'] for r in rows)  # the tracker, told the glass, reads too
+    assert main(args + ['--container', 'no_such_cup']) == 2
+    assert main(args + ['--tracker-weight', '0.75']) == 2  # no container: no tracker
