@@ -22,6 +22,22 @@ from launch_ros.substitutions import FindPackageShare
 
 # the UR ROS 2 driver's controller that takes joint trajectories
 DRIVER_TRAJECTORY = '/scaled_joint_trajectory_controller/joint_trajectory'
+# The frames the messages name, placed in TF from where they are (m, in tf_parent):
+# spectrogram_node's `microphone`, and inference_node's `container_mouth`, whose x
+# axis points down into the container (REP 117: a Range measures along +x)
+FRAMES = (('microphone', 'mic', '0.0'), ('container_mouth', 'mouth', '1.5707963'))
+
+
+def static_transform(child, prefix, pitch):
+    """tf2_ros's static_transform_publisher for a frame at launch arguments <prefix>_x/y/z."""
+    arg = LaunchConfiguration
+    xyz = [a for axis in 'xyz' for a in (f'--{axis}', arg(f'{prefix}_{axis}'))]
+    return Node(
+        package='tf2_ros',
+        executable='static_transform_publisher',
+        arguments=xyz + ['--pitch', pitch, '--frame-id', arg('tf_parent'),
+                         '--child-frame-id', child],
+    )
 
 
 def generate_launch_description():
@@ -51,6 +67,14 @@ def generate_launch_description():
             DeclareLaunchArgument('target_air_column', default_value='0.05'),
             DeclareLaunchArgument('model', default_value='pouringnet_lstm_real.pt'),
             DeclareLaunchArgument('tracker_weight', default_value='0.75'),
+            DeclareLaunchArgument(
+                'tf_parent', default_value='base_link', description='where mic_*/mouth_* are'
+            ),
+            *(
+                DeclareLaunchArgument(f'{prefix}_{axis}', default_value='0.0')
+                for _, prefix, _ in FRAMES for axis in 'xyz'
+            ),
+            *(static_transform(*frame) for frame in FRAMES),
             Node(package='audio_pouring', executable='mic_node',
                  parameters=[{'device': arg('device')}]),
             Node(package='audio_pouring', executable='spectrogram_node'),

@@ -27,6 +27,7 @@ class LaunchNode:
     executable: str
     parameters: dict = field(default_factory=dict)
     remappings: dict = field(default_factory=dict)
+    arguments: list = field(default_factory=list)
 
 
 def _resolve(value, args):
@@ -98,10 +99,11 @@ def _stand_ins(declared):
             return not super().holds(args)
 
     class Node:
-        def __init__(self, package, executable, parameters=(), remappings=(), condition=None,
-                     **_):
+        def __init__(self, package, executable, parameters=(), remappings=(), arguments=(),
+                     condition=None):
             self.package, self.executable = package, executable
             self.parameters, self.remappings, self.condition = parameters, remappings, condition
+            self.arguments = arguments
 
     def LaunchDescription(actions):  # noqa: N802 (the class it stands in for)
         return list(actions)
@@ -156,5 +158,6 @@ def nodes(path, args: dict) -> list:
         for d in a.parameters:
             params.update({k: _resolve(v, args) for k, v in d.items()})
         remaps = {_resolve(k, args): _resolve(v, args) for k, v in a.remappings}
-        out.append(LaunchNode(a.package, a.executable, params, remaps))
+        argv = [str(_resolve(v, args)) for v in a.arguments]
+        out.append(LaunchNode(a.package, a.executable, params, remaps, argv))
     return out

@@ -93,12 +93,13 @@ def test_a_first_pour_as_the_readme_takes_it(tmp_path):
             'robot_ip': arm.host, 'device': 'pulse', 'containers_file': str(own),
             'container': 'my_glass', 'target_air_column': str(target),
         })
-        assert [n.executable for n in launched] == [
+        ours = [n for n in launched if n.package == 'audio_pouring']  # (and tf2_ros's)
+        assert [n.executable for n in ours] == [
             'mic_node', 'spectrogram_node', 'inference_node', 'ur5_arm_node',
             'pour_controller_node',
         ]
         with NodeProcesses() as procs:
-            for n in launched:
+            for n in ours:
                 env = {'XDG_RUNTIME_DIR': source.env['XDG_RUNTIME_DIR']}
                 params = {**n.parameters, **SLOW_HOST.get(n.executable, {})}
                 procs.start(n.executable, params, n.remappings or None, env=env)

@@ -243,8 +243,12 @@ def test_every_launch_file_is_taken_every_way():
 @pytest.mark.parametrize('launch_file, args', LAUNCHES)
 def test_a_launch_file_starts_nodes_that_exist_with_parameters_they_declare(launch_file, args):
     started = launch_nodes(ROOT / 'launch' / launch_file, args)
+    depends = {e.text for e in ET.parse(ROOT / 'package.xml').getroot().iter('exec_depend')}
+    others = [n for n in started if n.package != 'audio_pouring']
+    assert {n.package for n in others} <= depends, 'a launched package is not an exec_depend'
+    started = [n for n in started if n.package == 'audio_pouring']
     for n in started:
-        assert n.package == 'audio_pouring' and n.executable in NODES, n
+        assert n.executable in NODES, n
         declared = {p.name: p for p in NODES[n.executable]}
         unknown = set(n.parameters) - set(declared)
         assert not unknown, (n.executable, unknown)
@@ -253,3 +257,22 @@ def test_a_launch_file_starts_nodes_that_exist_with_parameters_they_declare(laun
             assert isinstance(value, kind) or (kind is float and isinstance(value, int)), (
                 n.executable, name, value, kind)
     assert len(started) >= 4  # (with the UR driver, no arm node)
+
+
+def test_the_frames_the_robot_messages_name_are_in_tf():
+    # a Range or an Image in a frame that TF does not know cannot be placed (rviz, MoveIt)
+    args = {'container': 'glass', 'robot_ip': '192.168.1.10', 'mic_z': '0.25'}
+    started = launch_nodes(ROOT / 'launch' / 'pour_robot.launch.py', args)
+    placed = {}
+    for n in started:
+        if n.executable == 'static_transform_publisher':
+            argv = dict(zip(n.arguments[::2], n.arguments[1::2]))
+            placed[argv['--child-frame-id']] = argv
+    named = {
+        p.default for exe in ('spectrogram_node', 'inference_node') for p in NODES[exe]
+        if p.name == 'frame_id'
+    }
+    assert named == {'microphone', 'container_mouth'}
+    assert named <= set(placed), f'not in TF: {named - set(placed)}'
+    mic = placed['microphone']
+    assert mic['--z'] == '0.25' and mic['--frame-id'] == 'base_link'
