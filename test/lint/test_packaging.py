@@ -158,18 +158,42 @@ def test_readme_figures_are_the_recorded_bench_results():
     ), 'regenerate with: python -m tools.figures --write'
 
 
-def test_the_install_holds_the_package_and_no_repository_tooling():
-    # bench/ and tools/ write into the source tree and read ../shared: not installed
-    from importlib.metadata import Distribution
+def installed_package_dir():
+    """
+    Return the installed copy of the package: in `make setup`'s venv, or colcon's install.
+
+    None where there is none apart from the source (colcon build --symlink-install).
+    """
     import sysconfig
 
-    # the install in this prefix, not the egg-info a build leaves in the checkout
-    site = sysconfig.get_paths()['purelib']
-    dist = next(Distribution.discover(name='audio_pouring', path=[site]))
-    installed = {f.as_posix() for f in dist.files if f.suffix == '.py' and f.parts[0] != '..'}
+    from ament_index_python.packages import get_package_prefix
+    from ament_index_python.packages import PackageNotFoundError
+
+    version = sysconfig.get_python_version()
+    sites = [Path(sysconfig.get_paths()['purelib'])]
+    try:
+        sites.append(Path(get_package_prefix('audio_pouring'))
+                     / 'lib' / f'python{version}' / 'site-packages')
+    except (PackageNotFoundError, OSError):  # (OSError: no AMENT_PREFIX_PATH at all)
+        pass
+    for site in sites:
+        pkg = site / 'audio_pouring'
+        if pkg.is_dir() and pkg.resolve() != (ROOT / 'audio_pouring').resolve():
+            return pkg
+    return None
+
+
+def test_the_install_holds_the_package_and_no_repository_tooling():
+    # bench/ and tools/ write into the source tree and read ../shared: not installed
+    pkg = installed_package_dir()
+    if pkg is None:
+        pytest.skip('no installed copy: the package is linked to its source')
+    installed = {p.relative_to(pkg.parent).as_posix() for p in pkg.rglob('*.py')}
     source = {p.relative_to(ROOT).as_posix() for p in (ROOT / 'audio_pouring').rglob('*.py')}
-    assert not {f for f in installed if f.split('/')[0] in ('bench', 'tools', 'test')}
+    assert not any((pkg.parent / name / '__init__.py').is_file() for name in ('bench', 'tools'))
     assert installed == source, f'stale install (`make setup`): {sorted(installed ^ source)}'
+    stale = [f for f in sorted(source) if (pkg.parent / f).read_bytes() != (ROOT / f).read_bytes()]
+    assert not stale, f'stale install (`make setup`): {stale}'
 
 
 # Each third-party module the package imports: its rosdep key (as in ros/rosdistro's
