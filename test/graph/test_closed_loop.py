@@ -333,6 +333,13 @@ def test_a_node_that_dies_after_the_last_check_fails_the_block_and_keeps_its_log
     with pytest.raises(RuntimeError, match=r"\['fake_arm_node'\]"), NodeProcesses() as procs:
         arm = procs.start('fake_arm_node')
         procs.start('fake_mic_node')
+        # both up first: a SIGINT while Python itself still starts exits 1 (under load a CI
+        # run stopped fake_mic_node there, and the block named it too)
+        with Session(procs) as s:
+            s.spin_until(
+                lambda: {'fake_arm_node', 'fake_mic_node'} <= set(s.node.get_node_names()),
+                60.0, 'both nodes in the graph',
+            )
         arm.send_signal(signal.SIGABRT)
         arm.wait(timeout=10)
     assert (procs.workdir / 'fake_arm_node.log').is_file()
