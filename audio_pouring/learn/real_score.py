@@ -263,7 +263,7 @@ def by_tenth(recs, key='reading') -> list:
 
 def label_floor(network_recs, tracker_recs, agree_mm=AGREE_MM) -> dict:
     """
-    How far the label is from the level where two readings built apart agree.
+    Measure how far the label is from the level where two readings built apart agree.
 
     The network (learnt) and the resonance tracker (physics, untrained) err in
     different ways; on frames where they agree within agree_mm, their mean is
