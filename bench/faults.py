@@ -155,7 +155,7 @@ def campaign(model, containers, pours_per_fault=20, seed=0, log=print):
         kind = FAULTS[i % len(FAULTS)]
         c = containers[CONTAINERS[rng.integers(len(CONTAINERS))]]
         target = float(rng.uniform(0.04, min(0.10, c.height - 0.02)))
-        at = float(rng.uniform(0.5, 14.0))  # the pours here are heard ~2-5 s in, stop at ~6-20 s
+        at = float(rng.uniform(0.5, 14.0))  # from before a pour is heard to past most stops
         duration = float(rng.uniform(0.3, 3.0))
         r = pour_with_fault(model, c, target, kind, at, duration, seed=2000 + i)
         recs.append(r)

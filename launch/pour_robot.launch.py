@@ -9,6 +9,7 @@ driver, already running, takes the trajectories instead (ur5_arm_node is not sta
 Then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`.
 """
 
+from audio_pouring.core.fusion import REAL_TRACKER_WEIGHT
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
@@ -66,7 +67,7 @@ def generate_launch_description():
             ),
             DeclareLaunchArgument('target_air_column', default_value='0.05'),
             DeclareLaunchArgument('model', default_value='pouringnet_lstm_real.pt'),
-            DeclareLaunchArgument('tracker_weight', default_value='0.75'),
+            DeclareLaunchArgument('tracker_weight', default_value=str(REAL_TRACKER_WEIGHT)),
             DeclareLaunchArgument(
                 'tf_parent', default_value='base_link', description='where mic_*/mouth_* are'
             ),

@@ -38,7 +38,7 @@ def _resolve(value, args):
     return value.resolve(args) if hasattr(value, 'resolve') else value
 
 
-def _stand_ins(declared):
+def _stand_ins(declared, choices_of):
     """Build modules named as launch and launch_ros, with what this repo's files use."""
 
     class LaunchConfiguration:
@@ -85,7 +85,7 @@ def _stand_ins(declared):
     class DeclareLaunchArgument:
         def __init__(self, name, default_value=None, choices=None, description=''):
             declared[name] = default_value
-            self.name, self.choices = name, choices
+            choices_of[name] = choices
 
     class IfCondition:
         def __init__(self, expr):
@@ -127,13 +127,13 @@ def _stand_ins(declared):
         mod = types.ModuleType(name)
         mod.__dict__.update(attrs)
         modules[name] = mod
-    return modules, Node, DeclareLaunchArgument
+    return modules, Node
 
 
 def nodes(path, args: dict) -> list:
     """Return the LaunchNodes that `path` starts given the launch arguments `args`."""
-    declared = {}
-    modules, node_class, _ = _stand_ins(declared)
+    declared, choices_of = {}, {}
+    modules, node_class = _stand_ins(declared, choices_of)
     saved = {name: sys.modules.get(name) for name in modules}
     sys.modules.update(modules)
     try:
@@ -150,6 +150,9 @@ def nodes(path, args: dict) -> list:
     unknown = set(args) - set(declared)
     if unknown:
         raise KeyError(f'{Path(path).name} declares no {sorted(unknown)}')
+    for name, value in args.items():
+        if choices_of[name] and value not in choices_of[name]:
+            raise ValueError(f'{name}:={value} is not one of {choices_of[name]}')
     out = []
     for a in actions:
         if not isinstance(a, node_class) or (a.condition and not a.condition.holds(args)):

@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-CLIP_LEVEL = 0.999  # |sample| at or above this counts as clipped
+from ..core.contracts import clipped_count
+
 LEVEL_WINDOW_S = 1.0  # s of blocks that level_dbfs is the RMS of
 
 
@@ -201,7 +202,7 @@ class Capture:
             return []
         self.blocks += 1
         self.latencies.append(latency)
-        self.clipped += int(np.count_nonzero(np.abs(heard) >= CLIP_LEVEL))
+        self.clipped += clipped_count(heard)
         self._level.append((now, float(np.mean(mono.astype(np.float64) ** 2))))
         return [Block(mono, adc, latency)]
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from ._args import mouth_radius_m
 from ._args import set_threads
+from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..resources import default_model_path
 
 HELP = 'run the streaming estimator over a recording'
@@ -35,7 +36,7 @@ def add_arguments(p):
     p.add_argument(
         '--tracker-weight', type=float, default=0.0,
         help="the tracker's share in the reading, as inference_node's tracker_weight (a real "
-        'robot: 0.75); needs --container',
+        f'robot: {REAL_TRACKER_WEIGHT}); needs --container',
     )
 
 

@@ -100,6 +100,11 @@ def unpack_audio(msg):
     return samples, rate
 
 
+def clipped_count(samples) -> int:
+    """Count the samples at or beyond CLIPPED_SAMPLE (any shape)."""
+    return int(np.count_nonzero(np.abs(samples) >= CLIPPED_SAMPLE))
+
+
 def sample_refusal(samples) -> str:
     """
     Say why these float samples cannot be heard as audio, or ''.
@@ -113,13 +118,16 @@ def sample_refusal(samples) -> str:
     bad = int(np.count_nonzero(~np.isfinite(samples)))
     if bad:
         return f'{bad} samples are NaN or inf'
-    peak = float(np.max(np.abs(samples))) if samples.size else 0.0
+    if not samples.size:
+        return ''
+    magnitude = np.abs(samples)
+    peak = float(np.max(magnitude))
     if peak > MAX_SAMPLE:
         return (
             f'samples reach {peak:.6g}, beyond the [-1, 1] of float audio '
             '(integer PCM must be scaled: int16 / 32768)'
         )
-    clipped = int(np.count_nonzero(np.abs(samples) >= CLIPPED_SAMPLE))
-    if samples.size and clipped >= CLIPPED_SHARE * samples.size:
+    clipped = int(np.count_nonzero(magnitude >= CLIPPED_SAMPLE))
+    if clipped >= CLIPPED_SHARE * samples.size:
         return f'{100 * clipped / samples.size:.0f} % of the samples clipped: lower the input gain'
     return ''

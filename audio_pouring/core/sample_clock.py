@@ -66,19 +66,22 @@ class RateCheck:
     def __init__(self, rate: float):
         self.rate = rate
         self._chunks = deque()  # (arrival s, samples)
+        self._samples = 0  # in _chunks
 
     def push(self, arrival_s: float, n: int) -> str:
         """Take a chunk of n samples that came at arrival_s; say why the rate is off, or ''."""
         c = self._chunks
         if c and not 0.0 <= arrival_s - c[-1][0] <= GAP_S:
             c.clear()
+            self._samples = 0
         c.append((arrival_s, n))
+        self._samples += n
         while len(c) > 1 and c[1][0] <= arrival_s - RATE_WINDOW_S:
-            c.popleft()
+            self._samples -= c.popleft()[1]
         span = arrival_s - c[0][0]
         if span < 0.75 * RATE_WINDOW_S:
             return ''
-        came = sum(k for _, k in c) - c[0][1]  # the samples that came after the first chunk
+        came = self._samples - c[0][1]  # the samples that came after the first chunk
         if abs(came / span / self.rate - 1.0) <= RATE_TOLERANCE:
             return ''
         return (

@@ -10,7 +10,6 @@ produce no frame and therefore no reading downstream.
 
 import time
 
-import numpy as np
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import Image
@@ -29,7 +28,7 @@ from .common import WARN
 from .messages import pack_spectrogram
 from .param_specs import SPECTROGRAM
 from ..core.contracts import AudioMessageError
-from ..core.contracts import CLIPPED_SAMPLE
+from ..core.contracts import clipped_count
 from ..core.contracts import unpack_audio
 from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
@@ -117,7 +116,7 @@ class SpectrogramNode(Node):
                 self.get_logger().warn(self.band_limit, throttle_duration_sec=2.0)
         self.counts['chunks'] += 1
         self.last_chunk_at = time.monotonic()
-        clipped = int(np.count_nonzero(np.abs(samples) >= CLIPPED_SAMPLE))
+        clipped = clipped_count(samples)
         if clipped:
             self.counts['clipped_samples'] += clipped
             self.get_logger().warn(

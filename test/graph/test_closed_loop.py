@@ -333,8 +333,8 @@ def test_a_node_that_dies_after_the_last_check_fails_the_block_and_keeps_its_log
     with pytest.raises(RuntimeError, match=r"\['fake_arm_node'\]"), NodeProcesses() as procs:
         arm = procs.start('fake_arm_node')
         procs.start('fake_mic_node')
-        # both up first: a SIGINT while Python itself still starts exits 1 (under load a CI
-        # run stopped fake_mic_node there, and the block named it too)
+        # both up first: a node SIGINTed while Python itself still starts exits 1, and the
+        # block would name it beside the arm
         with Session(procs) as s:
             s.spin_until(
                 lambda: {'fake_arm_node', 'fake_mic_node'} <= set(s.node.get_node_names()),

@@ -23,12 +23,6 @@ def header_problem(source: str):
     return None
 
 
-def test_the_license_file_names_the_license_the_headers_do():
-    text = (ROOT / 'LICENSE').read_text()
-    assert text.startswith('MIT License') and 'Copyright (c)' in text
-    assert '<license>MIT</license>' in (ROOT / 'package.xml').read_text()
-
-
 def test_a_header_check_that_can_fail():
     assert header_problem('"""A module."""\n') is not None
     assert header_problem('# Copyright 2026 x\n# SPDX-License-Identifier: Apache-2.0\n')

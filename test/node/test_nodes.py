@@ -747,7 +747,7 @@ def test_ur5_arm_node_limits_and_speed_caps_cannot_be_set_at_run_time(ur5_node):
 
 
 def test_a_namespaced_node_reads_its_shipped_params_file(graph, tiny_model, tmp_path):
-    # keyed by the bare node name, a file was ignored under a namespace: 0.25 read back 0.18
+    # keyed by the bare node name, a params file is ignored under a namespace
     import yaml
 
     from audio_pouring.nodes.pour_controller_node import PourControllerNode
@@ -787,7 +787,7 @@ def test_a_fake_arm_as_a_trajectory_controller_ignores_an_empty_trajectory(graph
 
 
 def test_a_tilt_faster_than_the_stop_can_catch_is_refused(graph, tiny_model):
-    # set at rest to 0.2 rad/s, a pour ended DONE 17.6 mm past its target
+    # set at rest, a tilt faster than the stop can catch ends DONE past its target
     node = _controller(tiny_model)
     result = node.set_parameters([Parameter('tilt_speed', value=0.2)])[0]
     assert not result.successful and node.ctl.cfg.tilt_speed == 0.05

@@ -60,7 +60,7 @@ def _upright(o):
 
 
 def test_a_controller_killed_mid_pour_leaves_the_arm_upright_and_nothing_spilled(model):
-    # stopped, the arm kept pouring: 82 s in the glass, then a spill
+    # an arm stopped while tilted keeps pouring until the container spills
     glass = load_containers(default_containers_file())['glass']
     o = simulate_pour(model, glass, 0.03, seed=1004, faults=_KilledAt(8.0))
     assert o.state == 'POURING'  # (as the dead controller left it)
@@ -68,7 +68,7 @@ def test_a_controller_killed_mid_pour_leaves_the_arm_upright_and_nothing_spilled
 
 
 def test_stereo_taken_for_mono_aborts_upright_and_never_ends_done_past_its_target(model):
-    # 318 of 332 readings above the glass, and a DONE pour 26 mm past its target
+    # heard at twice its rate, the air column reads long: above the glass, and DONE past target
     glass = load_containers(default_containers_file())['glass']
     o = simulate_pour(model, glass, 0.05, seed=1004, faults=_StereoAsMono())
     assert o.state == 'ABORTED' and 'implausible readings' in o.reason
