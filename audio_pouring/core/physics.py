@@ -24,6 +24,7 @@ SPEED_OF_SOUND = 343.0  # m/s at 20 C
 # a pour starts in an empty container (docs/decisions.md, real pours)
 START_WINDOW_MM = 40.0
 G = 9.81  # m/s^2 (local gravity is 9.78-9.83; a scale read with it is off < 0.3 %)
+_DB_TO_LN_POWER = np.log(10.0) / 10.0
 
 
 def speed_of_sound(temp_c: float) -> float:
@@ -76,6 +77,22 @@ def frustum_resonance_hz(air_column_m, mouth_radius_m, taper=0.0, k=1, c=SPEED_O
     x1 = r_surface / taper  # signed: < 0 when the mouth is the narrow end
     theta = _cone_roots(x1 / length, k)
     return c * theta / (2 * np.pi * length)
+
+
+# The tracker runs on every 16 ms frame beside the network: these two are numpy's
+# std and median without their per-call overhead (a third of the tracker's time).
+def _sd(dev):
+    """Root mean square of deviations from the mean (numpy's std, ddof 0)."""
+    return float(np.sqrt(np.dot(dev, dev) / len(dev)))
+
+
+def _median(x):
+    n = len(x)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    p = np.partition(x, (k - 1, k))
+    return 0.5 * float(p[k - 1] + p[k])
 
 
 class ResonanceTracker:
@@ -197,6 +214,7 @@ class ResonanceTracker:
         # Path moves per frame, in grid cells: H_a may fall up to fall_mm, rise up to rise_mm
         self._fall = max(0, int(round(fall_mm / step_mm)))
         self._rise = max(0, int(round(rise_mm / step_mm)))
+        self._floor_mm = float(grid[0])
         self.reset()
 
     @classmethod
@@ -238,26 +256,26 @@ class ResonanceTracker:
         return best
 
     def _peak(self, acc, lo, hi):
-        i = lo + int(np.argmax(acc[lo:hi]))
+        i = lo + int(acc[lo:hi].argmax())
         if 0 < i < len(acc) - 1:
             d = acc[i - 1] - 2 * acc[i] + acc[i + 1]
             shift = 0.5 * (acc[i - 1] - acc[i + 1]) / d if d < 0 else 0.0
         else:
             shift = 0.0
-        return i, float(self.grid_mm[i] + np.clip(shift, -0.5, 0.5) * self.step_mm)
+        return i, float(self.grid_mm[i] + min(0.5, max(-0.5, shift)) * self.step_mm)
 
     def step(self, frame_db: np.ndarray):
         frame_db = np.asarray(frame_db, float)
-        if np.max(frame_db) < self.min_level_db:
+        if frame_db.max() < self.min_level_db:
             return None
-        level = 10.0 * np.log10(np.sum(10.0 ** (frame_db / 10.0)) + 1e-30)
+        level = 10.0 * np.log10(np.exp(frame_db * _DB_TO_LN_POWER).sum() + 1e-30)
         if level < self._silence_db:
             # (near-)digital silence: a recorder not on yet, or a phone's noise gate shut
             # mid-pour; no evidence: coast, once tracking
             if self._h is None:
                 return None
             self._coast += 1
-            self._h = max(self._h + self._v, float(self.grid_mm[0]))
+            self._h = max(self._h + self._v, self._floor_mm)
             return None if self._coast > self.max_coast else self._h
         if self._level is None:
             self._level = level
@@ -276,14 +294,15 @@ class ResonanceTracker:
         else:
             # soft clip: a loud transient counts little more than clip_db, a peak's top stays round
             score = self._comb @ (self.clip_db * np.tanh(np.maximum(white, 0.0) / self.clip_db))
-            sd = score.std()
-            score = (score - score.mean()) / (sd if sd > 1e-9 else 1.0)
+            dev = score - score.sum() / len(score)
+            sd = _sd(dev)
+            score = dev / (sd if sd > 1e-9 else 1.0)
         acc = score if self._acc is None else self.leak * self._moves(self._acc) + score
         self._acc = acc
         self._frames += 1
-        sd = acc.std()
+        sd = _sd(acc - acc.sum() / len(acc))
         sd = sd if sd > 1e-9 else 1.0
-        med = np.median(acc)
+        med = _median(acc)
         g, h_glob = self._peak(acc, 0, len(acc))
         if self._h is None:
             if self._frames < self.warmup:
@@ -298,9 +317,9 @@ class ResonanceTracker:
         if self.rate_cap and self._n > 1:
             # coast no faster than rate_cap x the mean rate since the first reading
             self._v = max(self._v, self.rate_cap * min(0.0, (self._h - self._h0) / self._n))
-        pred = max(self._h + self._v, float(self.grid_mm[0]))
-        lo = int(np.searchsorted(self.grid_mm, pred - self.window_mm))
-        hi = max(lo + 1, int(np.searchsorted(self.grid_mm, pred + self.rise_tol_mm, 'right')))
+        pred = max(self._h + self._v, self._floor_mm)
+        lo = int(self.grid_mm.searchsorted(pred - self.window_mm))
+        hi = max(lo + 1, int(self.grid_mm.searchsorted(pred + self.rise_tol_mm, 'right')))
         i, z = self._peak(acc, lo, hi)
         self.confidence = float((acc[i] - med) / sd)
         far = not lo <= g < hi
@@ -319,5 +338,5 @@ class ResonanceTracker:
             r = z - pred
             self._h = pred + self.alpha * r
             self._v = min(0.0, max(-self.max_rate, self._v + self.beta * r))
-        self._h = max(self._h, float(self.grid_mm[0]))
+        self._h = max(self._h, self._floor_mm)
         return None if self._coast > self.max_coast else self._h

@@ -130,3 +130,10 @@ def test_a_container_that_starts_part_full_is_read_where_it_is():
     glass = Container('glass', ((0.0, 0.03), (0.12, 0.03)))
     tracker = ResonanceTracker.for_container(glass)
     assert _first_reading(tracker, _two_columns(0.07)) == pytest.approx(70.0, abs=2.0)
+
+
+@pytest.mark.parametrize('n', [1, 2, 260, 261])
+def test_tracker_statistics_match_numpys(n):
+    x = np.random.default_rng(n).standard_normal(n)
+    assert physics._median(x) == pytest.approx(np.median(x), abs=1e-12)
+    assert physics._sd(x - x.mean()) == pytest.approx(np.std(x), abs=1e-12)
