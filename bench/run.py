@@ -417,10 +417,11 @@ def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
     clips = sow.load_clips(data)
     frames = real_score.clip_frames(clips)
     w = REAL_TRACKER_WEIGHT
-    lco = real_score.score(None, data, folds_dir, clips=clips, frames=frames, tracker_weight=w)
-    replay = stop_replay.stop_replay(
-        clips, stop_replay.model_chooser(folds_dir / 'folds.json'), tracker_weight=w
-    )
+    readings = {}
+    lco = real_score.score(None, data, folds_dir, clips=clips, frames=frames, tracker_weight=w,
+                           readings=readings)
+    model_for = stop_replay.model_chooser(folds_dir / 'folds.json')
+    replay = stop_replay.stop_replay(clips, model_for, tracker_weight=w)
     keys = ('coverage', 'median_mae_mm', 'mean_mae_mm', 'above_container_share', 'rising_share')
     out = {k: lco[k] for k in keys}
     out['tracker_weight'] = w
@@ -440,6 +441,8 @@ def real_pours(data=SOW_TRAIN, folds_dir=REAL_FOLDS, shipped=None):
             k: {m: v[m] for m in ('pours', 'aborts', 'no_stop', 'median_abs_mm', 'p95_abs_mm')}
             for k, v in replay['by_target'].items()
         },
+        # the same stops on the label itself and on the best of the readers, frame by frame
+        'bounds': stop_replay.reader_bounds(clips, readings, model_for),
     }
     if shipped is not None:
         base = real_score.score(load_model(shipped), data, clips=clips, frames=frames,

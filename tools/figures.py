@@ -129,6 +129,19 @@ def markdown() -> str:
             f'percentile {_f(sr["p95_abs_mm"], ".1f")} mm.',
             '',
         ]
+        bounds = sr.get('bounds')
+        if bounds:
+            lab, best = bounds['label'], bounds['best_reader']
+            out += [
+                'How much of that is the reading: the same stops made on the label itself '
+                f'(what the stop rule alone leaves) have a 95th percentile of '
+                f'{_f(lab["p95_abs_mm"], ".1f")} mm; made on whichever of the network, the '
+                "tracker and the node's blend of them is nearest the label on each frame "
+                '(no rule that picks among these three does better), '
+                f'{_f(best["p95_abs_mm"], ".1f")} mm, '
+                f'median {_f(best["median_abs_mm"], ".1f")} mm.',
+                '',
+            ]
         floor = pours.get('label_floor')
         if floor:
             out += [

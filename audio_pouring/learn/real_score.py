@@ -340,14 +340,15 @@ def load_folds(folds_dir) -> tuple:
 
 
 def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
-          frames=None, physics_cache=None, tracker_weight=0.0) -> dict:
+          frames=None, physics_cache=None, tracker_weight=0.0, readings=None) -> dict:
     """
     Score a model (or per-fold models, folds_dir) on the SoW clips.
 
     Physics readings are gated by the network's presence, as Reading.physics_mm
     is; `physics_ungated` is the tracker on its own. physics_cache: a dict kept
     across calls (the tracker does not depend on the model). tracker_weight > 0:
-    the reading is the fused one, `network` the network's own.
+    the reading is the fused one, `network` the network's own; a `readings` dict
+    is filled with every frame's {network, tracker, fused} per clip.
     """
     if tracker_weight and not physics:
         raise ValueError('a tracker_weight needs the physics readings')
@@ -375,7 +376,10 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
             ungated.append(clip_record(c, f, raw))
         if tracker_weight:
             network.append(clip_record(c, f, r))
-            r = fused_readings(r, raw, tracker_weight, c.as_container())
+            fused = fused_readings(r, raw, tracker_weight, c.as_container())
+            if readings is not None:
+                readings[c.item] = {'network': r, 'tracker': raw, 'fused': fused}
+            r = fused
         recs.append(clip_record(c, f, r, phys, p))
     out = score_records(recs)
     out['tracker_weight'] = tracker_weight

@@ -36,6 +36,7 @@ from ..core.control import PourConfig
 from ..core.control import PourController
 from ..core.control import PourState
 from ..core.control import Stop
+from ..core.dsp import DspConfig
 from ..core.dsp import frame_end_s
 from ..core.dsp import Resampler
 from ..core.dsp import StftFramer
@@ -158,7 +159,6 @@ def replay_targets(
     one at a time would give.
     """
     samples, sr = clip.audio()
-    silent = is_silent(samples)
     dsp = model.cfg.dsp
     resampler = Resampler(sr, dsp.sample_rate)
     framer = StftFramer(dsp)
@@ -166,19 +166,62 @@ def replay_targets(
     readout = ModelReadout(model, clip.mouth_radius_m, tracker=tracker,
                            tracker_weight=tracker_weight)
     readout.reset()  # as the controller's start resets inference_node
-    pours = [_Pour(pour_config(clip, t, cfg)) for t in targets_m]
     n_frames = 0
-    end_us = 0
-    for end_us, chunk in _chunks(samples, sr, chunk_s):
-        live = [p for p in pours if p.pouring]
-        if not live:
-            break
+
+    def heard(chunk):
+        nonlocal n_frames
         readings = []
         for frame in framer.push(resampler.push(chunk)):
             ha_mm, _ = readout.step(frame)
             heard_at = float(frame_end_s(n_frames, dsp, resampler.delay_s))
             readings.append((heard_at, None if ha_mm is None else ha_mm / 1e3))
             n_frames += 1
+        return readings
+
+    return _control(clip, samples, sr, heard, targets_m, cfg, chunk_s)
+
+
+def replay_readings(
+    clip, readings_mm, targets_m, cfg: PourConfig = None, dsp: DspConfig = DspConfig(),
+    chunk_s=CHUNK_S,
+) -> list:
+    """
+    Replay one clip's stop on given per-frame readings (mm, nan: none) in place of its audio's.
+
+    The readings arrive as the nodes would hear them: frame k once the chunk
+    holding its last sample is in. What-if readings (the label itself, a better
+    reader) measure how much of the stop error is the reading's.
+    """
+    samples, sr = clip.audio()
+    if sr != dsp.sample_rate:
+        raise ValueError(f'{clip.item}: {sr} Hz audio, readings of {dsp.sample_rate} Hz frames')
+    readings_mm = np.asarray(readings_mm, float)
+    ready = dsp.hop * np.arange(len(readings_mm)) + dsp.n_fft  # samples in when frame k is out
+    seen, n_frames = 0, 0
+
+    def heard(chunk):
+        nonlocal seen, n_frames
+        seen += len(chunk)
+        out = []
+        while n_frames < len(readings_mm) and ready[n_frames] <= seen:
+            v = readings_mm[n_frames]
+            out.append((float(frame_end_s(n_frames, dsp)), None if np.isnan(v) else v / 1e3))
+            n_frames += 1
+        return out
+
+    return _control(clip, samples, sr, heard, targets_m, cfg, chunk_s)
+
+
+def _control(clip, samples, sr, heard, targets_m, cfg, chunk_s) -> list:
+    """Run a controller per target on the readings heard(chunk) gives, chunk by chunk."""
+    silent = is_silent(samples)
+    pours = [_Pour(pour_config(clip, t, cfg)) for t in targets_m]
+    end_us = 0
+    for end_us, chunk in _chunks(samples, sr, chunk_s):
+        live = [p for p in pours if p.pouring]
+        if not live:
+            break
+        readings = heard(chunk)
         for p in live:
             p.advance(end_us)
             p.hear(end_us, readings)
@@ -255,6 +298,20 @@ def _stats(recs) -> dict:
     return out
 
 
+def _targets(clip, shares, span_m, skipped: Counter) -> list:
+    """(share, target) for each share of the clip's height the node takes; count the rest."""
+    targets = []
+    for share in shares:
+        target, reason = resolve_target(
+            float(share * clip.height_m), 0.0, clip.as_container(), span_m
+        )
+        if reason:
+            skipped[f'{share:.0%}'] += 1
+        else:
+            targets.append((share, target))
+    return targets
+
+
 def stop_replay(
     clips, model_for, shares=TARGET_SHARES, cfg: PourConfig = None, tracker_weight=0.0
 ) -> dict:
@@ -267,16 +324,7 @@ def stop_replay(
     per_pour, skipped, silent, aborted = [], Counter(), 0, Counter()
     for clip in tqdm(clips, desc='stop replay', leave=False, mininterval=2.0):
         model = model_for(clip)
-        container = clip.as_container()
-        targets = []
-        for share in shares:
-            target, reason = resolve_target(
-                float(share * clip.height_m), 0.0, container, model.cfg.span_m
-            )
-            if reason:
-                skipped[f'{share:.0%}'] += 1
-            else:
-                targets.append((share, target))
+        targets = _targets(clip, shares, model.cfg.span_m, skipped)
         if not targets:
             continue
         recs = replay_targets(
@@ -299,6 +347,40 @@ def stop_replay(
         per_pour=per_pour,
     )
     return summary
+
+
+def reader_bounds(clips, readings: dict, model_for, shares=TARGET_SHARES,
+                  cfg: PourConfig = None) -> dict:
+    """
+    Replay the stops on what-if readings: how much of the stop error is the readers'.
+
+    readings: {item: {reader: per-frame mm}}, the readers the node has (network,
+    tracker, fused) and 'fused' among them, as the node publishes it; targets
+    as stop_replay takes them, in model_for(clip)'s span.
+    - label: the reading is the label itself; what the stop rule alone costs
+      (the lead it allows for against what the label says still landed).
+    - best_reader: on each frame the reader nearest the label, none where the
+      fused reading is none: no rule that picks among these readers stops closer.
+    """
+    out = {}
+    for name in ('label', 'best_reader'):
+        recs, skipped = [], Counter()
+        for clip in clips:
+            targets = _targets(clip, shares, model_for(clip).cfg.span_m, skipped)
+            if not targets:
+                continue
+            r = readings[clip.item]
+            label = 1e3 * clip.air_column_m(frame_end_s(np.arange(len(r['fused'])), DspConfig()))
+            if name == 'label':
+                what_if = label
+            else:
+                stack = np.stack(list(r.values()))
+                gap = np.where(np.isnan(stack), np.inf, np.abs(stack - label))
+                what_if = stack[np.argmin(gap, axis=0), np.arange(stack.shape[1])]
+                what_if[np.isnan(r['fused'])] = np.nan
+            recs += replay_readings(clip, what_if, [t for _, t in targets], cfg)
+        out[name] = {k: v for k, v in _stats(recs).items() if k != 'median_mm'}
+    return out
 
 
 def format_summary(s: dict) -> str:

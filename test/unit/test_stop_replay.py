@@ -5,9 +5,13 @@
 from dataclasses import replace
 
 from audio_pouring.core.containers import cylinder
+from audio_pouring.core.dsp import StftFramer
+from audio_pouring.core.estimator import ModelReadout
 from audio_pouring.core.model import load_model
 from audio_pouring.learn.sow import Clip
+from audio_pouring.learn.stop_replay import reader_bounds
 from audio_pouring.learn.stop_replay import replay_clip
+from audio_pouring.learn.stop_replay import replay_readings
 from audio_pouring.learn.stop_replay import replay_targets
 from audio_pouring.learn.stop_replay import stop_error_mm
 from audio_pouring.learn.stop_replay import stop_replay
@@ -133,3 +137,40 @@ def test_the_replay_shows_its_progress(silence, model, capsys):
     stop_replay([silence, silence], lambda clip: model)
     err = capsys.readouterr().err
     assert 'stop replay:' in err and '/2 ' in err  # the bar, with the clips in all
+
+
+def _heard_mm(clip, model):
+    """Read the clip as ModelReadout does, frame by frame: mm, nan for none."""
+    readout = ModelReadout(model, clip.mouth_radius_m)
+    samples, _ = clip.audio()
+    frames = StftFramer(model.cfg.dsp).push(samples)
+    return np.array([np.nan if r is None else r for r, _ in map(readout.step, frames)])
+
+
+def test_readings_replayed_are_the_audio_replayed(poured, model):
+    targets = (0.3 * HEIGHT, 0.7 * HEIGHT)
+    from_audio = replay_targets(poured, model, targets)
+    from_readings = replay_readings(poured, _heard_mm(poured, model), targets)
+    keys = ('outcome', 'stop_time_s', 'error_mm', 'heard_at_stop_mm')
+    assert [[r[k] for k in keys] for r in from_readings] == [
+        [r[k] for k in keys] for r in from_audio
+    ]
+
+
+def test_the_bounds_replay_the_label_and_the_reader_nearest_it(poured, model):
+    heard = _heard_mm(poured, model)
+    off = heard + 30.0  # a reader 30 mm long: never the nearest to the label
+    readings = {poured.item: {'network': off, 'tracker': heard, 'fused': off}}
+    b = reader_bounds([poured], readings, lambda clip: model)
+    # on the label itself, what is left is the stop rule's: a few mm
+    assert b['label']['stops'] == 3 and b['label']['p95_abs_mm'] < 4.0
+    alone = replay_readings(poured, heard, [s * HEIGHT for s in (0.3, 0.5, 0.7)])
+    p95 = np.percentile([abs(r['error_mm']) for r in alone], 95)
+    assert b['best_reader']['p95_abs_mm'] == pytest.approx(p95)
+
+
+def test_readings_of_other_frames_than_the_clips_are_refused(tmp_path, model):
+    path = tmp_path / 'eight_khz.wav'
+    sf.write(path, np.zeros(8000), 8000, subtype='PCM_16')
+    with pytest.raises(ValueError, match='8000 Hz'):
+        replay_readings(_clip(path, HEIGHT, 0.06, 0.06, 1.0), np.zeros(10), [0.05])
