@@ -159,6 +159,8 @@ def clip_record(clip, frames_db, reading_mm, physics_mm=None, presence=None) -> 
         'container': clip.container,
         'material': clip.material,
         'shape': clip.shape,
+        # a bottle's label is a frustum standing in for a neck (label_crude): scored apart
+        'label_kind': 'crude' if clip.crude else 'frustum',
         'height_mm': clip.height_m * 1000.0,
         't': t,
         'frac': np.clip(t / clip.label_duration_s, 0, 1 - 1e-9),
@@ -319,6 +321,7 @@ def score_records(recs) -> dict:
     out['by_container'] = _groups(recs, 'container')
     out['by_material'] = _groups(recs, 'material')
     out['by_shape'] = _groups(recs, 'shape')
+    out['by_label_kind'] = _groups(recs, 'label_kind')
     out['per_clip'] = [
         {k: r[k] for k in PER_CLIP_KEYS}
         for r in recs
@@ -424,7 +427,7 @@ def table(s: dict) -> str:
     tenths = s['by_tenth']
     lines.append('coverage   ' + ' '.join(f'{_fmt(t["coverage"], 0, True):>6}' for t in tenths))
     lines.append('median res ' + ' '.join(f'{_fmt(t["median_residual_mm"]):>6}' for t in tenths))
-    for group in ('by_container', 'by_material', 'by_shape'):
+    for group in ('by_container', 'by_material', 'by_shape', 'by_label_kind'):
         lines.append(f'{group}: clips coverage MAE(median/mean) bias above rising')
         for k, g in s[group].items():
             lines.append(

@@ -70,6 +70,21 @@ def test_the_label_floor_is_measured_only_where_the_two_readings_agree():
     assert floor['median_clip_mae_mm'] == pytest.approx(14.0)
 
 
+def test_a_bottles_crude_label_is_scored_apart(tmp_path):
+    def clip(item, crude):
+        return sow.Clip(item, item, 0.03, 0.07, 0.2, 'cylindrical', 'glass', 0.0, 8.0, 8.0,
+                        crude, tmp_path / f'{item}.flac')
+
+    frames = np.zeros((500, 257))
+    recs = [
+        real_score.clip_record(c, frames, np.full(len(frames), 50.0))
+        for c in (clip('glass', False), clip('bottle', True))
+    ]
+    kinds = real_score.score_records(recs)['by_label_kind']
+    assert {k: g['clips'] for k, g in kinds.items()} == {'crude': 1, 'frustum': 1}
+    assert 'by_label_kind' in real_score.table(real_score.score_records(recs))
+
+
 @needs_sow
 def test_the_folds_hold_every_container_out_once():
     clips = sow.load_clips(SOW_TRAIN)
