@@ -137,7 +137,7 @@ def markdown() -> str:
                 f'(what the stop rule alone leaves) have a 95th percentile of '
                 f'{_f(lab["p95_abs_mm"], ".1f")} mm; made on whichever of the network, the '
                 "tracker and the node's blend of them is nearest the label on each frame "
-                '(no rule that picks among these three does better), '
+                '(the best reading any rule choosing among them could give), '
                 f'{_f(best["p95_abs_mm"], ".1f")} mm, '
                 f'median {_f(best["median_abs_mm"], ".1f")} mm.',
                 '',

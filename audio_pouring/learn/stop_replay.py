@@ -360,7 +360,7 @@ def reader_bounds(clips, readings: dict, model_for, shares=TARGET_SHARES,
     - label: the reading is the label itself; what the stop rule alone costs
       (the lead it allows for against what the label says still landed).
     - best_reader: on each frame the reader nearest the label, none where the
-      fused reading is none: no rule that picks among these readers stops closer.
+      fused reading is none: the best reading any rule choosing among them could give.
     """
     out = {}
     for name in ('label', 'best_reader'):
