@@ -28,6 +28,7 @@ scored beside it.
 """
 
 import argparse
+import hashlib
 import json
 from pathlib import Path
 import time
@@ -59,15 +60,31 @@ AGREE_MM = 5.0  # the network and the tracker within this of each other: they ag
 CACHE = Path.home() / '.cache' / 'audio_pouring' / 'sow_frames.npz'
 
 
+def _cache_key(clip, dsp: DspConfig) -> str:
+    """
+    Name a clip's frames by its audio file (path, size, mtime) and the DSP.
+
+    Not by its item id alone: another folder's clip of the same name, a file
+    re-encoded in place or another DSP must not be served stale frames.
+    """
+    try:
+        st = clip.path.stat()
+    except FileNotFoundError:
+        raise FileNotFoundError(f'{clip.item}: no audio at {clip.path}') from None
+    text = f'{clip.path.resolve()}|{st.st_size}|{st.st_mtime_ns}|{dsp}'
+    return 'f' + hashlib.sha1(text.encode()).hexdigest()[:20]
+
+
 def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
     """{item: (T, bins) float32 dB} for every clip, cached (float16) outside the repo."""
     cache = Path(cache) if cache else None
+    keys = {c.item: _cache_key(c, dsp) for c in clips}
     have = {}
     if cache and cache.is_file():
         with np.load(cache) as z:
             have = {k: z[k] for k in z.files}
-        if all(c.item in have for c in clips):
-            return {c.item: have[c.item].astype(np.float32) for c in clips}
+        if all(k in have for k in keys.values()):
+            return {item: have[k].astype(np.float32) for item, k in keys.items()}
     out = {}
     for c in clips:
         x, sr = c.audio()
@@ -77,7 +94,8 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
     if cache:
         cache.parent.mkdir(parents=True, exist_ok=True)
         # keep the clips cached before: a subset must not replace the whole set
-        np.savez(cache, **{**have, **{k: v.astype(np.float16) for k, v in out.items()}})
+        fresh = {keys[item]: v.astype(np.float16) for item, v in out.items()}
+        np.savez(cache, **{**have, **fresh})
     return out
 
 

@@ -85,6 +85,28 @@ def test_a_bottles_crude_label_is_scored_apart(tmp_path):
     assert 'by_label_kind' in real_score.table(real_score.score_records(recs))
 
 
+def test_cached_frames_are_a_files_not_an_item_names(tmp_path):
+    import soundfile as sf
+
+    def clip(folder, amplitude):
+        (tmp_path / folder).mkdir()
+        path = tmp_path / folder / 'pour_1.flac'
+        sf.write(path, amplitude * np.ones(8000), 16000)
+        return sow.Clip('pour_1', 'cup', 0.06, 0.06, 0.1, 'cylindrical', 'glass', 0.0, 0.5, 0.5,
+                        False, path)
+
+    cache = tmp_path / 'frames.npz'
+    quiet, loud = clip('a', 0.01), clip('b', 0.5)  # the same item id in two folders
+    first = real_score.clip_frames([quiet], cache=cache)['pour_1']
+    second = real_score.clip_frames([loud], cache=cache)['pour_1']
+    assert second.max() > first.max() + 20  # dB: the loud file's frames, not the cached ones
+    again = real_score.clip_frames([quiet], cache=cache)['pour_1']
+    assert np.allclose(again, first, atol=0.1)  # both kept (float16 in the cache)
+    loud.path.unlink()
+    with pytest.raises(FileNotFoundError, match='pour_1: no audio at'):
+        real_score.clip_frames([loud], cache=cache)
+
+
 @needs_sow
 def test_the_folds_hold_every_container_out_once():
     clips = sow.load_clips(SOW_TRAIN)
