@@ -14,6 +14,7 @@ the two ends.
 import csv
 from dataclasses import dataclass
 from pathlib import Path
+import warnings
 
 import numpy as np
 import soundfile as sf
@@ -67,12 +68,28 @@ def _float(v, default=float('nan')) -> float:
         return default
 
 
+GEOMETRY = ('d_top_mm', 'd_bottom_mm', 'net_height_mm', 'duration_s')  # each > 0
+
+
 def load_clips(root) -> list:
-    """Every row of root/clips.csv as a Clip, in file order."""
+    """
+    Every row of root/clips.csv as a Clip, in file order.
+
+    A row without its geometry has no label: it is left out with a warning that
+    names it (a whole split is not lost to one row).
+    """
     root = Path(root)
     clips = []
     with open(root / 'clips.csv', newline='') as f:
-        for row in csv.DictReader(f):
+        for line, row in enumerate(csv.DictReader(f), start=2):
+            bad = [k for k in GEOMETRY if not _float(row.get(k)) > 0]  # (nan > 0 is False)
+            if bad:
+                warnings.warn(
+                    f'{root / "clips.csv"} line {line} ({row.get("item_id")}) left out: '
+                    + ', '.join(f'{k} {row.get(k)!r}' for k in bad) + ' is not a positive number',
+                    stacklevel=2,
+                )
+                continue
             annot = _float(row.get('annot_duration_s'))
             dur = _float(row['duration_s'])
             clips.append(

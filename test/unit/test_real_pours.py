@@ -107,6 +107,16 @@ def test_cached_frames_are_a_files_not_an_item_names(tmp_path):
         real_score.clip_frames([loud], cache=cache)
 
 
+def test_a_clip_without_its_geometry_is_left_out_with_its_line(tmp_path):
+    head = 'item_id,container_id,shape,material,d_top_mm,d_bottom_mm,net_height_mm,duration_s'
+    (tmp_path / 'clips.csv').write_text(
+        f'{head}\na,cup,cylindrical,glass,60,60,100,5.0\nb,cup,cylindrical,glass,60,,100,5.0\n'
+    )
+    with pytest.warns(UserWarning, match=r"line 3 \(b\) left out: d_bottom_mm '' is not a"):
+        clips = sow.load_clips(tmp_path)
+    assert [c.item for c in clips] == ['a']
+
+
 @needs_sow
 def test_the_folds_hold_every_container_out_once():
     clips = sow.load_clips(SOW_TRAIN)
