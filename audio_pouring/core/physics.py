@@ -80,7 +80,7 @@ def frustum_resonance_hz(air_column_m, mouth_radius_m, taper=0.0, k=1, c=SPEED_O
 
 
 # The tracker runs on every 16 ms frame beside the network: these two are numpy's
-# std and median without their per-call overhead (a third of the tracker's time).
+# std and median without the per-call overhead that dominated its frame's cost.
 def _sd(dev):
     """Root mean square of deviations from the mean (numpy's std, ddof 0)."""
     return float(np.sqrt(np.dot(dev, dev) / len(dev)))
