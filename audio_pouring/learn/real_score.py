@@ -4,12 +4,12 @@
 The real-audio score: how the streaming readings track SoW's real pours.
 
 Every clip goes through what the ROS nodes run: core.dsp spectrogram frames
-(16 kHz audio, so the resampler is the identity), the network's H_a and
-P(pour audible) with the presence threshold ("no reading") and the spike
-filter of core.estimator.ModelReadout, and the physics ResonanceTracker. The
-network is run as one batch torch forward over the clip, which equals the
-per-frame StreamingModel to float precision (`check_streaming`), and is ~10x
-faster.
+(of 16 kHz audio: SoW's clips are, others are resampled zero-phase first),
+the network's H_a and P(pour audible) with the presence threshold ("no
+reading") and the spike filter of core.estimator.ModelReadout, and the
+physics ResonanceTracker. The network is run as one batch torch forward over
+the clip, which equals the per-frame StreamingModel to float precision
+(`check_streaming`), and is ~10x faster.
 
 Scored frames: from 0.3 s after the audio starts to 0.3 s before it ends,
 less the clip's lead digital silence (the pour's audio is missing there, not
@@ -18,7 +18,8 @@ scored frames with a reading), MAE and bias of the readings, start and end
 error (mean residual in the first / last second scored), the share of 0.25 s
 steps whose reading rises by > 2 mm, and the share of readings above the
 container's height + 10 mm. Pooled: the same over all frames, the residual
-median and coverage by tenth of the pour, and by container, material, shape.
+median and coverage by tenth of the pour, and by container, material, shape
+and label kind (a bottle's frustum label is crude).
 
 With folds (a directory with folds.json: {container: model file}), each clip
 is read by the model of the fold that held its container out. With a
@@ -28,18 +29,23 @@ scored beside it.
 """
 
 import argparse
+from fractions import Fraction
 import hashlib
 import json
 from pathlib import Path
 import time
+import warnings
 
 import numpy as np
+from scipy import signal
 import torch
 from tqdm import tqdm
 
 from . import sow
+from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
 from ..core.dsp import frame_end_s
+from ..core.dsp import resampling_refusal
 from ..core.dsp import spectrogram_db
 from ..core.estimator import ModelReadout
 from ..core.fusion import fuse
@@ -75,6 +81,25 @@ def _cache_key(clip, dsp: DspConfig) -> str:
     return 'f' + hashlib.sha1(text.encode()).hexdigest()[:20]
 
 
+def _at_rate(clip, x, sr, rate) -> np.ndarray:
+    """
+    Return the clip's samples at the model's rate.
+
+    Zero-phase (resample_poly), as the SoW clips were made from their videos:
+    an offline score keeps the label's time base, with no filter delay.
+    """
+    if sr == rate:
+        return x
+    reason = resampling_refusal(sr, rate)
+    if reason:
+        raise ValueError(f'{clip.item}: {reason}')
+    warning = band_limit_warning(sr, rate)
+    if warning:
+        warnings.warn(f'{clip.item}: {warning}', stacklevel=3)
+    ratio = Fraction(rate, sr)
+    return signal.resample_poly(x, ratio.numerator, ratio.denominator)
+
+
 def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
     """{item: (T, bins) float32 dB} for every clip, cached (float16) outside the repo."""
     cache = Path(cache) if cache else None
@@ -88,9 +113,7 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
     out = {}
     for c in clips:
         x, sr = c.audio()
-        if sr != dsp.sample_rate:
-            raise ValueError(f'{c.item}: {sr} Hz; the SoW clips are {dsp.sample_rate} Hz')
-        out[c.item] = spectrogram_db(x, dsp)
+        out[c.item] = spectrogram_db(_at_rate(c, x, sr, dsp.sample_rate), dsp)
     if cache:
         cache.parent.mkdir(parents=True, exist_ok=True)
         # keep the clips cached before: a subset must not replace the whole set

@@ -117,6 +117,25 @@ def test_a_clip_without_its_geometry_is_left_out_with_its_line(tmp_path):
     assert [c.item for c in clips] == ['a']
 
 
+def test_a_clip_at_another_rate_is_resampled_to_the_models(tmp_path):
+    import soundfile as sf
+
+    t = np.arange(48000) / 48000
+    tone = 0.3 * np.sin(2 * np.pi * 1000.0 * t)  # 1 s at 1 kHz: bin 32 at 16 kHz / 512
+
+    def clip(name, rate):
+        path = tmp_path / f'{name}.flac'
+        sf.write(path, tone[:: 48000 // rate], rate)
+        return sow.Clip(name, 'cup', 0.06, 0.06, 0.1, 'cylindrical', 'glass', 0.0, 1.0, 1.0,
+                        False, path)
+
+    frames = real_score.clip_frames([clip('at16', 16000), clip('at48', 48000)], cache=None)
+    a, b = frames['at16'][2:-2], frames['at48'][2:-2]  # (the ends hold the filter's edges)
+    assert a.shape == b.shape
+    assert np.all(a.argmax(axis=1) == 32) and np.all(b.argmax(axis=1) == 32)
+    assert np.abs(a[:, 32] - b[:, 32]).max() < 0.5  # dB
+
+
 @needs_sow
 def test_the_folds_hold_every_container_out_once():
     clips = sow.load_clips(SOW_TRAIN)
