@@ -205,7 +205,11 @@ class Monitor(Node):
 
     def on_diagnostics(self, msg):
         for st in msg.status:
-            name = st.name.rsplit('/', 1)[-1]  # the node's name, whatever its namespace
+            # /diagnostics is one topic for every namespace: keep this graph's nodes only,
+            # by their bare names
+            node_ns, _, name = st.name.rpartition('/')
+            if (node_ns or '/') != self.get_namespace():
+                continue
             self.diagnostics[name] = (
                 st.level[0] if isinstance(st.level, bytes) else st.level,
                 st.message,

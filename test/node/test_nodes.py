@@ -808,3 +808,22 @@ def test_spectrogram_node_refuses_a_stream_that_comes_at_twice_its_rate(graph):
         node.on_audio(pack_audio(np.repeat(chunk, 2), 44100), sent_s=105.0 + 0.02 * k)
     assert node.counts['rejected'] > 100 and 'interleaved' in node.last_error
     node.destroy_node()
+
+
+def test_the_monitor_keeps_the_diagnostics_of_its_own_namespace(ros):
+    from audio_pouring.graph.monitor import Monitor
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    monitor = Monitor(namespace='robot_a')
+    try:
+        arr = DiagnosticArray(status=[
+            DiagnosticStatus(name='/robot_a/mic_node', message='ours', hardware_id='hw:1'),
+            DiagnosticStatus(name='/robot_b/mic_node', message='theirs', hardware_id='hw:2'),
+            DiagnosticStatus(name='/mic_node', message='the root', hardware_id='hw:3'),
+        ])
+        monitor.on_diagnostics(arr)
+        assert monitor.diagnostics['mic_node'][1] == 'ours'
+        assert monitor.hardware == {'mic_node': 'hw:1'} and monitor.diagnostics_count == {
+            'mic_node': 1}
+    finally:
+        monitor.destroy_node()
