@@ -75,13 +75,20 @@ def load_clips(root) -> list:
     """
     Every row of root/clips.csv as a Clip, in file order.
 
-    A row without its geometry has no label: it is left out with a warning that
+    item_id, container_id and the geometry are required columns; shape,
+    material, annot_duration_s, lead_silence_s and label_crude optional. A row
+    without its geometry has no label: it is left out with a warning that
     names it (a whole split is not lost to one row).
     """
     root = Path(root)
     clips = []
     with open(root / 'clips.csv', newline='') as f:
-        for line, row in enumerate(csv.DictReader(f), start=2):
+        reader = csv.DictReader(f)
+        missing = [k for k in ('item_id', 'container_id', *GEOMETRY)
+                   if k not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f'{root / "clips.csv"} has no column {", ".join(missing)}')
+        for line, row in enumerate(reader, start=2):
             bad = [k for k in GEOMETRY if not _float(row.get(k)) > 0]  # (nan > 0 is False)
             if bad:
                 warnings.warn(
@@ -99,12 +106,12 @@ def load_clips(root) -> list:
                     d_top_m=_float(row['d_top_mm']) / 1000.0,
                     d_bottom_m=_float(row['d_bottom_mm']) / 1000.0,
                     height_m=_float(row['net_height_mm']) / 1000.0,
-                    shape=row['shape'],
-                    material=row['material'],
+                    shape=row.get('shape') or 'unknown',
+                    material=row.get('material') or 'unknown',
                     lead_silence_s=_float(row.get('lead_silence_s'), 0.0),
                     duration_s=dur,
                     label_duration_s=annot if np.isfinite(annot) and annot > 0 else dur,
-                    crude=row.get('label_crude', '0').strip() == '1',
+                    crude=(row.get('label_crude') or '0').strip() == '1',
                     path=root / 'audio' / f"{row['item_id']}.flac",
                 )
             )

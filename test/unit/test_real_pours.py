@@ -115,6 +115,14 @@ def test_a_clip_without_its_geometry_is_left_out_with_its_line(tmp_path):
     with pytest.warns(UserWarning, match=r"line 3 \(b\) left out: d_bottom_mm '' is not a"):
         clips = sow.load_clips(tmp_path)
     assert [c.item for c in clips] == ['a']
+    (tmp_path / 'clips.csv').write_text('item_id,container_id,d_top_mm,duration_s\na,cup,60,5\n')
+    with pytest.raises(ValueError, match='has no column d_bottom_mm, net_height_mm'):
+        sow.load_clips(tmp_path)
+    # only what the label needs: shape and material are optional
+    (tmp_path / 'clips.csv').write_text(
+        'item_id,container_id,d_top_mm,d_bottom_mm,net_height_mm,duration_s\na,cup,60,60,100,5\n'
+    )
+    assert sow.load_clips(tmp_path)[0].material == 'unknown'
 
 
 def test_a_clip_at_another_rate_is_resampled_to_the_models(tmp_path):
