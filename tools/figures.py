@@ -134,7 +134,7 @@ def markdown() -> str:
             lab, best = bounds['label'], bounds['best_reader']
             out += [
                 'How much of that is the reading: the same stops made on the label itself '
-                f'(what the stop rule alone leaves) have a 95th percentile of '
+                '(what the stop rule alone leaves) have a 95th percentile of '
                 f'{_f(lab["p95_abs_mm"], ".1f")} mm; made on whichever of the network, the '
                 "tracker and the node's blend of them is nearest the label on each frame "
                 '(the best reading any rule choosing among them could give), '

@@ -823,7 +823,7 @@ def test_the_monitor_keeps_the_diagnostics_of_its_own_namespace(ros):
         ])
         monitor.on_diagnostics(arr)
         assert monitor.diagnostics['mic_node'][1] == 'ours'
-        assert monitor.hardware == {'mic_node': 'hw:1'} and monitor.diagnostics_count == {
-            'mic_node': 1}
+        assert monitor.hardware == {'mic_node': 'hw:1'}
+        assert monitor.diagnostics_count == {'mic_node': 1}
     finally:
         monitor.destroy_node()

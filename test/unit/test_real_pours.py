@@ -85,7 +85,7 @@ def test_a_bottles_crude_label_is_scored_apart(tmp_path):
     assert 'by_label_kind' in real_score.table(real_score.score_records(recs))
 
 
-def test_cached_frames_are_a_files_not_an_item_names(tmp_path):
+def test_cached_frames_belong_to_the_file_not_the_item_name(tmp_path):
     import soundfile as sf
 
     def clip(folder, amplitude):
