@@ -23,6 +23,7 @@ from audio_pouring.audio.virtual_mic import VirtualSource
 from audio_pouring.cli import main as cli
 from audio_pouring.core.contracts import ARM_READY
 from audio_pouring.core.control import PourConfig
+from audio_pouring.graph.env import loopback_host
 from audio_pouring.graph.monitor import Record
 from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
@@ -86,7 +87,7 @@ def test_a_first_pour_as_the_readme_takes_it(tmp_path):
     target = round(0.5 * clip.height_m, 3)
 
     # step 7: the launch file's nodes, with the README's arguments
-    hosts = (f'127.0.0.{i}' for i in itertools.count(60))
+    hosts = (loopback_host(i) for i in itertools.count(60))
     with VirtualSource(44100) as source, URStandInProcess(next(hosts), q0=START) as arm:
         arm.start()
         launched = nodes(ROOT / 'launch' / 'pour_robot.launch.py', {

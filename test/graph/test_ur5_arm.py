@@ -19,6 +19,7 @@ from audio_pouring.arm import Upright
 from audio_pouring.arm.ur_standin import STOPS
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.core.control import PourConfig
+from audio_pouring.graph.env import loopback_host
 from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
 from audio_pouring.graph.processes import pour_graph
@@ -37,7 +38,7 @@ TOLERANCE_M = 0.008
 OUTLIER_M = 0.025
 
 
-_HOSTS = (f'127.0.0.{i}' for i in itertools.count(20))
+_HOSTS = (loopback_host(i) for i in itertools.count(20))
 
 
 @pytest.fixture
@@ -240,7 +241,7 @@ class _SilentPeer:
 
 @pytest.mark.parametrize('case', ['refused', 'silent_peer'])
 def test_an_unreachable_robot_is_a_clear_error_and_the_node_keeps_ticking(case):
-    host = '127.0.0.250' if case == 'refused' else '127.0.0.251'
+    host = loopback_host(250 if case == 'refused' else 251)
     peer = _SilentPeer(host) if case == 'silent_peer' else None
     try:
         with NodeProcesses() as procs:

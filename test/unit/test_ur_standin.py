@@ -19,6 +19,7 @@ from audio_pouring.arm.ur_standin import STOPS
 from audio_pouring.arm.ur_standin import URStandIn
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.core import ur5
+from audio_pouring.graph.env import loopback_host
 import numpy as np
 import pytest
 
@@ -67,7 +68,7 @@ def lead_speed(receive):
 
 
 def test_connect_and_blocking_movej(connect):
-    arm, receive, control, elapsed = connect('127.0.0.11')
+    arm, receive, control, elapsed = connect(loopback_host(11))
     print(f'receive + control connected in {elapsed * 1e3:.1f} ms')
     assert elapsed < 2.0
     assert np.allclose(receive.getActualQ(), HOME, atol=1e-9)
@@ -98,7 +99,7 @@ def test_connect_and_blocking_movej(connect):
 
 
 def test_async_movej_then_stopj_decelerates_at_a(connect):
-    arm, receive, control, _ = connect('127.0.0.12')
+    arm, receive, control, _ = connect(loopback_host(12))
     goal = HOME + [3.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # cruising for 3 s, until stopJ
     assert control.moveJ(list(goal), 1.0, 4.0, True)
     status = control.getAsyncOperationProgressEx()
@@ -126,7 +127,7 @@ def test_async_movej_then_stopj_decelerates_at_a(connect):
 
 
 def test_new_goal_mid_motion_keeps_velocity_continuous(connect):
-    arm, receive, control, _ = connect('127.0.0.13')
+    arm, receive, control, _ = connect(loopback_host(13))
     assert control.moveJ(list(HOME + [1.0, 0.5, 0, 0, 0, 0]), 1.0, 4.0, True)
     wait_for(lambda: lead_speed(receive) > 0.9, 5.0, 'moving')
     goal = HOME + [0.2, -0.4, 0.3, 0, 0, 0]
@@ -144,7 +145,7 @@ def test_new_goal_mid_motion_keeps_velocity_continuous(connect):
 
 
 def test_protective_stop(connect):
-    arm, receive, control, _ = connect('127.0.0.14')
+    arm, receive, control, _ = connect(loopback_host(14))
     assert control.moveJ(list(HOME + [1.5, 0, 0, 0, 0, 0]), 1.0, 4.0, True)
     wait_for(lambda: lead_speed(receive) > 0.5, 5.0, 'moving')
     start = time.monotonic()
@@ -161,7 +162,7 @@ def test_protective_stop(connect):
     assert np.array_equal(arm.q, halted)
     assert receive.getRuntimeState() == 1 and not control.isProgramRunning()
 
-    dashboard = dashboard_client.DashboardClient('127.0.0.14')
+    dashboard = dashboard_client.DashboardClient(loopback_host(14))
     dashboard.connect()
     dashboard.unlockProtectiveStop()
     dashboard.disconnect()
@@ -173,7 +174,7 @@ def test_protective_stop(connect):
 
 
 def test_link_drops(connect):
-    arm, receive, control, _ = connect('127.0.0.15')
+    arm, receive, control, _ = connect(loopback_host(15))
     assert control.moveJ(list(HOME + [1.5, 0, 0, 0, 0, 0]), 1.0, 4.0, True)
     start = time.monotonic()
     arm.drop_link('reset')
@@ -182,14 +183,14 @@ def test_link_drops(connect):
     print(f"drop_link('reset'): isConnected() False after {latency * 1e3:.1f} ms")
     assert latency < 0.1
     with pytest.raises(RuntimeError):
-        rtde_receive.RTDEReceiveInterface('127.0.0.15')
+        rtde_receive.RTDEReceiveInterface(loopback_host(15))
     wait_for(lambda: not control.isConnected(), 5.0, 'control sees the reset')
     # Before the link is back: RTDEControlInterface's receive thread reconnects by
     # itself if it finds the link up, and a disconnect() racing that can crash.
     receive.disconnect()
     control.disconnect()
     arm.restore_link()
-    _, receive, control, elapsed = connect('127.0.0.15', standin=False)
+    _, receive, control, elapsed = connect(loopback_host(15), standin=False)
     print(f'reconnected in {elapsed * 1e3:.1f} ms')
     assert np.allclose(receive.getActualQ(), arm.q, atol=0.01)
 
@@ -211,7 +212,7 @@ def test_link_drops(connect):
     arm.restore_link()
     wait_for(lambda: receive.getTimestamp() > changed[1], 1.0, 'stream resumes')
     assert control.moveJ(list(HOME), 1.0, 4.0)
-    _, fresh, _ = connect('127.0.0.15', control=False, standin=False)
+    _, fresh, _ = connect(loopback_host(15), control=False, standin=False)
     assert np.allclose(fresh.getActualQ(), HOME, atol=1e-4)
 
 
@@ -222,8 +223,9 @@ def rtde_version_handshake(host):
 
 
 def test_close_frees_ports(connect):
-    arm, receive, _ = connect('127.0.0.16', control=False)
-    with socket.create_connection(('127.0.0.16', ur5.DASHBOARD_PORT), timeout=1.0) as dashboard:
+    host = loopback_host(16)
+    arm, receive, _ = connect(host, control=False)
+    with socket.create_connection((host, ur5.DASHBOARD_PORT), timeout=1.0) as dashboard:
         lines = dashboard.makefile('rb')
         assert lines.readline() == b'Connected: Universal Robots Dashboard Server\n'
         dashboard.sendall(b'quit\n')
@@ -232,23 +234,23 @@ def test_close_frees_ports(connect):
     arm.close()  # with receive still connected
     arm.close()
     wait_for(lambda: not receive.isConnected(), 1.0, 'receive sees the close')
-    with URStandInProcess('127.0.0.16').start():
-        receive = rtde_receive.RTDEReceiveInterface('127.0.0.16')
+    with URStandInProcess(loopback_host(16)).start():
+        receive = rtde_receive.RTDEReceiveInterface(loopback_host(16))
         assert np.allclose(receive.getActualQ(), HOME)
         receive.disconnect()
 
     threads = threading.active_count()
     for _ in range(2):  # in this process too, where nothing holds the GIL against it
-        with URStandIn('127.0.0.16', q0=np.zeros(6)).start() as standin:
-            assert rtde_version_handshake('127.0.0.16') == struct.pack('>HBB', 4, ord('V'), 1)
+        with URStandIn(loopback_host(16), q0=np.zeros(6)).start() as standin:
+            assert rtde_version_handshake(loopback_host(16)) == struct.pack('>HBB', 4, ord('V'), 1)
             standin.drop_link('reset')
             with pytest.raises(ConnectionRefusedError):
-                rtde_version_handshake('127.0.0.16')
+                rtde_version_handshake(loopback_host(16))
             standin.restore_link()
-            assert rtde_version_handshake('127.0.0.16')[2:] == b'V\x01'
+            assert rtde_version_handshake(loopback_host(16))[2:] == b'V\x01'
         assert threading.active_count() == threads
     with pytest.raises(ConnectionRefusedError):
-        rtde_version_handshake('127.0.0.16')
+        rtde_version_handshake(loopback_host(16))
 
 
 def _first_message(link, got, kind, timeout):
@@ -259,11 +261,11 @@ def _first_message(link, got, kind, timeout):
 
 def test_a_command_ur_rtde_refuses_comes_up_the_link_with_its_reason():
     # (a speed above 3.14 rad/s: ur_rtde's moveJ raises ValueError)
-    standin = URStandInProcess('127.0.0.17').start()
-    link = URLink('127.0.0.17')
+    standin = URStandInProcess(loopback_host(17)).start()
+    link = URLink(loopback_host(17))
     try:
         got = []
-        assert _first_message(link, got, 'connected', 30) == ('connected', '127.0.0.17')
+        assert _first_message(link, got, 'connected', 30) == ('connected', loopback_host(17))
         link.send('move', ur5.HOME, 3.5, 1.0, 0.5, 4.0)
         reason = _first_message(link, got, 'error', 10)[1]
         print(reason)
@@ -275,11 +277,11 @@ def test_a_command_ur_rtde_refuses_comes_up_the_link_with_its_reason():
 
 
 def test_a_move_that_hears_nothing_is_stopped_by_the_deadman_which_says_how_long():
-    standin = URStandInProcess('127.0.0.18').start()
-    link = URLink('127.0.0.18')
+    standin = URStandInProcess(loopback_host(18)).start()
+    link = URLink(loopback_host(18))
     try:
         got = []
-        assert _first_message(link, got, 'connected', 30) == ('connected', '127.0.0.18')
+        assert _first_message(link, got, 'connected', 30) == ('connected', loopback_host(18))
         goal = tuple(q + 0.5 for q in ur5.HOME)
         link.send('move', goal, 0.2, 1.0, 0.3, 4.0)  # deadman_timeout 0.3 s, then no beat
         silent = _first_message(link, got, 'deadman', 10)[1]
@@ -295,11 +297,11 @@ def test_a_move_that_hears_nothing_is_stopped_by_the_deadman_which_says_how_long
 def test_a_node_that_stops_reading_the_link_cannot_hold_off_the_deadman():
     # At 500 states/s the pipe filled in 0.33 s, and the child then waited in its
     # send, deadman and all: a move with a 0.6 s deadman ran its whole leg.
-    standin = URStandInProcess('127.0.0.19').start()
-    link = URLink('127.0.0.19', stream_hz=500.0)
+    standin = URStandInProcess(loopback_host(19)).start()
+    link = URLink(loopback_host(19), stream_hz=500.0)
     try:
         got = []
-        assert _first_message(link, got, 'connected', 30) == ('connected', '127.0.0.19')
+        assert _first_message(link, got, 'connected', 30) == ('connected', loopback_host(19))
         goal = tuple(q + 1.0 for q in ur5.HOME)
         sent = time.monotonic()  # the clock the stand-in logs its commands on
         link.send('move', goal, 0.5, 3.0, 0.6, 4.0)  # 2 s of travel
