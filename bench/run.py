@@ -340,9 +340,9 @@ UR5_WARM_UP_TARGET = 0.07  # unscored, as a user's first pour of the day
 
 def ur5_loop(log=print, targets=UR5_TARGETS, host=None):
     """Pour through ur5_arm_node, ur_rtde and the loopback UR stand-in (host: this run's)."""
+    from audio_pouring.arm.ur_standin import loopback_host
     from audio_pouring.arm.ur_standin import URStandInProcess
     from audio_pouring.core.control import PourConfig
-    from audio_pouring.graph.env import loopback_host
     from audio_pouring.graph.monitor import Session
     from audio_pouring.graph.processes import NodeProcesses
     from audio_pouring.graph.processes import pour_graph

@@ -68,6 +68,18 @@ STOPS = (SPEED_STOP, SERVO_STOP, STOPL, STOPJ)
 # The control script answers these at once and keeps reading: the client never waits.
 REALTIME_IDS = frozenset({6, 9, 10, 11, 24, 25, 26, 27, 38, 58})
 _SAFETY_BITS = {NORMAL: 1 << 0, PROTECTIVE_STOP: 1 << 2 | 1 << 10}  # + stopped due to safety
+# ur_rtde's ports are fixed, so a stand-in is told apart by its address: each process
+# (a test run) takes its own 127.a.b.0/24 (Linux routes all of 127/8 to loopback), so
+# two test runs on one machine (make test beside colcon test) do not collide.
+_LOOPBACK_NET = f'127.{1 + os.getpid() % 250}.{1 + os.getpid() // 250 % 250}'
+
+
+def loopback_host(n: int) -> str:
+    """Return this process's loopback address n (1..254): one per stand-in it starts."""
+    if not 1 <= n <= 254:
+        raise ValueError(f'loopback host {n} is outside 1..254')
+    return f'{_LOOPBACK_NET}.{n}'
+
 
 _FORMATS = {'VECTOR6D': ('d', 6), 'VECTOR3D': ('d', 3), 'VECTOR6INT32': ('i', 6),
             'DOUBLE': ('d', 1), 'UINT64': ('Q', 1),

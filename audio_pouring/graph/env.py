@@ -31,19 +31,6 @@ from ..resources import fastdds_loopback_profile
 _domains = (1 + (os.getpid() * 7 + k) % 230 for k in itertools.count())
 
 
-# ur_rtde's ports are fixed, so a UR stand-in is told apart by its address: each run
-# (process) takes its own 127.a.b.0/24 (Linux routes all of 127/8 to loopback), so
-# two test runs on one machine (make test beside colcon test) do not collide.
-_LOOPBACK_NET = f'127.{1 + os.getpid() % 250}.{1 + os.getpid() // 250 % 250}'
-
-
-def loopback_host(n: int) -> str:
-    """Return this run's loopback address n (1..254): one per UR stand-in a test starts."""
-    if not 1 <= n <= 254:
-        raise ValueError(f'loopback host {n} is outside 1..254')
-    return f'{_LOOPBACK_NET}.{n}'
-
-
 def ros_env(domain_id: int = None, workdir: Path = None) -> dict:
     """Return a copy of os.environ set up for an isolated ROS graph on this machine."""
     workdir = Path(workdir or tempfile.mkdtemp(prefix='audio_pouring_ros_'))

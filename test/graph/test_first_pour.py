@@ -18,12 +18,12 @@ import itertools
 import os
 from pathlib import Path
 
+from audio_pouring.arm.ur_standin import loopback_host
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.audio.virtual_mic import VirtualSource
 from audio_pouring.cli import main as cli
 from audio_pouring.core.contracts import ARM_READY
 from audio_pouring.core.control import PourConfig
-from audio_pouring.graph.env import loopback_host
 from audio_pouring.graph.monitor import Record
 from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses

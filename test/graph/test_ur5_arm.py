@@ -16,10 +16,10 @@ import threading
 import time
 
 from audio_pouring.arm import Upright
+from audio_pouring.arm.ur_standin import loopback_host
 from audio_pouring.arm.ur_standin import STOPS
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.core.control import PourConfig
-from audio_pouring.graph.env import loopback_host
 from audio_pouring.graph.monitor import Session
 from audio_pouring.graph.processes import NodeProcesses
 from audio_pouring.graph.processes import pour_graph

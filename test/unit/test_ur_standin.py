@@ -14,12 +14,12 @@ import threading
 import time
 
 from audio_pouring.arm.ur_rtde import URLink
+from audio_pouring.arm.ur_standin import loopback_host
 from audio_pouring.arm.ur_standin import MOVEJ
 from audio_pouring.arm.ur_standin import STOPS
 from audio_pouring.arm.ur_standin import URStandIn
 from audio_pouring.arm.ur_standin import URStandInProcess
 from audio_pouring.core import ur5
-from audio_pouring.graph.env import loopback_host
 import numpy as np
 import pytest
 
