@@ -21,16 +21,26 @@ def segments():
     return {p.name for p in SHM.glob('fastrtps_*') if not p.name.startswith('fastrtps_port')}
 
 
+def segments_of(pid):
+    """Return the participant segments a process has mapped, and their locks."""
+    # by its own memory map, not by what appeared in /dev/shm meanwhile: another test
+    # run on this machine makes and removes segments of its own at the same time
+    maps = Path(f'/proc/{pid}/maps').read_text().splitlines()
+    mine = {Path(line.split()[-1]).name for line in maps if f'{SHM}/fastrtps_' in line}
+    mine = {m for m in mine if not m.startswith('fastrtps_port')}
+    return mine | {f'{m}_el' for m in mine}
+
+
 def test_a_killed_node_leaves_no_shared_memory_behind():
-    before = segments()
     with NodeProcesses() as procs:
         procs.start('spectrogram_node')
+        pid = procs.procs['spectrogram_node'].pid
         deadline = time.monotonic() + 30.0
-        while not segments() - before:
+        while not segments_of(pid):
             assert time.monotonic() < deadline, 'the node made no shared-memory segment'
             procs.check_alive()
             time.sleep(0.05)
-        theirs = segments() - before
+        theirs = segments_of(pid)
         procs.kill('spectrogram_node', signal.SIGKILL)
         assert theirs <= segments()  # SIGKILL left them: Fast DDS could not close them
     assert not theirs & segments()
