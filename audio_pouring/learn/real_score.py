@@ -113,7 +113,9 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
     out = {}
     for c in clips:
         x, sr = c.audio()
-        out[c.item] = spectrogram_db(_at_rate(c, x, sr, dsp.sample_rate), dsp)
+        # at the cache's precision, cached or not: a score must not move with a cache miss
+        frames = spectrogram_db(_at_rate(c, x, sr, dsp.sample_rate), dsp).astype(np.float16)
+        out[c.item] = frames.astype(np.float32)
     if cache:
         cache.parent.mkdir(parents=True, exist_ok=True)
         # keep the clips cached before: a subset must not replace the whole set

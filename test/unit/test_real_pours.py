@@ -101,7 +101,7 @@ def test_cached_frames_belong_to_the_file_not_the_item_name(tmp_path):
     second = real_score.clip_frames([loud], cache=cache)['pour_1']
     assert second.max() > first.max() + 20  # dB: the loud file's frames, not the cached ones
     again = real_score.clip_frames([quiet], cache=cache)['pour_1']
-    assert np.allclose(again, first, atol=0.1)  # both kept (float16 in the cache)
+    assert np.array_equal(again, first)  # both kept; a cache hit reads as the miss did
     loud.path.unlink()
     with pytest.raises(FileNotFoundError, match='pour_1: no audio at'):
         real_score.clip_frames([loud], cache=cache)
