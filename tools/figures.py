@@ -148,7 +148,8 @@ def markdown() -> str:
                 "The label's own error: on the frames where the network and the tracker, one "
                 f'learnt and one not, agree within {_f(floor["agree_mm"], ".0f")} mm '
                 f'({100 * floor["share_of_frames"]:.0f} % of the frames), the label is '
-                f'{_f(floor["median_clip_mae_mm"], ".1f")} mm from their mean (median per clip); '
+                f'{_f(floor["median_clip_mae_mm"], ".1f")} mm from their mean (median per clip; '
+                f'mean {_f(floor.get("mean_clip_mae_mm"), ".1f")}); '
                 f'per frame: median {_f(floor["median_mm"], ".1f")}, 90th percentile '
                 f'{_f(floor["p90_mm"], ".1f")}, 95th {_f(floor["p95_mm"], ".1f")} mm.',
                 '',

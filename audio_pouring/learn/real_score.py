@@ -329,6 +329,7 @@ def label_floor(network_recs, tracker_recs, agree_mm=AGREE_MM) -> dict:
         'agree_mm': agree_mm,
         'share_of_frames': len(v) / frames if frames else None,
         'median_clip_mae_mm': _nanmed(per_clip),
+        'mean_clip_mae_mm': float(np.mean(per_clip)) if per_clip else None,
     }
     for name, q in (('median_mm', 50), ('p90_mm', 90), ('p95_mm', 95)):
         out[name] = float(np.percentile(v, q)) if len(v) else None

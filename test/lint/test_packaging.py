@@ -105,13 +105,13 @@ def test_every_shipped_file_is_installed_to_share():
         assert installed.read_bytes() == f.read_bytes(), f'{installed} is stale: `make setup`'
 
 
-def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly():
+def test_a_resolved_executable_starts_as_a_node_and_stops_cleanly(tmp_path):
     """What `ros2 run audio_pouring spectrogram_node --ros-args ...` does, minus ros2cli."""
     from ament_index_python.packages import get_package_prefix
     from audio_pouring.graph.env import ros_env
     import rclpy
 
-    env = ros_env()
+    env = ros_env(workdir=tmp_path)  # its logs in pytest's tmp, not a new folder each run
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     exe = Path(get_package_prefix('audio_pouring')) / 'lib' / 'audio_pouring' / 'spectrogram_node'
     proc = subprocess.Popen(

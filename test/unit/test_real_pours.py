@@ -63,11 +63,19 @@ def test_the_label_floor_is_measured_only_where_the_two_readings_agree():
     label = np.array([100.0, 90.0, 80.0, 70.0])
     network = {'reading': np.array([110.0, 90.0, np.nan, 50.0]), 'label': label}
     tracker = {'reading': np.array([108.0, 70.0, 80.0, 52.0])}
-    floor = real_score.label_floor([network], [tracker], agree_mm=5.0)
-    # frames 0 and 3 agree (mean 109 and 51: 9 and 19 from the label); 1 and 2 do not
+    # a second clip, agreeing on its one frame 2 mm from the label
+    network2 = {'reading': np.array([40.0, 30.0]), 'label': np.array([42.0, 10.0])}
+    tracker2 = {'reading': np.array([40.0, 60.0])}
+    floor = real_score.label_floor([network, network2], [tracker, tracker2], agree_mm=5.0)
+    # clip 1: frames 0 and 3 agree (mean 109 and 51: 9 and 19 from the label); 1 and 2 do not
     assert floor['share_of_frames'] == 0.5
-    assert floor['median_mm'] == pytest.approx(14.0)
-    assert floor['median_clip_mae_mm'] == pytest.approx(14.0)
+    assert floor['median_mm'] == pytest.approx(9.0)  # of the frames 9, 19 and 2
+    assert floor['median_clip_mae_mm'] == pytest.approx(8.0)  # of the clips' 14 and 2
+    assert floor['mean_clip_mae_mm'] == pytest.approx(8.0)
+    skewed = real_score.label_floor([network, network2, network2],
+                                    [tracker, tracker2, tracker2], agree_mm=5.0)
+    assert skewed['median_clip_mae_mm'] == pytest.approx(2.0)
+    assert skewed['mean_clip_mae_mm'] == pytest.approx(6.0)  # (14 + 2 + 2) / 3
 
 
 def test_a_bottles_crude_label_is_scored_apart(tmp_path):
