@@ -64,6 +64,13 @@ def main(args):
         raise ValueError(f'--tracker-weight {args.tracker_weight} is outside 0..1')
     if args.tracker_weight and container is None:
         raise ValueError('--tracker-weight needs --container: the tracker reads its profile')
+    if args.tracker_weight:
+        from ..core.physics import ResonanceTracker
+
+        unmodelled = ResonanceTracker.unmodelled(container)
+        if unmodelled:
+            print(f'warning: {unmodelled}: --tracker-weight ignored, the network alone',
+                  file=sys.stderr)
     rate = recording_info(args.recording).samplerate
     cfg = read_model_config(args.model)
     warning = band_limit_warning(rate, cfg.dsp.sample_rate)

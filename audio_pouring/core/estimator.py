@@ -112,7 +112,7 @@ class StreamingEstimator:
         self.resampler = Resampler(sample_rate, dsp.sample_rate)
         self.framer = StftFramer(dsp)
         if container is not None:
-            tracker = ResonanceTracker.for_container(container, dsp)
+            tracker = ResonanceTracker.fusable_for(container, dsp)
         else:
             tracker = ResonanceTracker(mouth_radius_m, dsp) if mouth_radius_m else None
         self.readout = ModelReadout(model, mouth_radius_m, spike_mm, tracker, tracker_weight)

@@ -23,6 +23,9 @@ SPEED_OF_SOUND = 343.0  # m/s at 20 C
 # Told the container, the tracker looks for its first reading this far below the top (mm):
 # a pour starts in an empty container (docs/decisions.md, real pours)
 START_WINDOW_MM = 40.0
+# A container this many times wider below its mouth has a neck: its resonance is a
+# Helmholtz-like mode the tracker's tube and cone do not have (a simulated carafe: 158 mm off)
+NECK_RATIO = 1.4
 G = 9.81  # m/s^2 (local gravity is 9.78-9.83; a scale read with it is off < 0.3 %)
 _DB_TO_LN_POWER = np.log(10.0) / 10.0
 
@@ -226,6 +229,25 @@ class ResonanceTracker:
         kwargs.setdefault('taper', (r_mouth - r_bottom) / height)
         kwargs.setdefault('start_window_mm', START_WINDOW_MM)
         return cls(r_mouth, dsp, **kwargs)
+
+    @classmethod
+    def unmodelled(cls, container):
+        """Return why the tracker cannot read this container (a neck), or None."""
+        widest = max(r for _, r in container.profile)
+        if widest > NECK_RATIO * container.mouth_radius:
+            return (
+                f'{container.name} narrows to a neck ({1000 * widest:.0f} mm wide inside, '
+                f'{1000 * container.mouth_radius:.0f} mm at the mouth): the resonance tracker '
+                'models tubes and cones, not a neck'
+            )
+        return None
+
+    @classmethod
+    def fusable_for(cls, container, dsp: DspConfig = DspConfig(), **kwargs):
+        """Return for_container's tracker, or None where it cannot read the container."""
+        if cls.unmodelled(container):
+            return None
+        return cls.for_container(container, dsp, **kwargs)
 
     @property
     def ceiling_mm(self) -> float:

@@ -151,9 +151,11 @@ def readout(model, ha, presence, spike_mm=None) -> np.ndarray:
 
 
 def physics_readings(frames_db: np.ndarray, container) -> np.ndarray:
-    """Return the resonance tracker's readings (mm, nan: none), told the container."""
-    tracker = ResonanceTracker.for_container(container)
+    """Return the resonance tracker's readings (mm, nan: none; all nan for a neck)."""
+    tracker = ResonanceTracker.fusable_for(container)
     out = np.full(len(frames_db), np.nan)
+    if tracker is None:
+        return out
     for i, f in enumerate(frames_db):
         r = tracker.step(f)
         if r is not None:
@@ -177,7 +179,7 @@ def check_streaming(
     model, frames_db: np.ndarray, mouth_radius_m: float, container=None, tracker_weight=0.0
 ) -> float:
     """Largest |difference| (mm) of the batch path's readings from ModelReadout's."""
-    tracker = ResonanceTracker.for_container(container) if tracker_weight else None
+    tracker = ResonanceTracker.fusable_for(container) if tracker_weight else None
     ro = ModelReadout(model, mouth_radius_m, tracker=tracker, tracker_weight=tracker_weight)
     stream = np.array([np.nan if r is None else r for r, _ in map(ro.step, frames_db)])
     batch = readout(model, *network_outputs(model, frames_db, mouth_radius_m))

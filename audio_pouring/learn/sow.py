@@ -36,16 +36,27 @@ class Clip:
     label_duration_s: float  # T of the label
     crude: bool  # bottleneck: the frustum is only a stand-in for the profile
     path: Path
+    neck_height_m: float = float('nan')  # a bottle's (crude): where its neck starts
+    d_neck_m: float = float('nan')
 
     @property
     def mouth_radius_m(self) -> float:
-        return self.d_top_m / 2.0
+        return self.as_container().mouth_radius
 
     def as_container(self) -> Container:
-        """Return the frustum the label assumes, as a controller or tracker is told it."""
-        return Container(
-            self.container, ((0.0, self.d_bottom_m / 2.0), (self.height_m, self.d_top_m / 2.0))
-        )
+        """
+        Return the profile a controller, the network and the tracker are told.
+
+        The label's frustum; for a bottle whose neck is given, the body up to the
+        neck's start and the neck above it: its mouth is the neck's, and the tracker
+        knows it cannot read it (ResonanceTracker.unmodelled).
+        """
+        r_bottom, r_top, r_neck = self.d_bottom_m / 2.0, self.d_top_m / 2.0, self.d_neck_m / 2.0
+        if self.crude and 0.0 < self.neck_height_m < self.height_m and r_neck > 0.0:
+            profile = ((0.0, r_bottom), (self.neck_height_m, r_top), (self.height_m, r_neck))
+        else:
+            profile = ((0.0, r_bottom), (self.height_m, r_top))
+        return Container(self.container, profile)
 
     def audio(self) -> tuple:
         """Read the clip: (samples float64 in [-1, 1], sample rate)."""
@@ -76,7 +87,8 @@ def load_clips(root) -> list:
     Every row of root/clips.csv as a Clip, in file order.
 
     item_id, container_id and the geometry are required columns; shape,
-    material, annot_duration_s, lead_silence_s and label_crude optional. A row
+    material, annot_duration_s, lead_silence_s, label_crude and a bottle's
+    neck_height_mm and d_neck_mm optional. A row
     without its geometry has no label: it is left out with a warning that
     names it (a whole split is not lost to one row).
     """
@@ -113,6 +125,8 @@ def load_clips(root) -> list:
                     label_duration_s=annot if np.isfinite(annot) and annot > 0 else dur,
                     crude=(row.get('label_crude') or '0').strip() == '1',
                     path=root / 'audio' / f"{row['item_id']}.flac",
+                    neck_height_m=_float(row.get('neck_height_mm')) / 1000.0,
+                    d_neck_m=_float(row.get('d_neck_mm')) / 1000.0,
                 )
             )
     return clips

@@ -162,7 +162,7 @@ def replay_targets(
     dsp = model.cfg.dsp
     resampler = Resampler(sr, dsp.sample_rate)
     framer = StftFramer(dsp)
-    tracker = ResonanceTracker.for_container(clip.as_container()) if tracker_weight else None
+    tracker = ResonanceTracker.fusable_for(clip.as_container()) if tracker_weight else None
     readout = ModelReadout(model, clip.mouth_radius_m, tracker=tracker,
                            tracker_weight=tracker_weight)
     readout.reset()  # as the controller's start resets inference_node

@@ -109,7 +109,12 @@ class InferenceNode(Node):
         """Return the tracker for the readout to fuse, told the container (weight > 0)."""
         if not values['tracker_weight']:
             return None
-        return ResonanceTracker.for_container(self.containers[values['container']], self.cfg.dsp)
+        container = self.containers[values['container']]
+        reason = ResonanceTracker.unmodelled(container)
+        if reason:
+            self.get_logger().warning(f'{reason}: tracker_weight ignored, the network alone')
+            return None
+        return ResonanceTracker.for_container(container, self.cfg.dsp)
 
     def validate(self, values):
         values = {**self.p, **values}

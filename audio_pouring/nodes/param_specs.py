@@ -83,8 +83,9 @@ INFERENCE = (
         'tracker_weight',
         0.0,
         "share of the resonance tracker's reading in air_column, the network's the rest; "
-        'needs `container` (the tracker is told its height and taper); 0: the network '
-        f'alone, as the simulator is heard best; {REAL_TRACKER_WEIGHT} on real audio',
+        'needs `container` (the tracker is told its height and taper; a container with a '
+        'neck is read by the network alone); 0: the network alone, as the simulator is heard '
+        f'best; {REAL_TRACKER_WEIGHT} on real audio',
         (0.0, 1.0),
     ),
     Param('frame_id', 'container_mouth', 'frame_id of the air_column Range'),

@@ -264,6 +264,28 @@ def test_inference_node_fuses_the_tracker_only_when_told_the_container(graph, ti
     node.destroy_node()
 
 
+def test_inference_node_reads_a_bottle_by_the_network_alone(graph, tiny_model, tmp_path):
+    from audio_pouring.nodes.inference_node import InferenceNode
+
+    (tmp_path / 'containers.yaml').write_text(
+        'containers:\n'
+        '  carafe: {profile: [[0.0, 0.048], [0.15, 0.048], [0.19, 0.022], [0.25, 0.022]]}\n'
+        '  glass: {profile: [[0.0, 0.03], [0.12, 0.03]]}\n'
+    )
+    node = InferenceNode(parameter_overrides=[
+        Parameter('model_path', value=str(tiny_model)),
+        Parameter('containers_file', value=str(tmp_path / 'containers.yaml')),
+        Parameter('container', value='carafe'),
+        Parameter('tracker_weight', value=0.75),
+    ])
+    assert node.readout.tracker is None  # its neck: the tracker would read it ~160 mm off
+    assert node.set_parameters([Parameter('container', value='glass')])[0].successful
+    assert node.readout.tracker is not None
+    assert node.set_parameters([Parameter('container', value='carafe')])[0].successful
+    assert node.readout.tracker is None
+    node.destroy_node()
+
+
 def test_inference_node_counts_frames_lost_upstream_and_warns(graph, tiny_model):
     from audio_pouring.nodes.common import OK
     from audio_pouring.nodes.common import WARN

@@ -365,7 +365,9 @@ def test_help_says_the_defaults_the_training_functions_have(verb, function):
     assert checked >= 3
 
 
-def test_estimate_reads_as_a_robot_told_its_container_does(stereo_wav, tmp_path, tiny_model):
+def test_estimate_reads_as_a_robot_told_its_container_does(
+    stereo_wav, tmp_path, tiny_model, capsys
+):
     out = tmp_path / 'told.csv'
     args = ['estimate', str(stereo_wav), '--csv', str(out), '--model', str(tiny_model)]
     assert main(args + ['--container', 'glass', '--tracker-weight', '0.75']) == 0
@@ -374,3 +376,11 @@ def test_estimate_reads_as_a_robot_told_its_container_does(stereo_wav, tmp_path,
     assert any(r['physics_mm'] for r in rows)  # the tracker, told the glass, reads too
     assert main(args + ['--container', 'no_such_cup']) == 2
     assert main(args + ['--tracker-weight', '0.75']) == 2  # no container: no tracker
+    (tmp_path / 'bottles.yaml').write_text(
+        'containers:\n  carafe: {profile: [[0.0, 0.048], [0.15, 0.048], [0.25, 0.022]]}\n'
+    )
+    told = ['--container', 'carafe', '--containers-file', str(tmp_path / 'bottles.yaml')]
+    assert main(args + told + ['--tracker-weight', '0.75']) == 0
+    assert 'the network alone' in capsys.readouterr().err
+    with open(out) as f:
+        assert not any(r['physics_mm'] for r in csv.DictReader(f))  # a neck: no tracker

@@ -132,6 +132,20 @@ def test_a_container_that_starts_part_full_is_read_where_it_is():
     assert _first_reading(tracker, _two_columns(0.07)) == pytest.approx(70.0, abs=2.0)
 
 
+def test_the_tracker_is_not_fused_for_a_container_with_a_neck():
+    from audio_pouring.core import containers as cont
+
+    carafe = cont.bottle('carafe', 0.25, 0.048, 0.022, 0.15, 0.19)
+    assert 'neck' in ResonanceTracker.unmodelled(carafe)
+    assert ResonanceTracker.fusable_for(carafe) is None
+    narrowing = cont.tapered('narrowing_cup', 0.11, 0.030, 0.025)  # real container_39's 1.2
+    for c in (cont.cylinder('glass', 0.12, 0.03), cont.tapered('cup', 0.11, 0.024, 0.036),
+              narrowing):
+        assert ResonanceTracker.unmodelled(c) is None
+        assert ResonanceTracker.fusable_for(c).ceiling_mm == pytest.approx(
+            ResonanceTracker.for_container(c).ceiling_mm)
+
+
 @pytest.mark.parametrize('n', [1, 2, 260, 261])
 def test_tracker_statistics_match_numpys(n):
     x = np.random.default_rng(n).standard_normal(n)

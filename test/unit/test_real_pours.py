@@ -93,6 +93,31 @@ def test_a_bottles_crude_label_is_scored_apart(tmp_path):
     assert 'by_label_kind' in real_score.table(real_score.score_records(recs))
 
 
+def test_a_bottle_is_told_its_neck_and_read_by_the_network_alone(tmp_path):
+    from audio_pouring.core.physics import ResonanceTracker
+
+    head = ('item_id,container_id,d_top_mm,d_bottom_mm,net_height_mm,duration_s,label_crude,'
+            'neck_height_mm,d_neck_mm')
+    (tmp_path / 'clips.csv').write_text(
+        f'{head}\nbottle,b,80,80,200,8,1,150,30\nno_neck,b,80,80,200,8,1,,\n'
+        'glass,g,60,60,100,5,0,,\n'
+    )
+    bottle, no_neck, glass = sow.load_clips(tmp_path)
+    assert bottle.as_container().profile == ((0.0, 0.04), (0.15, 0.04), (0.2, 0.015))
+    assert bottle.mouth_radius_m == pytest.approx(0.015)  # the network is told the neck
+    assert bottle.air_column_m(4.0) == pytest.approx(0.1)  # the label stays the frustum
+    assert 'neck' in ResonanceTracker.unmodelled(bottle.as_container())
+    for frustum in (no_neck, glass):
+        assert len(frustum.as_container().profile) == 2
+        assert ResonanceTracker.unmodelled(frustum.as_container()) is None
+    frames = np.random.default_rng(0).normal(-40.0, 5.0, (200, 257))
+    assert np.isnan(real_score.physics_readings(frames, bottle.as_container())).all()
+    net = np.full(200, 120.0)
+    fused = real_score.fused_readings(net, real_score.physics_readings(
+        frames, bottle.as_container()), 0.75, bottle.as_container())
+    assert np.array_equal(fused, net)
+
+
 def test_cached_frames_belong_to_the_file_not_the_item_name(tmp_path):
     import soundfile as sf
 
