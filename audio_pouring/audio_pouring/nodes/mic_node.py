@@ -76,12 +76,14 @@ class MicNode(Node):
             if not self.stamped:
                 self.pub.publish(pack_audio(block.samples, rate))
                 continue
-            # its last sample was captured `latency` before this read; counted on from the
-            # blocks before (SampleClock), a burst of blocks keeps the spacing of their sound
+            # its last sample was captured `latency` before this read (never after it: the
+            # stream clock's estimate can run ahead); counted on from the blocks before
+            # (SampleClock), a burst of blocks keeps the spacing of their sound
             if self.heard is None or self.heard.rate != rate:
                 self.heard = SampleClock(rate)
             now = self.get_clock().now()
-            last = self.heard.push(now.nanoseconds * 1e-9 - block.latency, len(block.samples))
+            heard = now.nanoseconds * 1e-9 - max(block.latency, 0.0)
+            last = self.heard.push(heard, len(block.samples))
             first = Time(nanoseconds=int((last - (len(block.samples) - 1) / rate) * 1e9),
                          clock_type=now.clock_type)
             self.pub.publish(

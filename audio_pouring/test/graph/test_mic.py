@@ -155,7 +155,8 @@ def test_mic_node_stamps_audio_chunks_with_their_capture_time(source):
           f'{np.percentile(np.abs(gaps - block / RATE), 99) * 1e3:.2f} ms; receipt - stamp '
           f'median {np.median(received - stamps) * 1e3:.1f} ms')
     assert np.median(np.abs(gaps - block / RATE)) < 1e-3
-    assert np.all(stamps + block / RATE <= received + 1e-3)
+    ahead = np.max(stamps + (block - 1) / RATE - received)  # the last sample after its block came
+    assert ahead <= 0.0, f'a chunk stamped {ahead * 1e3:.2f} ms after it was received'
     frame_t = np.array([sec(m.header.stamp) for m in frames])
     assert np.all(np.diff(frame_t) > 0)
     assert stamps[0] - 1.0 < frame_t[0] < stamps[-1] + 1.0  # dated from the chunks' stamps
