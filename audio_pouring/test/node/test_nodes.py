@@ -61,6 +61,14 @@ def graph(ros):
     probe.destroy_node()
 
 
+def assert_frames_are_the_batch_dsps(ex, probe, mono, rate):
+    """Wait for spectrogram_node's frames of mono samples at rate: the batch DSP's."""
+    ref = spectrogram_db(Resampler(rate).push(np.asarray(mono, np.float32)))
+    spin_until(ex, lambda: len(probe.frames) >= len(ref))
+    got = np.concatenate([unpack_spectrogram(m, 257) for m in probe.frames])
+    np.testing.assert_allclose(got, ref, atol=1e-3)
+
+
 def test_spectrogram_node_streams_what_the_batch_dsp_computes(graph):
     from audio_pouring.nodes.spectrogram_node import SpectrogramNode
 
@@ -72,10 +80,7 @@ def test_spectrogram_node_streams_what_the_batch_dsp_computes(graph):
     for i in range(0, len(x), 706):
         probe.audio.publish(pack_audio(x[i:i + 706], 44100))
         ex.spin_once(timeout_sec=0.001)
-    ref = spectrogram_db(Resampler(44100).push(x))
-    spin_until(ex, lambda: len(probe.frames) >= len(ref))
-    got = np.concatenate([unpack_spectrogram(m, 257) for m in probe.frames])
-    np.testing.assert_allclose(got, ref, atol=1e-3)
+    assert_frames_are_the_batch_dsps(ex, probe, x, 44100)
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in probe.frames]
     assert np.all(np.diff(stamps) >= 0)
     node.destroy_node()
@@ -99,10 +104,7 @@ def test_spectrogram_node_stamps_audio_chunks_with_their_capture_time(graph):
         stamp = (t0 + Duration(nanoseconds=int(i / 48000 * 1e9))).to_msg()
         pub.publish(pack_audio_chunk(x[i:i + 480], 48000, stamp))
         ex.spin_once(timeout_sec=0.001)
-    ref = spectrogram_db(Resampler(48000).push(x))
-    spin_until(ex, lambda: len(probe.frames) >= len(ref))
-    got = np.concatenate([unpack_spectrogram(m, 257) for m in probe.frames])
-    np.testing.assert_allclose(got, ref, atol=1e-3)
+    assert_frames_are_the_batch_dsps(ex, probe, x, 48000)
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in probe.frames])
     # frame k ends at 16 kHz sample 511 + 256 k of the stream, behind its resampler's delay
     want = t0.nanoseconds * 1e-9 + (511 + 256 * np.arange(len(stamps))) / 16000
@@ -141,11 +143,7 @@ def test_spectrogram_node_reads_audio_common_audio_as_its_info_says(graph):
     for i in range(0, len(stereo), 480):
         send(stereo[i:i + 480])
         ex.spin_once(timeout_sec=0.001)
-    mono = stereo.astype(np.float32).mean(axis=1) / 32768
-    ref = spectrogram_db(Resampler(48000).push(mono))
-    spin_until(ex, lambda: len(probe.frames) >= len(ref))
-    got = np.concatenate([unpack_spectrogram(m, 257) for m in probe.frames])
-    np.testing.assert_allclose(got, ref, atol=1e-3)
+    assert_frames_are_the_batch_dsps(ex, probe, stereo.mean(axis=1) / 32768, 48000)
     info_pub.publish(AudioInfo(channels=1, sample_rate=48000, sample_format='S16LE',
                                coding_format='mp3'))
     spin_until(ex, lambda: node.audio_info.coding_format == 'mp3', timeout=3.0)
