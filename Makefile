@@ -1,6 +1,6 @@
 # Two front doors: `make demo` (the simulated pour) and `make test`.
 # Two packages: audio_pouring/ (Python: the nodes, the core, their tests, bench/, tools/)
-# and audio_pouring_interfaces/ (its Pour action), built here from the PyPI wheels.
+# and audio_pouring_interfaces/ (its action and messages), built here from the PyPI wheels.
 VENV ?= .venv
 PY := $(abspath $(VENV))/bin/python
 PKG := audio_pouring
