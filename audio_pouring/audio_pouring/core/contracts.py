@@ -81,8 +81,7 @@ def unpack_audio(msg):
             f'sample rate (expected e.g. {AUDIO_LABEL.format(rate=44100)!r})'
         )
     rate = int(m.group(1))
-    if not 4000 <= rate <= 384000:
-        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
+    _check_layout(rate, 1)
     samples = (
         np.frombuffer(msg.data, np.float32)
         if isinstance(msg.data, array.array)
@@ -136,10 +135,7 @@ def unpack_audio_common(data, info):
             f'sample_format {info.sample_format!r} is none of {sorted(AUDIO_COMMON_FORMATS)}'
         )
     rate, channels = int(info.sample_rate), int(info.channels)
-    if not 4000 <= rate <= 384000:
-        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
-    if channels < 1:
-        raise AudioMessageError(f'{channels} channels')
+    _check_layout(rate, channels)
     dtype, scale = fmt
     raw = bytes(data)
     frame = np.dtype(dtype).itemsize * channels
@@ -153,10 +149,7 @@ def unpack_audio_common(data, info):
 def unpack_audio_chunk(msg):
     """Return (mono samples float32, rate) of an AudioChunk (interleaved), or raise."""
     rate, channels = int(msg.sample_rate), int(msg.channels)
-    if not 4000 <= rate <= 384000:
-        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
-    if channels < 1:
-        raise AudioMessageError(f'{channels} channels')
+    _check_layout(rate, channels)
     samples = (
         np.frombuffer(msg.samples, np.float32)
         if isinstance(msg.samples, array.array)
@@ -165,6 +158,14 @@ def unpack_audio_chunk(msg):
     if not len(samples) or len(samples) % channels:
         raise AudioMessageError(f'{len(samples)} samples are not whole {channels}-channel frames')
     return _mono(samples, channels), rate
+
+
+def _check_layout(rate, channels):
+    """Raise AudioMessageError unless rate is one a device runs at and channels >= 1."""
+    if not 4000 <= rate <= 384000:
+        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
+    if channels < 1:
+        raise AudioMessageError(f'{channels} channels')
 
 
 def _mono(interleaved, channels):

@@ -33,6 +33,7 @@ from .common import silence
 from .common import stream_qos
 from .common import WARN
 from .messages import pack_spectrogram
+from .messages import seconds
 from .param_specs import SPECTROGRAM
 from ..core.contracts import AUDIO_INPUTS
 from ..core.contracts import AudioMessageError
@@ -108,7 +109,7 @@ class SpectrogramNode(Node):
 
     def on_audio_chunk(self, msg, info):
         self.on_audio(msg, 1e-9 * info['source_timestamp'], unpack_audio_chunk,
-                      heard_s=Time.from_msg(msg.header.stamp).nanoseconds * 1e-9)
+                      heard_s=seconds(msg.header.stamp))
 
     def on_audio_message(self, msg, info):
         self.on_audio(msg, 1e-9 * info['source_timestamp'])

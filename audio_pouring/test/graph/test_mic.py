@@ -123,6 +123,7 @@ def test_a_played_pour_is_tracked_like_the_same_audio_fed_directly(source, tmp_p
 
 def test_mic_node_stamps_audio_chunks_with_their_capture_time(source):
     from audio_pouring.nodes.common import LOSSLESS_STREAM_QOS
+    from audio_pouring.nodes.messages import seconds
     from audio_pouring_interfaces.msg import AudioChunk
     from sensor_msgs.msg import Image
 
@@ -140,10 +141,7 @@ def test_mic_node_stamps_audio_chunks_with_their_capture_time(source):
             s.spin_until(lambda: len(chunks) > 200 and len(frames) > 100, 60.0, 'chunks, frames')
             procs.check_alive()
 
-    def sec(stamp):
-        return stamp.sec + 1e-9 * stamp.nanosec
-
-    stamps = np.array([sec(m.header.stamp) for _, m in chunks])
+    stamps = np.array([seconds(m.header.stamp) for _, m in chunks])
     received = np.array([t for t, _ in chunks])
     assert {(m.sample_rate, m.channels, len(m.samples)) for _, m in chunks} == {(RATE, 1, block)}
     assert chunks[0][1].header.frame_id == 'microphone'
@@ -157,7 +155,7 @@ def test_mic_node_stamps_audio_chunks_with_their_capture_time(source):
     assert np.median(np.abs(gaps - block / RATE)) < 1e-3
     ahead = np.max(stamps + (block - 1) / RATE - received)  # the last sample after its block came
     assert ahead <= 0.0, f'a chunk stamped {ahead * 1e3:.2f} ms after it was received'
-    frame_t = np.array([sec(m.header.stamp) for m in frames])
+    frame_t = np.array([seconds(m.header.stamp) for m in frames])
     assert np.all(np.diff(frame_t) > 0)
     assert stamps[0] - 1.0 < frame_t[0] < stamps[-1] + 1.0  # dated from the chunks' stamps
 

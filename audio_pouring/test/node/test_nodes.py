@@ -88,6 +88,7 @@ def test_spectrogram_node_streams_what_the_batch_dsp_computes(graph):
 
 def test_spectrogram_node_stamps_audio_chunks_with_their_capture_time(graph):
     from audio_pouring.nodes.messages import pack_audio_chunk
+    from audio_pouring.nodes.messages import seconds
     from audio_pouring.nodes.spectrogram_node import SpectrogramNode
     from audio_pouring_interfaces.msg import AudioChunk
     from rclpy.duration import Duration
@@ -105,7 +106,7 @@ def test_spectrogram_node_stamps_audio_chunks_with_their_capture_time(graph):
         pub.publish(pack_audio_chunk(x[i:i + 480], 48000, stamp))
         ex.spin_once(timeout_sec=0.001)
     assert_frames_are_the_batch_dsps(ex, probe, x, 48000)
-    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in probe.frames])
+    stamps = np.array([seconds(m.header.stamp) for m in probe.frames])
     # frame k ends at 16 kHz sample 511 + 256 k of the stream, behind its resampler's delay
     want = t0.nanoseconds * 1e-9 + (511 + 256 * np.arange(len(stamps))) / 16000
     delay = node.resampler.delay_s
