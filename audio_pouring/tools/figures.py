@@ -155,6 +155,17 @@ def markdown() -> str:
                 f'{_f(floor["p90_mm"], ".1f")}, 95th {_f(floor["p95_mm"], ".1f")} mm.',
                 '',
             ]
+        floor = (bounds or {}).get('label_floor')
+        if floor:
+            out += [
+                'And at a stop: for '
+                f'{floor["agreed"]} of the {floor["pours"]} targets the network and the tracker '
+                f'agree (within {_f(floor["agree_mm"], ".0f")} mm) on reaching the target; '
+                'at that frame the label is a median '
+                f'{_f(floor["median_abs_mm"], ".1f")} mm from their mean, 95th percentile '
+                f'{_f(floor["p95_abs_mm"], ".1f")} mm.',
+                '',
+            ]
     real = _load('real_audio.json')
     if real:
         out += [

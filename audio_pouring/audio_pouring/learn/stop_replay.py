@@ -27,6 +27,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from .real_score import AGREE_MM
 from .real_score import load_folds
 from .sow import load_clips
 from ..arm.sim_arm import ArmLimits
@@ -361,8 +362,9 @@ def reader_bounds(clips, readings: dict, model_for, shares=TARGET_SHARES,
       (the lead it allows for against what the label says still landed).
     - best_reader: on each frame the reader nearest the label, none where the
       fused reading is none: the best reading any rule choosing among them could give.
+    - label_floor: no replay; see label_at_agreed_targets.
     """
-    out = {}
+    out = {'label_floor': label_at_agreed_targets(clips, readings, model_for, shares)}
     for name in ('label', 'best_reader'):
         recs, skipped = [], Counter()
         for clip in clips:
@@ -381,6 +383,39 @@ def reader_bounds(clips, readings: dict, model_for, shares=TARGET_SHARES,
             recs += replay_readings(clip, what_if, [t for _, t in targets], cfg)
         out[name] = {k: v for k, v in _stats(recs).items() if k != 'median_mm'}
     return out
+
+
+def label_at_agreed_targets(clips, readings: dict, model_for, shares=TARGET_SHARES,
+                            agree_mm=AGREE_MM) -> dict:
+    """
+    How far the label is from the level at the moment two readings built apart reach a target.
+
+    For each target, the first frame where the network and the tracker agree
+    within agree_mm and their mean is at most agree_mm past the target: the
+    label's distance from that mean there is, like real_score.label_floor per
+    frame, dominated by the label's own error; a perfect stop is scored by the
+    label at about that moment. Targets the two never agree on reaching are counted
+    apart, not scored.
+    """
+    dev, total, skipped = [], 0, Counter()
+    for clip in clips:
+        r = readings[clip.item]
+        mean = 0.5 * (r['network'] + r['tracker'])
+        agreed = np.abs(r['network'] - r['tracker']) < agree_mm  # False where either is nan
+        label = 1e3 * clip.air_column_m(frame_end_s(np.arange(len(mean)), DspConfig()))
+        for _, target_m in _targets(clip, shares, model_for(clip).cfg.span_m, skipped):
+            total += 1
+            target = 1e3 * target_m
+            at = np.flatnonzero(agreed & (mean <= target) & (mean >= target - agree_mm))
+            if len(at):
+                dev.append(abs(label[at[0]] - mean[at[0]]))
+    return {
+        'agree_mm': agree_mm,
+        'pours': total,
+        'agreed': len(dev),
+        'median_abs_mm': float(np.median(dev)) if dev else None,
+        'p95_abs_mm': float(np.percentile(dev, 95)) if dev else None,
+    }
 
 
 def format_summary(s: dict) -> str:

@@ -5,10 +5,13 @@
 from dataclasses import replace
 
 from audio_pouring.core.containers import cylinder
+from audio_pouring.core.dsp import DspConfig
+from audio_pouring.core.dsp import frame_end_s
 from audio_pouring.core.dsp import StftFramer
 from audio_pouring.core.estimator import ModelReadout
 from audio_pouring.core.model import load_model
 from audio_pouring.learn.sow import Clip
+from audio_pouring.learn.stop_replay import label_at_agreed_targets
 from audio_pouring.learn.stop_replay import reader_bounds
 from audio_pouring.learn.stop_replay import replay_clip
 from audio_pouring.learn.stop_replay import replay_readings
@@ -167,6 +170,19 @@ def test_the_bounds_replay_the_label_and_the_reader_nearest_it(poured, model):
     alone = replay_readings(poured, heard, [s * HEIGHT for s in (0.3, 0.5, 0.7)])
     p95 = np.percentile([abs(r['error_mm']) for r in alone], 95)
     assert b['best_reader']['p95_abs_mm'] == pytest.approx(p95)
+
+
+def test_the_label_at_a_target_is_read_where_the_two_readers_agree_on_reaching_it(poured, model):
+    label = 1e3 * poured.air_column_m(frame_end_s(np.arange(600), DspConfig()))
+    network, tracker = label + 12.0, label + 10.0  # agree (2 mm apart), mean 11 mm above it
+    near_half = np.abs(label + 11.0 - 0.5e3 * HEIGHT) < 10.0
+    tracker[near_half] = np.nan  # no agreement anywhere near the 50 % target
+    readings = {poured.item: {'network': network, 'tracker': tracker}}
+    floor = label_at_agreed_targets([poured], readings, lambda clip: model)
+    assert (floor['pours'], floor['agreed']) == (3, 2)
+    # label minus the agreed mean, not minus the target (that is 11 to 16 mm here)
+    assert floor['median_abs_mm'] == pytest.approx(11.0)
+    assert floor['p95_abs_mm'] == pytest.approx(11.0)
 
 
 def test_readings_of_other_frames_than_the_clips_are_refused(tmp_path, model):
