@@ -154,7 +154,7 @@ class ResonanceTracker:
         rise_tol_mm=4.0,
         jump_margin=1.0,
         jump_frames=15,
-        jump_up_frames=120,
+        jump_up_frames=240,
         max_rate_mm_s=60.0,
         settle_s=3.0,
         rate_cap=1.5,

@@ -132,6 +132,33 @@ def test_a_container_that_starts_part_full_is_read_where_it_is():
     assert _first_reading(tracker, _two_columns(0.07)) == pytest.approx(70.0, abs=2.0)
 
 
+def _falling(start_m, seconds, rate_m_s=0.002, r=0.03, sr=16000, seed=0):
+    """Frames of a stream whose air column falls from start_m at rate_m_s (cylinder)."""
+    t = np.arange(int(sr * seconds)) / sr
+    x = 0.01 * np.random.default_rng(seed).standard_normal(len(t))
+    for k in (1, 2, 3):
+        f = physics.resonance_hz(start_m - rate_m_s * t, r, k)
+        x += np.sin(2 * np.pi * np.cumsum(f) / sr) / k
+    return spectrogram_db(x)
+
+
+def test_once_settled_the_tracker_takes_a_longer_column_only_after_it_has_won_for_long():
+    # a level never rises: late in a pour a longer column winning is more often a
+    # misread than the level, but a tracker locked on a harmonic must still recover
+    from audio_pouring.core.containers import Container
+
+    glass = Container('glass', ((0.0, 0.03), (0.2, 0.03)))
+    frames = np.concatenate([_falling(0.07, 5.0), _falling(0.16, 8.0, seed=1)])
+    tracker = ResonanceTracker.for_container(glass)
+    readings = np.array([np.nan if (r := tracker.step(f)) is None else r for f in frames])
+    switch = len(_falling(0.07, 5.0))
+    hop_s = 256 / 16000
+    assert readings[switch - 1] == pytest.approx(60.0, abs=3.0)
+    held = readings[switch: switch + int(3.0 / hop_s)]  # the longer column won for 3 s
+    assert np.nanmax(held) < 70.0
+    assert readings[-1] == pytest.approx(160.0 - 16.0, abs=5.0)  # taken in the end
+
+
 def test_the_tracker_is_not_fused_for_a_container_with_a_neck():
     from audio_pouring.core import containers as cont
 
