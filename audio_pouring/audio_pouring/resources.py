@@ -1,6 +1,6 @@
 # Copyright 2026 audio_pouring team
 # SPDX-License-Identifier: MIT
-"""Where the shipped config and models are: the source tree, or share/ of an install."""
+"""Where the shipped config, models and message definitions are: the source tree, or share/."""
 
 from pathlib import Path
 import sys
@@ -8,12 +8,16 @@ import sys
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
-def share_file(*parts) -> Path:
-    candidates = [SOURCE_ROOT.joinpath(*parts), Path(sys.prefix, 'share', 'audio_pouring', *parts)]
+def share_file(*parts, package='audio_pouring') -> Path:
+    """Return a file of package's share/ (the repository's package folders are its source)."""
+    candidates = [
+        SOURCE_ROOT.parent.joinpath(package, *parts),
+        Path(sys.prefix, 'share', package, *parts),
+    ]
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        candidates.append(Path(get_package_share_directory('audio_pouring'), *parts))
+        candidates.append(Path(get_package_share_directory(package), *parts))
     except Exception:  # no ament index (a plain venv): the other candidates decide
         pass
     for c in candidates:

@@ -2,8 +2,8 @@
 /**/pour_recorder_node:
   ros__parameters:
     folder: pours
-    topics: [audio, air_column, joint_states, pour_state, arm_state, sim/air_column,
-      sim/flow, sim/volume, scale/weight, scale/wrench, diagnostics]
+    topics: [audio, air_column, joint_states, pour_state, pour_status, arm_state,
+      sim/air_column, sim/flow, sim/volume, scale/weight, scale/wrench, diagnostics]
     segment_s: 0.5
     tail_s: 1.5
     max_bag_s: 300.0

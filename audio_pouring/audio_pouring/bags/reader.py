@@ -16,12 +16,36 @@ from rosbags.rosbag2 import Reader
 from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer
+from rosbags.typesys import get_types_from_msg
 from rosbags.typesys import get_typestore
 from rosbags.typesys import Stores
 
 from ..core.contracts import AUDIO_LABEL
+from ..core.contracts import INTERFACE_TYPES
+from ..resources import share_file
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def _register_interface_types():
+    """
+    Teach TYPESTORE this graph's own messages, from the .msg files their package installs.
+
+    Return {type: the file looked for} of those not found: a broken install of
+    audio_pouring_interfaces; only the bags that hold them are refused.
+    """
+    missing = {}
+    for msgtype in INTERFACE_TYPES:
+        package, kind, name = msgtype.split('/')
+        path = share_file(kind, f'{name}.msg', package=package)
+        if path.is_file():
+            TYPESTORE.register(get_types_from_msg(path.read_text(), msgtype))
+        else:
+            missing[msgtype] = str(path)
+    return missing
+
+
+UNREGISTERED_TYPES = _register_interface_types()
 AUDIO_TYPE = 'std_msgs/msg/Float32MultiArray'
 RANGE_TYPE = 'sensor_msgs/msg/Range'
 

@@ -35,6 +35,7 @@ RECORDED_TOPICS = {
     'joint_states': 'sensor_msgs/msg/JointState',
     'joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
     'pour_state': 'std_msgs/msg/String',
+    'pour_status': 'audio_pouring_interfaces/msg/PourState',
     'arm_state': 'std_msgs/msg/String',
     'sim/air_column': 'sensor_msgs/msg/Range',
     'sim/flow': 'std_msgs/msg/Float64',
@@ -44,6 +45,11 @@ RECORDED_TOPICS = {
     'scale/weight': 'std_msgs/msg/Float32',  # grams on the scale
     'scale/wrench': 'geometry_msgs/msg/WrenchStamped',  # force.z in N, as the paper's scale
 }
+
+# Of those, the types audio_pouring_interfaces defines: rosbags learns them from its .msg files.
+INTERFACE_TYPES = tuple(
+    sorted({t for t in RECORDED_TOPICS.values() if t.startswith('audio_pouring_interfaces/')})
+)
 
 # `kill -USR1 <pid>` makes a node write every thread's stack (faulthandler): the graph
 # runner sends it to a node that would not stop before killing it.

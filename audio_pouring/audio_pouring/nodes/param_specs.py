@@ -614,6 +614,7 @@ RECORDER = (
             'air_column',
             'joint_states',
             'pour_state',
+            'pour_status',
             'arm_state',
             'sim/air_column',
             'sim/flow',

@@ -36,6 +36,7 @@ from .common import OK
 from .common import run
 from .messages import message_class
 from .param_specs import RECORDER
+from ..bags.reader import UNREGISTERED_TYPES
 from ..bags.writer import LATCHED_OFFER
 from ..bags.writer import RecordError
 from ..bags.writer import SegmentedBagWriter
@@ -52,7 +53,7 @@ RECORD_QOS = QoSProfile(
 # latch them: README, Topics) so that a recorder that matches the controller late,
 # or starts while it pours, still hears the POURING it missed; deep, so that a slow
 # write never drops one. The bag stores them as latched, so that they replay so.
-STATE_TOPICS = ('pour_state', 'arm_state')
+STATE_TOPICS = ('pour_state', 'pour_status', 'arm_state')
 STATE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
@@ -70,6 +71,15 @@ class PourRecorderNode(Node):
         if unknown:
             raise ValueError(
                 f'no known type for topics {unknown}; known: {sorted(RECORDED_TOPICS)}'
+            )
+        unregistered = {
+            t: UNREGISTERED_TYPES[RECORDED_TOPICS[t]]
+            for t in self.topics if RECORDED_TOPICS[t] in UNREGISTERED_TYPES
+        }
+        if unregistered:
+            raise ValueError(
+                f'cannot record {sorted(unregistered)}: no message definition at '
+                f'{sorted(set(unregistered.values()))} (audio_pouring_interfaces installed?)'
             )
         if 'pour_state' not in self.topics:
             raise ValueError('topics must include pour_state: it opens and closes each bag')

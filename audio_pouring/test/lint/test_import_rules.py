@@ -19,7 +19,7 @@ MAY_IMPORT = {
     'sim': {'core', 'arm'},
     'arm': {'core'},
     'audio': {'core'},
-    'bags': {'core'},
+    'bags': {'core', 'resources'},  # the installed .msg files of its message types
     'learn': {'core', 'sim', 'arm', 'audio', 'bags', 'resources'},
     'analysis': {'core', 'sim', 'arm', 'audio', 'bags', 'resources'},
     'nodes': {'core', 'sim', 'arm', 'audio', 'bags', 'resources'},

@@ -625,6 +625,22 @@ def test_pour_recorder_node_needs_pour_state_and_closes_a_bag_left_open(graph, t
     node.destroy_node()
 
 
+def test_pour_recorder_node_refuses_a_topic_whose_message_definition_is_missing(
+    graph, monkeypatch
+):
+    from audio_pouring.nodes import pour_recorder_node
+
+    # as on a broken install: PourState's .msg not where its package should have put it
+    monkeypatch.setattr(pour_recorder_node, 'UNREGISTERED_TYPES',
+                        {'audio_pouring_interfaces/msg/PourState': '/nowhere/PourState.msg'})
+    with pytest.raises(ValueError, match=r"cannot record \['pour_status'\].*/nowhere"):
+        pour_recorder_node.PourRecorderNode()
+    node = pour_recorder_node.PourRecorderNode(
+        parameter_overrides=[Parameter('topics', value=['audio', 'pour_state'])]
+    )
+    node.destroy_node()
+
+
 def test_fake_mic_node_follows_the_tilt_joint_by_name(graph):
     from audio_pouring.nodes.fake_mic_node import FakeMicNode
     from sensor_msgs.msg import JointState
