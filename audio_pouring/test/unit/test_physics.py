@@ -1,6 +1,7 @@
 # Copyright 2026 audio_pouring team
 # SPDX-License-Identifier: MIT
 from audio_pouring.core import physics
+from audio_pouring.core.dsp import DspConfig
 from audio_pouring.core.dsp import spectrogram_db
 from audio_pouring.core.physics import ResonanceTracker
 import numpy as np
@@ -152,9 +153,8 @@ def test_once_settled_the_tracker_takes_a_longer_column_only_after_it_has_won_fo
     tracker = ResonanceTracker.for_container(glass)
     readings = np.array([np.nan if (r := tracker.step(f)) is None else r for f in frames])
     switch = len(_falling(0.07, 5.0))
-    hop_s = 256 / 16000
     assert readings[switch - 1] == pytest.approx(60.0, abs=3.0)
-    held = readings[switch: switch + int(3.0 / hop_s)]  # the longer column won for 3 s
+    held = readings[switch: switch + int(3.0 / DspConfig().hop_s)]  # the longer column, 3 s
     assert np.nanmax(held) < 70.0
     assert readings[-1] == pytest.approx(160.0 - 16.0, abs=5.0)  # taken in the end
 
