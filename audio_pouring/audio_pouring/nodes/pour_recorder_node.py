@@ -93,6 +93,7 @@ class PourRecorderNode(Node):
         self.error = ''
         self.pours = 0
         self.last_counts = {}
+        self.held_status = None  # (receipt ns, raw): a POURING pour_status before its bag
         self.bag_pub = self.create_publisher(String, 'recorder/bag', LATCHED_QOS)
         for topic in self.topics:
             msgtype = RECORDED_TOPICS[topic]
@@ -115,6 +116,12 @@ class PourRecorderNode(Node):
     def on_message(self, topic, msg_cls, raw):
         if topic == 'pour_state':
             self.on_pour_state(deserialize_message(raw, msg_cls).data)
+        elif topic == 'pour_status':
+            # a pour's POURING status can come just ahead of the pour_state that opens
+            # its bag: held for that bag
+            between_pours = self.bag is None or self.close_at is not None
+            pouring = deserialize_message(raw, msg_cls).state == 'POURING'
+            self.held_status = (self.now_ns(), raw) if pouring and between_pours else None
         if self.bag is None:
             return
         try:
@@ -140,6 +147,13 @@ class PourRecorderNode(Node):
         for topic in self.topics:
             offered = [LATCHED_OFFER] if topic in STATE_TOPICS else []
             self.bag.add_topic('/' + topic, RECORDED_TOPICS[topic], offered)
+        if self.held_status is not None:
+            try:
+                self.bag.write('/pour_status', *self.held_status)
+            except RecordError as exc:
+                self.fail(exc)
+                return
+            self.held_status = None
         self.close_at = None
         self.opened_at = time.monotonic()
         self.get_logger().info(f'recording the pour to {path}')

@@ -390,10 +390,9 @@ def test_a_simulated_pour_is_recorded_from_start_to_done(tmp_path):
     assert {'/audio', '/air_column', '/joint_states', '/pour_state', '/sim/air_column'} <= topics
     states = [deserialize(raw, t).data for topic, t, _, raw in msgs if topic == '/pour_state']
     assert states[0] == 'POURING' and states[-1] == 'DONE', states
-    # the typed status beside it, read back by rosbags from the interfaces' own .msg (its
-    # POURING can come just ahead of pour_state's, which opens the bag)
+    # the typed status beside it, read back by rosbags from the interfaces' own .msg
     status = [deserialize(raw, t) for topic, t, _, raw in msgs if topic == '/pour_status']
-    assert len(status) >= len(states) - 1 and [m.state for m in status] == states[-len(status):]
+    assert [m.state for m in status] == states
     assert status[-1].target_air_column == pytest.approx(0.06)
     truth = [deserialize(raw, t).range for topic, t, _, raw in msgs if topic == '/sim/air_column']
     assert truth[-1] == pytest.approx(rec.final_m, abs=1e-3)

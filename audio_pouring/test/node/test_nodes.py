@@ -625,6 +625,34 @@ def test_pour_recorder_node_needs_pour_state_and_closes_a_bag_left_open(graph, t
     node.destroy_node()
 
 
+def test_pour_recorder_node_keeps_a_pouring_status_that_came_ahead_of_its_bag(graph, tmp_path):
+    from audio_pouring.bags.reader import deserialize
+    from audio_pouring.bags.reader import read_messages
+    from audio_pouring.nodes.pour_recorder_node import PourRecorderNode
+    from audio_pouring_interfaces.msg import PourState
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    node = PourRecorderNode(
+        parameter_overrides=[Parameter('folder', value=str(tmp_path)),
+                             Parameter('tail_s', value=0.0)]
+    )
+
+    def hear(topic, cls, msg):
+        node.on_message(topic, cls, serialize_message(msg))
+
+    hear('pour_status', PourState, PourState(state='DONE'))  # the last pour's: not kept
+    for state in ('POURING', 'DONE'):  # each status just ahead of its pour_state
+        hear('pour_status', PourState, PourState(state=state, target_air_column=0.05))
+        hear('pour_state', String, String(data=state))
+    node.on_timer()  # the tail is over: the bag closes
+    assert node.bag is None and node.pours == 1
+    msgs = read_messages(next(tmp_path.glob('pour_*')))
+    status = [deserialize(raw, t).state for topic, t, _, raw in msgs if topic == '/pour_status']
+    assert status == ['POURING', 'DONE']
+    node.destroy_node()
+
+
 def test_pour_recorder_node_refuses_a_topic_whose_message_definition_is_missing(
     graph, monkeypatch
 ):
