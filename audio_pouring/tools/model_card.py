@@ -11,6 +11,8 @@ import json
 from pathlib import Path
 
 from audio_pouring.core.model import load_model
+from audio_pouring.core.presence import HOLD_AFTER_FRAMES
+from audio_pouring.core.presence import PRESENCE_HOLD
 from audio_pouring.sim.dataset import held_out_containers
 from audio_pouring.sim.dataset import RANGES
 
@@ -98,7 +100,8 @@ def write_card(models_dir: Path, accuracy_json: Path = None) -> Path:
             f'- DSP: {cfg.dsp.sample_rate} Hz, n_fft {cfg.dsp.n_fft}, hop {cfg.dsp.hop}, '
             f'dB floor {cfg.dsp.db_floor}; per-bin normalisation stored in the file',
             f'- inputs: 257 dB bins + mouth radius (optional); outputs: H_a, P(pour audible) '
-            f'(no reading below {cfg.presence_threshold})',
+            f'(a reading from {cfg.presence_threshold}, down to {PRESENCE_HOLD} once heard '
+            f'{HOLD_AFTER_FRAMES} frames in a row)',
             '- validation (simulated, training distribution'
             + (', each member' if len(members) > 1 else '')
             + '): MAE '

@@ -24,6 +24,7 @@ from .fusion import fuse
 from .model import PouringNet
 from .model import StreamingModel
 from .physics import ResonanceTracker
+from .presence import PresenceGate
 from .spikes import SPIKE_THRESHOLD_MM
 from .spikes import SpikeFilter
 
@@ -32,7 +33,7 @@ class ModelReadout:
     """
     StreamingModel, read out as inference_node publishes it.
 
-    Per frame: H_a in mm, or None for "no reading" (the presence threshold),
+    Per frame: H_a in mm, or None for "no reading" (no pour heard: PresenceGate),
     with spikes filtered, fused with the tracker's (if one is given) by
     tracker_weight; and P(pour audible). The tracker steps on every frame, so
     that it follows the audio whether or not it is fused; `physics_mm` holds its
@@ -51,6 +52,7 @@ class ModelReadout:
             raise ValueError(f'tracker_weight {tracker_weight} is outside 0..1')
         self.cfg = model.cfg
         self.net = StreamingModel(model, mouth_radius_m)
+        self.heard = PresenceGate(model.cfg.presence_threshold)
         self.spikes = SpikeFilter(spike_mm)
         self.tracker = tracker
         self.tracker_weight = tracker_weight
@@ -66,6 +68,7 @@ class ModelReadout:
 
     def reset(self) -> None:
         self.net.reset()
+        self.heard.reset()
         self.spikes.reset()
         if self.tracker is not None:
             self.tracker.reset()
@@ -73,7 +76,7 @@ class ModelReadout:
 
     def step(self, frame_db: np.ndarray):
         ha, presence = self.net.step(frame_db)
-        reading = self.spikes(ha if presence >= self.cfg.presence_threshold else None)
+        reading = self.spikes(ha if self.heard(presence) else None)
         if self.tracker is not None:
             self.physics_mm = self.tracker.step(frame_db)
             reading = fuse(

@@ -5,7 +5,7 @@ The real-audio score: how the streaming readings track SoW's real pours.
 
 Every clip goes through what the ROS nodes run: core.dsp spectrogram frames
 (of 16 kHz audio: SoW's clips are, others are resampled zero-phase first),
-the network's H_a and P(pour audible) with the presence threshold ("no
+the network's H_a and P(pour audible) with the presence gate ("no
 reading") and the spike filter of core.estimator.ModelReadout, and the
 physics ResonanceTracker. The network is run as one batch torch forward over
 the clip, which equals the per-frame StreamingModel to float precision
@@ -54,6 +54,7 @@ from ..core.help_format import HelpFormatter
 from ..core.model import load_model
 from ..core.physics import ResonanceTracker
 from ..core.plausibility import ABOVE_MARGIN_M
+from ..core.presence import PresenceGate
 from ..core.spikes import SpikeFilter
 from ..resources import real_model_path
 
@@ -139,12 +140,12 @@ def network_outputs(model, frames_db: np.ndarray, mouth_radius_m: float):
 
 
 def readout(model, ha, presence, spike_mm=None) -> np.ndarray:
-    """Threshold and spike-filter as ModelReadout does; nan = no reading."""
+    """Gate on presence and spike-filter as ModelReadout does; nan = no reading."""
     filt = SpikeFilter() if spike_mm is None else SpikeFilter(spike_mm)
-    thr = model.cfg.presence_threshold
+    heard = PresenceGate(model.cfg.presence_threshold)
     out = np.full(len(ha), np.nan)
     for i, (h, p) in enumerate(zip(ha, presence)):
-        r = filt(float(h) if p >= thr else None)
+        r = filt(float(h) if heard(float(p)) else None)
         if r is not None:
             out[i] = r
     return out
