@@ -21,6 +21,7 @@ from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
@@ -195,12 +196,18 @@ def upright_of(values) -> Upright:
     return Upright(values['upright_joint'], values['upright_position'], values['upright_speed'])
 
 
+# What a node's inputs raise as it starts (a bad parameter, a missing file, a device or a
+# robot that is not there): a user's to fix, so one line. Anything else is a bug.
+START_ERRORS = (ValueError, OSError, RuntimeError, ParameterException)
+
+
 def run(node_cls, args=None):
     """
     Run a node the Jazzy way: spin until Ctrl-C or shutdown, then clean up.
 
-    A node that cannot start (a bad parameter, a missing file) exits with
-    status 1 and one line that says why, not a traceback. A node that fails
+    A node that cannot start (START_ERRORS: a bad parameter, a missing file)
+    exits with status 1 and one line that says why, not a traceback; any other
+    error while it starts is a bug, raised with its traceback. A node that fails
     once running exits 1 with its traceback, unless the failure came after
     SIGINT or shutdown: a SIGINT that lands while rclpy takes a message
     surfaces as its RuntimeError 'Unable to convert call argument'
@@ -228,7 +235,7 @@ def run(node_cls, args=None):
         if node is not None and (interrupted or not rclpy.ok()):
             print(f'during shutdown: {type(exc).__name__}: {exc}', file=sys.stderr)
             return
-        if node is not None:
+        if node is not None or not isinstance(exc, START_ERRORS):
             raise
         print(f'{node_cls.__name__} cannot start: {type(exc).__name__}: {exc}', file=sys.stderr)
         sys.exit(1)

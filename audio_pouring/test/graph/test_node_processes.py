@@ -98,6 +98,39 @@ def test_a_node_that_fails_once_shutdown_began_exits_cleanly_and_not_otherwise(
     assert 'a message could not be taken' in done.stderr
 
 
+FAILING_START = """
+import sys
+from rclpy.node import Node
+from audio_pouring.nodes.common import run
+
+
+class Bad(Node):
+    def __init__(self):
+        super().__init__('bad')
+        raise {'input': ValueError, 'bug': AttributeError}[sys.argv[1]]('the reason')
+
+
+run(Bad)
+"""
+
+
+@pytest.mark.parametrize('kind, traceback', [('input', False), ('bug', True)])
+def test_a_node_that_cannot_start_says_why_in_one_line_and_a_bug_shows_its_traceback(
+    tmp_path, kind, traceback
+):
+    done = subprocess.run(
+        [sys.executable, '-c', FAILING_START, kind],
+        env=ros_env(workdir=tmp_path),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert ('Traceback' in done.stderr) == traceback, done.stderr[-2000:]
+    assert 'the reason' in done.stderr
+    assert ('Bad cannot start: ValueError: the reason' in done.stderr) != traceback
+
+
 HANGING_NODE = """
 import time
 from rclpy.node import Node
