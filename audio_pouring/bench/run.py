@@ -94,7 +94,7 @@ def _sim_block_ms(n_blocks=1500):
     return times, scene.block_s
 
 
-def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
+def perception(model, n_hops=3000, n_paper=150, seed=0):
     """
     Time the streaming path against the paper's loop, in one run.
 
@@ -102,7 +102,7 @@ def perception(model, n_hops=3000, n_paper=150, rng=np.random.default_rng(0)):
     the shipped model, an ensemble, and one of its members for comparison.
     """
     torch.set_num_threads(1)
-    audio = 0.05 * rng.standard_normal(RATE * 60)
+    audio = 0.05 * np.random.default_rng(seed).standard_normal(RATE * 60)
     lstm = members_of(model)[0]
     per_hop = _per_hop_ms(model, audio, n_hops)
     one_member = _per_hop_ms(lstm, audio, n_hops)

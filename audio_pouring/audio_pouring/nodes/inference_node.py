@@ -5,7 +5,7 @@ inference_node: one PouringNet step per spectrogram frame -> air_column.
 
 The LSTM state is kept between frames and cleared by the `~/reset` service
 (the controller calls it at each pour start). Spikes are filtered out
-(core.estimator.SpikeFilter, `spike_threshold`). Told the container and a
+(core.spikes.SpikeFilter, `spike_threshold`). Told the container and a
 `tracker_weight`, the reading is pulled toward the resonance tracker's
 (core.fusion). A frame where the model hears
 no pour is published as REP 117 "no detection" (+inf); a malformed image as

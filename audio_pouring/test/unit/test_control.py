@@ -76,7 +76,7 @@ def test_start_needs_the_arm_at_start_pose():
 
 
 def test_tilts_with_a_heartbeat_then_stops_at_the_target():
-    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    c = started(dataclasses.replace(CFG, stop_compensation=False))
     cmd, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)
     assert c.state == PourState.POURING and isinstance(cmd, Move)
     assert cmd.positions[CFG.tilt_joint] == pytest.approx(HOME[CFG.tilt_joint] + CFG.max_tilt)
@@ -86,7 +86,7 @@ def test_tilts_with_a_heartbeat_then_stops_at_the_target():
 
 
 def test_compensation_stops_early_by_rate_times_lead():
-    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.5})
+    cfg = dataclasses.replace(CFG, stop_lead_time=0.5)
     c = started(cfg)
     rate = -0.01  # m/s
     feed(c, 0.0, 3.5, lambda t: 0.08 + rate * t)
@@ -105,7 +105,7 @@ def test_a_pour_stops_when_its_sound_says_though_the_readings_come_late_in_bunch
     level = lambda t: 0.08 - 0.01 * t  # noqa: E731
 
     def pour(stamped):
-        c = started(PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.5}))
+        c = started(dataclasses.replace(CFG, stop_lead_time=0.5))
         heard = [0.016 * k for k in range(400)]
         due = [0.016 * bunch * (k // bunch + 1) + 0.032 for k in range(400)]
         t, k = 0.0, 0
@@ -138,7 +138,7 @@ def _tilt_speed(cmd):
 
 
 def test_the_tilt_slows_once_the_stop_is_near_and_stays_slow():
-    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 2.0})
+    cfg = dataclasses.replace(CFG, stop_lead_time=0.3, approach_time=2.0)
     c = started(cfg)
     level = lambda t: 0.12 - 0.01 * t  # noqa: E731
     # the stop is due at 0.05 + 0.01 * 0.3 m, t = 6.7 s: the approach from 4.7 s
@@ -162,14 +162,12 @@ def test_the_tilt_slows_once_the_stop_is_near_and_stays_slow():
 def test_the_approach_tilts_slower_still_while_the_level_falls_faster_than_approach_rate(
     approach_rate, fast_rate, share
 ):
-    cfg = PourConfig(
-        **{
-            **CFG.__dict__,
-            'target_air_column': 0.02,
-            'stop_lead_time': 0.3,
-            'approach_time': 30.0,  # the approach from the first rate, at 2 s
-            'approach_rate': approach_rate,
-        }
+    cfg = dataclasses.replace(
+        CFG,
+        target_air_column=0.02,
+        stop_lead_time=0.3,
+        approach_time=30.0,  # the approach from the first rate, at 2 s
+        approach_rate=approach_rate,
     )
     c = started(cfg)
 
@@ -194,14 +192,12 @@ def test_the_approach_tilts_slower_still_while_the_flow_is_above_approach_flow(
 ):
     # 10 mm/s into a 30 mm radius: 28.3 mL/s, slower than approach_rate as H_a goes
     glass = cylinder('glass', 0.3, 0.03)
-    cfg = PourConfig(
-        **{
-            **CFG.__dict__,
-            'target_air_column': 0.02,
-            'approach_time': 30.0,
-            'approach_flow': approach_flow,
-            'container': glass if told else None,
-        }
+    cfg = dataclasses.replace(
+        CFG,
+        target_air_column=0.02,
+        approach_time=30.0,
+        approach_flow=approach_flow,
+        container=glass if told else None,
     )
     assert cfg.approach_rate > 0.01
     c = started(cfg)
@@ -212,9 +208,7 @@ def test_the_approach_tilts_slower_still_while_the_flow_is_above_approach_flow(
 
 def test_the_approach_never_tilts_faster_than_the_pour():
     # a user who slows the pour with tilt_speed must not see it speed up near the stop
-    cfg = PourConfig(
-        **{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 2.0, 'tilt_speed': 0.02}
-    )
+    cfg = dataclasses.replace(CFG, stop_lead_time=0.3, approach_time=2.0, tilt_speed=0.02)
     assert cfg.approach_speed > cfg.tilt_speed
     c = started(cfg)
     cmd, t = feed(c, 0.0, 4.8, lambda t: 0.12 - 0.01 * t)
@@ -223,7 +217,7 @@ def test_the_approach_never_tilts_faster_than_the_pour():
 
 
 def test_no_approach_keeps_the_tilt_speed_to_the_stop():
-    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.3, 'approach_time': 0.0})
+    cfg = dataclasses.replace(CFG, stop_lead_time=0.3, approach_time=0.0)
     c = started(cfg)
     cmd, t = feed(c, 0.0, 6.6, lambda t: 0.12 - 0.01 * t)
     assert c.state == PourState.POURING and c.result.slowed_at is None
@@ -231,9 +225,9 @@ def test_no_approach_keeps_the_tilt_speed_to_the_stop():
 
 
 def test_a_new_target_applies_mid_pour():
-    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    c = started(dataclasses.replace(CFG, stop_compensation=False))
     _, t = feed(c, 0.0, 1.0, lambda t: 0.08 - 0.01 * t)
-    c.configure(PourConfig(**{**c.cfg.__dict__, 'target_air_column': 0.0705}))
+    c.configure(dataclasses.replace(c.cfg, target_air_column=0.0705))
     feed(c, t, t + 0.1, lambda t: 0.08 - 0.01 * t)
     assert c.state == PourState.STOPPING
 
@@ -395,7 +389,7 @@ def test_a_pipeline_lag_is_not_a_silence_of_the_readings():
     # readings every 16 ms, each 0.15 s after its sound: no_reading_timeout 0.12 s
     # aborted it 'for no reading', with the last one come 6 ms before
     lag = 0.15
-    c = started(PourConfig(**{**CFG.__dict__, 'no_reading_timeout': 0.12}))
+    c = started(dataclasses.replace(CFG, no_reading_timeout=0.12))
     t = 0.0
     while t < 2.0:
         c.on_joints(t, HOME, [0.1] + [0.0] * 5)
@@ -483,7 +477,7 @@ def test_a_fault_after_an_abort_keeps_the_first_reason():
 
 
 def test_done_after_return():
-    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    c = started(dataclasses.replace(CFG, stop_compensation=False))
     feed(c, 0.0, 3.5, lambda t: 0.08 - 0.01 * t)
     c.on_joints(3.6, HOME, [0.0] * 6)
     c.tick(3.6)
@@ -544,7 +538,7 @@ def test_no_rate_stops_a_pour_before_its_readings_span_the_rate_window():
     # A CI pour to 100 mm in a 120 mm glass stopped with 1 mm poured: just past
     # the lock-on the readings fell at -21 mm/s, several times the level's real rate,
     # and times a learned lead of 0.97 s that projected past the target.
-    cfg = PourConfig(**{**CFG.__dict__, 'target_air_column': 0.1, 'stop_lead_time': 1.0})
+    cfg = dataclasses.replace(CFG, target_air_column=0.1, stop_lead_time=1.0)
     c = started(cfg)
     level = lambda t: 0.119 - 0.002 * t  # noqa: E731
 
@@ -597,7 +591,7 @@ def _pour_with_overshoot(c, t0, lead_true, rate=-0.01, start=0.08):
 
 def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
     # fast pours (25 mm/s): each says the lead well, and moves the learned one far
-    cfg = PourConfig(**{**CFG.__dict__, 'stop_lead_time': 0.1})
+    cfg = dataclasses.replace(CFG, stop_lead_time=0.1)
     c = PourController(cfg)
     t, lead_true, errors, leads = 0.0, 0.4, [], [c.stop_lead_time]
     for _ in range(4):
@@ -609,7 +603,7 @@ def test_the_stop_lead_time_is_learned_from_pours_that_overshoot():
     assert leads[-1] - 0.1 > 0.5 * (lead_true - 0.1)
     assert errors[-1] < 0.5 * errors[0]
     # with adaptation off the configured value stays
-    fixed = PourController(PourConfig(**{**cfg.__dict__, 'adapt_stop_lead': False}))
+    fixed = PourController(dataclasses.replace(cfg, adapt_stop_lead=False))
     _pour_with_overshoot(fixed, 0.0, lead_true)
     assert fixed.stop_lead_time == 0.1
 
@@ -640,7 +634,7 @@ def test_one_misheard_pour_cannot_set_the_learned_stop_lead():
 
 def _stopped_at_target(settles_at):
     """Return a pour stopped at its 50 mm target (no compensation), its level and the time."""
-    c = started(PourConfig(**{**CFG.__dict__, 'stop_compensation': False}))
+    c = started(dataclasses.replace(CFG, stop_compensation=False))
     level = lambda t: max(0.08 - 0.01 * t, settles_at)  # noqa: E731
     _, t = feed(c, 0.0, 3.2, level)
     assert c.state == PourState.STOPPING
@@ -764,16 +758,16 @@ def test_where_the_arm_goes_cannot_change_while_it_moves():
     )
     for change in changes:
         with pytest.raises(PourError, match=next(iter(change))):
-            c.configure(PourConfig(**{**c.cfg.__dict__, **change}))
-        assert c.refusal(PourConfig(**{**c.cfg.__dict__, **change}))
+            c.configure(dataclasses.replace(c.cfg, **change))
+        assert c.refusal(dataclasses.replace(c.cfg, **change))
     assert c.cfg.max_tilt == CFG.max_tilt and c.cfg.tilt_joint == CFG.tilt_joint
     assert c.cfg.tilt_speed == CFG.tilt_speed
-    c.configure(PourConfig(**{**c.cfg.__dict__, 'target_air_column': 0.06}))  # this may
+    c.configure(dataclasses.replace(c.cfg, target_air_column=0.06))  # this may
     c.abort(t, 'abort requested')
     for k in range(3):  # it stops, and is back home
         c.on_joints(t + 0.016 * k, HOME, [0.0] * 6)
         c.tick(t + 0.016 * k)
-    c.configure(PourConfig(**{**c.cfg.__dict__, 'max_tilt': 0.5}))  # at rest, it may
+    c.configure(dataclasses.replace(c.cfg, max_tilt=0.5))  # at rest, it may
     assert c.cfg.max_tilt == 0.5
 
 
