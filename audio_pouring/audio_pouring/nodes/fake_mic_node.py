@@ -36,7 +36,7 @@ from .common import OK
 from .common import RELIABLE_QOS
 from .common import run
 from .common import SENSOR_QOS
-from .common import STREAM_QOS
+from .common import stream_qos
 from .common import WARN
 from .messages import air_column_range
 from .messages import JointReader
@@ -78,7 +78,9 @@ class FakeMicNode(Node):
         self.joints_seen = False
         self.bad_joint_states = 0
         self.blocks = 0
-        self.audio_pub = self.create_publisher(Float32MultiArray, 'audio', STREAM_QOS)
+        self.audio_pub = self.create_publisher(
+            Float32MultiArray, 'audio', stream_qos(p['lossless'])
+        )
         self.truth_pub = self.create_publisher(Range, 'sim/air_column', RELIABLE_QOS)
         self.flow_pub = self.create_publisher(Float64, 'sim/flow', RELIABLE_QOS)
         self.volume_pub = self.create_publisher(Float64, 'sim/volume', RELIABLE_QOS)

@@ -46,7 +46,7 @@ _LOSSLESS = Param(
     False,
     'reliable QoS on the input and output streams instead of best effort: nothing is '
     'dropped, a slow consumer slows the stream (for bag replays in tests); set it at both '
-    'ends of a stream, as a lossless input hears no best-effort publisher (fake_mic_node)',
+    'ends of a stream, as a lossless input hears no best-effort publisher',
     read_only=True,
 )
 
@@ -457,6 +457,7 @@ UR5_ARM = (
 )
 
 FAKE_MIC = (
+    _LOSSLESS,
     Param('sample_rate', 44100, 'audio sample rate (Hz)', (8000, 192000), read_only=True),
     Param('container', 'glass', 'target container profile from containers_file', read_only=True),
     Param(

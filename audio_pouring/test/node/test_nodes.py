@@ -688,6 +688,23 @@ def test_fake_mic_node_follows_the_tilt_joint_by_name(graph):
     node.destroy_node()
 
 
+
+def test_a_lossless_spectrogram_node_hears_a_lossless_fake_mic(graph):
+    from audio_pouring.nodes.fake_mic_node import FakeMicNode
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    ex, probe = graph
+    lossless = [Parameter('lossless', value=True)]
+    nodes = [FakeMicNode(parameter_overrides=lossless),
+             SpectrogramNode(parameter_overrides=lossless)]
+    for n in nodes:
+        ex.add_node(n)
+    # a reliable subscriber matches no best-effort publisher: no frame would come
+    spin_until(ex, lambda: len(probe.frames) >= 3, timeout=20)
+    for n in nodes:
+        ex.remove_node(n)
+        n.destroy_node()
+
 @pytest.mark.parametrize('limits, why', [
     ({'lower_limits': [-6.28] * 5}, 'needs 6 values'),
     ({'lower_limits': [math.nan] * 6}, 'finite'),  # NaN passes every comparison
