@@ -10,6 +10,8 @@ Then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`.
 """
 
 from audio_pouring.core.fusion import REAL_TRACKER_WEIGHT
+from audio_pouring.core.trajectory_controller import DRIVER_PROGRAM_RUNNING
+from audio_pouring.core.trajectory_controller import PROGRAM_RUNNING_TOPIC
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
@@ -103,7 +105,8 @@ def generate_launch_description():
                 package='audio_pouring',
                 executable='pour_controller_node',
                 parameters=[{**controller, 'arm_driver': 'ur_driver'}],
-                remappings=[('joint_trajectory', DRIVER_TRAJECTORY)],
+                remappings=[('joint_trajectory', DRIVER_TRAJECTORY),
+                            (PROGRAM_RUNNING_TOPIC, DRIVER_PROGRAM_RUNNING)],
                 condition=IfCondition(driver),
             ),
         ]

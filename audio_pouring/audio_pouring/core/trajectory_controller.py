@@ -17,6 +17,22 @@ from .control import Stop
 # what takes the commands: this package's arms, or a joint trajectory controller
 ARM_DRIVERS = ('audio_pouring', 'ur_driver')
 HOLD_S = 0.05  # s: a stop for a trajectory controller, a goal where the arm is, reached in this
+# The UR driver has no arm_state: its io_and_status_controller publishes (std_msgs/Bool,
+# latched) whether the External Control program runs, which alone lets it move the arm
+PROGRAM_RUNNING_TOPIC = 'robot_program_running'
+DRIVER_PROGRAM_RUNNING = '/io_and_status_controller/robot_program_running'  # the driver's name
+
+
+def driver_fault(program_running: Optional[bool]) -> Optional[str]:
+    """Return the arm's fault as the UR driver's robot_program_running says (None: unheard)."""
+    if program_running is None:
+        return (f'no {PROGRAM_RUNNING_TOPIC} from the UR driver yet '
+                f'(its io_and_status_controller publishes {DRIVER_PROGRAM_RUNNING})')
+    if not program_running:
+        return ("the UR driver's External Control program is not running (a protective or "
+                'emergency stop, or stopped on the pendant): clear it, then resend the program '
+                '(io_and_status_controller/resend_robot_program)')
+    return None
 
 
 def for_trajectory_controller(cmd: Command, here, horizon_s: float) -> Optional[Move]:

@@ -10,13 +10,14 @@ commands stop arriving and, once commanded, turns the source back upright
 (arm.Upright: `upright_*`). Its limits and speed caps are read-only. With
 `trajectory_controller` it behaves as ros2_control's joint trajectory
 controller does (the UR ROS 2 driver's): an empty trajectory is refused and
-ignored, and there is no deadman.
+ignored, there is no deadman, and it says its program runs (robot_program_running).
 """
 
 import math
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
@@ -37,6 +38,7 @@ from ..arm.sim_arm import ArmLimits
 from ..arm.sim_arm import SimArm
 from ..core import ur5
 from ..core.contracts import ARM_READY
+from ..core.trajectory_controller import PROGRAM_RUNNING_TOPIC
 
 
 class FakeArmNode(Node):
@@ -57,6 +59,9 @@ class FakeArmNode(Node):
         # the simulated arm never faults: it is ready from the start
         self.state_pub = self.create_publisher(String, 'arm_state', LATCHED_QOS)
         self.state_pub.publish(String(data=ARM_READY))
+        if jtc:  # and its External Control program runs, as the UR driver reports it
+            self.program_pub = self.create_publisher(Bool, PROGRAM_RUNNING_TOPIC, LATCHED_QOS)
+            self.program_pub.publish(Bool(data=True))
         self.create_subscription(
             JointTrajectory, 'joint_trajectory', self.on_trajectory, RELIABLE_QOS
         )

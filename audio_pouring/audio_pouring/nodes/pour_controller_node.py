@@ -30,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from sensor_msgs.msg import Range
+from std_msgs.msg import Bool
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -61,7 +62,9 @@ from ..core.control import PourState
 from ..core.model_config import read_model_config
 from ..core.targets import resolve_target
 from ..core.trajectory_controller import ARM_DRIVERS
+from ..core.trajectory_controller import driver_fault
 from ..core.trajectory_controller import for_trajectory_controller
+from ..core.trajectory_controller import PROGRAM_RUNNING_TOPIC
 from ..resources import default_containers_file
 from ..resources import default_model_path
 
@@ -89,7 +92,13 @@ class PourControllerNode(Node):
         self.status_pub = self.create_publisher(PourStateMsg, 'pour_status', LATCHED_QOS)
         self.create_subscription(Range, 'air_column', self.on_air_column, RELIABLE_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
-        self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
+        if self.p['arm_driver'] == ARM_DRIVERS[1]:
+            self.ctl.on_arm_state(driver_fault(None))  # not ready until the driver says so
+            self.create_subscription(
+                Bool, PROGRAM_RUNNING_TOPIC, self.on_program_running, LATCHED_QOS
+            )
+        else:
+            self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
         # node-private, as a namespaced graph expects; inference_node's beside it
         self.create_service(Trigger, '~/start', self.on_start)
         self.create_service(Trigger, '~/abort', self.on_abort)
@@ -186,6 +195,10 @@ class PourControllerNode(Node):
 
     def on_arm_state(self, msg):
         self.ctl.on_arm_state(None if msg.data == ARM_READY else msg.data)
+        self.step()
+
+    def on_program_running(self, msg):
+        self.ctl.on_arm_state(driver_fault(msg.data))
         self.step()
 
     def on_air_column(self, msg):

@@ -286,6 +286,19 @@ def test_a_launch_file_starts_nodes_that_exist_with_parameters_they_declare(laun
     assert len(started) >= 4  # (with the UR driver, no arm node)
 
 
+def test_with_the_ur_driver_the_controller_takes_the_drivers_topics():
+    from audio_pouring.core.trajectory_controller import DRIVER_PROGRAM_RUNNING
+
+    started = launch_nodes(ROOT / 'launch' / 'pour_robot.launch.py',
+                           {'container': 'glass', 'arm': 'ur_driver'})
+    (ctl,) = [n for n in started if n.executable == 'pour_controller_node']
+    assert ctl.parameters['arm_driver'] == 'ur_driver'
+    assert ctl.remappings == {
+        'joint_trajectory': '/scaled_joint_trajectory_controller/joint_trajectory',
+        'robot_program_running': DRIVER_PROGRAM_RUNNING,
+    }
+
+
 def test_the_frames_the_robot_messages_name_are_in_tf():
     # a Range or an Image in a frame that TF does not know cannot be placed (rviz, MoveIt)
     args = {'container': 'glass', 'robot_ip': '192.168.1.10', 'mic_z': '0.25'}

@@ -462,6 +462,35 @@ def _controller(tiny_model):
     return PourControllerNode(parameter_overrides=[Parameter('model_path', value=str(tiny_model))])
 
 
+def test_with_the_ur_driver_the_controller_starts_only_while_its_program_runs(graph, tiny_model):
+    from audio_pouring.core.control import PourError
+    from audio_pouring.nodes.common import LATCHED_QOS
+    from audio_pouring.nodes.pour_controller_node import PourControllerNode
+    from std_msgs.msg import Bool
+
+    ex, probe = graph
+    node = PourControllerNode(parameter_overrides=[
+        Parameter('model_path', value=str(tiny_model)),
+        Parameter('arm_driver', value='ur_driver'),
+    ])
+    ex.add_node(node)
+
+    def refusal():
+        try:
+            node.ctl.start(node.now())
+        except PourError as exc:
+            return str(exc)
+
+    assert 'no robot_program_running' in refusal()  # the driver not heard: not ready
+    pub = probe.create_publisher(Bool, 'robot_program_running', LATCHED_QOS)
+    pub.publish(Bool(data=False))  # a protective stop ended External Control
+    spin_until(ex, lambda: 'External Control' in refusal(), timeout=10)
+    pub.publish(Bool(data=True))
+    spin_until(ex, lambda: 'joint_states' in refusal(), timeout=10)  # the next check on
+    ex.remove_node(node)
+    node.destroy_node()
+
+
 def test_pour_controller_node_reads_joint_states_by_name_and_drops_malformed_ones(
     graph, tiny_model
 ):
@@ -688,7 +717,6 @@ def test_fake_mic_node_follows_the_tilt_joint_by_name(graph):
     node.destroy_node()
 
 
-
 def test_a_lossless_spectrogram_node_hears_a_lossless_fake_mic(graph):
     from audio_pouring.nodes.fake_mic_node import FakeMicNode
     from audio_pouring.nodes.spectrogram_node import SpectrogramNode
@@ -704,6 +732,7 @@ def test_a_lossless_spectrogram_node_hears_a_lossless_fake_mic(graph):
     for n in nodes:
         ex.remove_node(n)
         n.destroy_node()
+
 
 @pytest.mark.parametrize('limits, why', [
     ({'lower_limits': [-6.28] * 5}, 'needs 6 values'),
