@@ -6,7 +6,8 @@ Launch a pour on real hardware: a microphone and a UR5 (README, "A first real po
 `ros2 launch audio_pouring pour_robot.launch.py robot_ip:=192.168.1.10 container:=glass`
 drives the arm through ur_rtde (ur5_arm_node); with `arm:=ur_driver` the UR ROS 2
 driver, already running, takes the trajectories instead (ur5_arm_node is not started).
-Then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`.
+Then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`. With
+`record:=true` each pour is recorded to a bag of its own under `record_folder`.
 """
 
 from audio_pouring.core.fusion import REAL_TRACKER_WEIGHT
@@ -73,6 +74,11 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 'tf_parent', default_value='base_link', description='where mic_*/mouth_* are'
             ),
+            DeclareLaunchArgument(
+                'record', default_value='false', choices=['true', 'false'],
+                description='record each pour to a bag of its own (pour_recorder_node)',
+            ),
+            DeclareLaunchArgument('record_folder', default_value='pours'),
             *(
                 DeclareLaunchArgument(f'{prefix}_{axis}', default_value='0.0')
                 for _, prefix, _ in FRAMES for axis in 'xyz'
@@ -81,6 +87,12 @@ def generate_launch_description():
             Node(package='audio_pouring', executable='mic_node',
                  parameters=[{'device': arg('device')}]),
             Node(package='audio_pouring', executable='spectrogram_node'),
+            Node(
+                package='audio_pouring',
+                executable='pour_recorder_node',
+                parameters=[{'folder': arg('record_folder')}],
+                condition=IfCondition(arg('record')),
+            ),
             Node(
                 package='audio_pouring',
                 executable='inference_node',

@@ -260,6 +260,7 @@ LAUNCHES = [
     ('pour_sim.launch.py', {}),
     ('pour_robot.launch.py', {'container': 'glass', 'robot_ip': '192.168.1.10'}),
     ('pour_robot.launch.py', {'container': 'glass', 'arm': 'ur_driver'}),
+    ('pour_robot.launch.py', {'container': 'glass', 'robot_ip': '192.168.1.10', 'record': 'true'}),
 ]
 
 
