@@ -46,6 +46,12 @@ def test_a_killed_node_leaves_no_shared_memory_behind():
     assert not theirs & segments()
 
 
+def run_script(script, arg, workdir):
+    """Run a node script in a fresh Python with ROS's environment; return its outcome."""
+    return subprocess.run([sys.executable, '-c', script, arg], env=ros_env(workdir=workdir),
+                          capture_output=True, text=True, timeout=60)
+
+
 ENDING_NODE = """
 import os
 import signal
@@ -87,13 +93,7 @@ def test_a_node_that_fails_once_shutdown_began_exits_cleanly_and_not_otherwise(
 ):
     # Under load, a SIGINT landed while rclpy took a message, which raised
     # (ros/joint_state_publisher#117): three nodes in two CI runs exited 1 on it.
-    done = subprocess.run(
-        [sys.executable, '-c', ENDING_NODE, when],
-        env=ros_env(workdir=tmp_path),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    done = run_script(ENDING_NODE, when, tmp_path)
     assert done.returncode == code, done.stderr[-2000:]
     assert 'a message could not be taken' in done.stderr
 
@@ -118,13 +118,7 @@ run(Bad)
 def test_a_node_that_cannot_start_says_why_in_one_line_and_a_bug_shows_its_traceback(
     tmp_path, kind, traceback
 ):
-    done = subprocess.run(
-        [sys.executable, '-c', FAILING_START, kind],
-        env=ros_env(workdir=tmp_path),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    done = run_script(FAILING_START, kind, tmp_path)
     assert done.returncode == 1, done.stderr[-2000:]
     assert ('Traceback' in done.stderr) == traceback, done.stderr[-2000:]
     assert 'the reason' in done.stderr
