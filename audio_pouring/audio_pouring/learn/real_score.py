@@ -38,6 +38,7 @@ import warnings
 
 import numpy as np
 from scipy import signal
+import soundfile as sf
 import torch
 from tqdm import tqdm
 
@@ -99,6 +100,25 @@ def _at_rate(clip, x, sr, rate) -> np.ndarray:
         warnings.warn(f'{clip.item}: {warning}', stacklevel=3)
     ratio = Fraction(rate, sr)
     return signal.resample_poly(x, ratio.numerator, ratio.denominator)
+
+
+def readable(clips) -> tuple:
+    """
+    Split clips into those whose audio opens, and {item: why} for the rest.
+
+    A missing or unreadable file loses its clip, with a warning that names it,
+    not the whole score (as a row without its geometry, sow.load_clips).
+    """
+    ok, unread = [], {}
+    for c in clips:
+        try:
+            sf.info(str(c.path))
+        except RuntimeError as exc:  # soundfile's: missing, unreadable, not audio
+            unread[c.item] = str(exc)
+            warnings.warn(f'{c.item} left out: its audio cannot be read ({exc})', stacklevel=2)
+        else:
+            ok.append(c)
+    return ok, unread
 
 
 def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
@@ -403,7 +423,12 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
     if tracker_weight and not physics:
         raise ValueError('a tracker_weight needs the physics readings')
     clips = clips if clips is not None else sow.load_clips(data)
-    frames = frames if frames is not None else clip_frames(clips)
+    unread = {}
+    if frames is None:
+        clips, unread = readable(clips)
+        if not clips:
+            raise ValueError(f'no clip of {data or "the list"} has audio that can be read')
+        frames = clip_frames(clips)
     if folds_dir:
         models, folds = load_folds(folds_dir)
     else:
@@ -432,6 +457,7 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
             r = fused
         recs.append(clip_record(c, f, r, phys, p))
     out = score_records(recs)
+    out['clips_unread'] = unread
     out['tracker_weight'] = tracker_weight
     if physics:
         out['physics_ungated'] = {**summarise(ungated), 'by_tenth': by_tenth(ungated)}
@@ -449,8 +475,10 @@ def _fmt(v, nd=1, pct=False):
 
 def table(s: dict) -> str:
     w = s.get('tracker_weight') or 0.0
+    unread = sorted(s.get('clips_unread') or ())
+    left_out = f'; left out, audio unreadable: {", ".join(unread)}' if unread else ''
     lines = [
-        f"clips {s['clips']} (no reading at all: {s['clips_without_reading']}), "
+        f"clips {s['clips']} (no reading at all: {s['clips_without_reading']}{left_out}), "
         f"mean P(pour audible) {_fmt(s.get('mean_presence'), 2)}; the reading: "
         + (f"the network's pulled {w:g} toward the tracker's" if w else "the network's"),
         f"coverage {_fmt(s['coverage'], 1, True)} "

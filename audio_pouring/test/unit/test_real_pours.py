@@ -118,6 +118,28 @@ def test_a_bottle_is_told_its_neck_and_read_by_the_network_alone(tmp_path):
     assert np.array_equal(fused, net)
 
 
+def test_a_clip_whose_audio_cannot_be_read_is_left_out_by_name(tmp_path):
+    import soundfile as sf
+
+    def clip(item):
+        return sow.Clip(item, 'cup', 0.06, 0.06, 0.1, 'cylindrical', 'glass', 0.0, 0.5, 0.5,
+                        False, tmp_path / f'{item}.flac')
+
+    sf.write(tmp_path / 'good.flac', 0.01 * np.ones(8000), 16000)
+    (tmp_path / 'text.flac').write_text('not audio')
+    clips = [clip('good'), clip('missing'), clip('text')]
+    with pytest.warns(UserWarning, match='left out: its audio cannot be read') as caught:
+        ok, unread = real_score.readable(clips)
+    assert sorted(str(w.message).split()[0] for w in caught) == ['missing', 'text']
+    assert [c.item for c in ok] == ['good'] and sorted(unread) == ['missing', 'text']
+    long = sow.Clip('good', 'cup', 0.06, 0.06, 0.1, 'cylindrical', 'glass', 0.0, 8.0, 8.0,
+                    False, ok[0].path)
+    frames = np.zeros((500, 257))
+    s = real_score.score_records([real_score.clip_record(long, frames, np.full(500, 50.0))])
+    s['clips_unread'] = unread
+    assert 'left out, audio unreadable: missing, text' in real_score.table(s)
+
+
 def test_cached_frames_belong_to_the_file_not_the_item_name(tmp_path):
     import soundfile as sf
 
