@@ -436,17 +436,24 @@ class PourController:
                 return True
         return False
 
-    def _stop_is_near(self, now) -> bool:
-        """Whether the stop is due within approach_time at the measured rate."""
-        if not self._readings or self.cfg.approach_time <= 0:
-            return False
+    def time_to_stop(self, now) -> Optional[float]:
+        """Return the time (s) to the stop at the measured rate; None: no rate, or not filling."""
+        if not self._readings:
+            return None
         h, r = self._level_now(now)
         if r is None or r >= 0:
-            return False
+            return None
         to_go = (h - self.cfg.target_air_column) / -r
         if self.cfg.stop_compensation:
             to_go -= self.stop_lead_time
-        return to_go < self.cfg.approach_time
+        return max(to_go, 0.0)
+
+    def _stop_is_near(self, now) -> bool:
+        """Whether the stop is due within approach_time at the measured rate."""
+        if self.cfg.approach_time <= 0:
+            return False
+        to_go = self.time_to_stop(now)
+        return to_go is not None and to_go < self.cfg.approach_time
 
     def _silent_for(self, now, last) -> float:
         # The controller's own stalls are excused (their inputs wait unread in its queue),

@@ -312,9 +312,12 @@ class PourControllerNode(Node):
         self.goal_ticks += 1
         if self.goal_ticks % max(1, round(self.p['control_rate'] * FEEDBACK_PERIOD_S)):
             return
-        last = r.last_reading
+        last, rate = r.last_reading, self.ctl.rate()
+        to_go = self.ctl.time_to_stop(self.now()) if self.ctl.state == PourState.POURING else None
         self.goal.publish_feedback(Pour.Feedback(
-            state=self.ctl.state.value, air_column=last if last is not None else math.nan
+            state=self.ctl.state.value, air_column=last if last is not None else math.nan,
+            rate=rate if rate is not None else math.nan,
+            time_to_stop=to_go if to_go is not None else math.nan,
         ))
 
     def on_abort(self, request, response):

@@ -70,6 +70,10 @@ def test_a_pour_goal_pours_to_its_target_with_feedback_and_its_result():
     assert {f.state for f in feedback} >= {'POURING'}
     readings = [f.air_column for f in feedback if not math.isnan(f.air_column)]
     assert readings and readings[-1] < readings[0]  # the level heard rising
+    # while it fills: the rate, and the time left to the stop, running down
+    timed = [f for f in feedback if f.state == 'POURING' and not math.isnan(f.time_to_stop)]
+    assert timed and all(f.rate < 0 for f in timed)
+    assert timed[-1].time_to_stop < min(1.0, timed[0].time_to_stop)
     # the typed state: each change, stamped in order, with the numbers beside it
     assert [m.state for m in status][-4:] == ['POURING', 'STOPPING', 'RETURNING', 'DONE']
     stamps = [m.stamp.sec + 1e-9 * m.stamp.nanosec for m in status]

@@ -137,6 +137,17 @@ def _tilt_speed(cmd):
     return CFG.max_tilt / cmd.duration
 
 
+def test_the_time_to_stop_is_the_level_still_to_go_over_the_rate_less_the_lead():
+    c = started(dataclasses.replace(CFG, stop_lead_time=0.3, approach_time=0.0))
+    assert c.time_to_stop(0.0) is None  # no rate yet
+    cmd, t = feed(c, 0.0, 3.0, lambda t: 0.12 - 0.01 * t)  # 10 mm/s
+    last = t - 0.016  # the last reading's time
+    to_go = (0.12 - 0.01 * last - 0.05) / 0.01 - c.stop_lead_time
+    assert c.time_to_stop(last) == pytest.approx(to_go, abs=0.01)
+    feed(c, t, 3.5, lambda t: 0.12)  # the level holds: not filling, no time to stop
+    assert c.time_to_stop(3.5) is None
+
+
 def test_the_tilt_slows_once_the_stop_is_near_and_stays_slow():
     cfg = dataclasses.replace(CFG, stop_lead_time=0.3, approach_time=2.0)
     c = started(cfg)
