@@ -13,11 +13,13 @@ class PresenceGate:
     """
     A pour is heard from P >= threshold; once heard for `hold_after` frames, until P < hold.
 
-    hold = threshold: a plain threshold.
+    hold = threshold: a plain threshold; by default PRESENCE_HOLD, or the threshold
+    where a model's is lower.
     """
 
-    def __init__(self, threshold: float, hold: float = PRESENCE_HOLD,
+    def __init__(self, threshold: float, hold: float = None,
                  hold_after: int = HOLD_AFTER_FRAMES):
+        hold = min(PRESENCE_HOLD, threshold) if hold is None else hold
         if not 0.0 <= hold <= threshold:
             raise ValueError(f'the hold {hold} must be within 0 .. the threshold {threshold}')
         self.threshold, self.hold, self.hold_after = threshold, hold, int(hold_after)

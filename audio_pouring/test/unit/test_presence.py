@@ -4,6 +4,7 @@
 
 from audio_pouring.core.model import ModelConfig
 from audio_pouring.core.model import PouringNet
+from audio_pouring.core.presence import PRESENCE_HOLD
 from audio_pouring.core.presence import PresenceGate
 from audio_pouring.learn import real_score
 import numpy as np
@@ -36,9 +37,11 @@ def test_a_hold_of_the_threshold_is_a_plain_threshold():
     assert [gate(p) for p in (0.9, 0.49, 0.5)] == [True, False, True]
 
 
-def test_a_hold_above_the_threshold_is_refused():
+def test_a_hold_above_the_threshold_is_refused_and_a_low_threshold_is_its_own_hold():
     with pytest.raises(ValueError, match='hold'):
         PresenceGate(0.5, hold=0.6)
+    assert PresenceGate(0.0).hold == 0.0  # a model that always hears a pour
+    assert PresenceGate(0.5).hold == PRESENCE_HOLD
 
 
 def test_the_readout_keeps_a_heard_pours_reading_through_a_dip():
