@@ -35,7 +35,6 @@ from . import real_score
 from . import sow
 from .datacache import cached
 from .datacache import concatenate
-from .train import GAIN_AUG_DB
 from .train import MONO_WEIGHT
 from .train import RADIUS_KNOWN
 from ..core.dsp import DspConfig
@@ -52,6 +51,9 @@ REAL_MONO_WEIGHT = 0.05
 END_WEIGHT = 0.3
 END_SPAN = 0.15  # of the pour, over which the weight ramps from END_WEIGHT to 1
 HUBER_DELTA = 1.0  # normalised units (ha_scale_mm = 10 mm)
+# dB added to each window, real and simulated: to +20 where training's +10 left a real
+# pour heard 6-10 dB louder than the clips with fewer readings (docs/decisions.md)
+GAIN_DB = (-24.0, 20.0)
 
 
 def train_mix():
@@ -127,7 +129,7 @@ class RealWindows:
             start = _start(self.rng, n, window)
             m = min(window, n - start)
             sl = slice(start, start + m)
-            gain = self.rng.uniform(*GAIN_AUG_DB)
+            gain = self.rng.uniform(*GAIN_DB)
             x[j, :m] = np.maximum(f[sl] + gain, floor_db)
             ha[j, :m], w[j, :m], pres[j, :m], valid[j, :m] = label[sl], wt[sl], present[sl], 1.0
             radius[j] = r
@@ -157,7 +159,7 @@ class SimWindows:
             start = _start(self.rng, n, window)
             m = min(window, n - start)
             sl = slice(a + start, a + start + m)
-            gain = self.rng.uniform(*GAIN_AUG_DB)
+            gain = self.rng.uniform(*GAIN_DB)
             x[j, :m] = np.maximum(ss.frames[sl].astype(np.float32) + gain, floor_db)
             ha[j, :m] = np.nan_to_num(ss.air_mm[sl])
             pour[j, :m] = ss.pouring[sl]
