@@ -26,6 +26,9 @@ START_WINDOW_MM = 40.0
 # A container this many times wider below its mouth has a neck: its resonance is a
 # Helmholtz-like mode the tracker's tube and cone do not have (a simulated carafe: 158 mm off)
 NECK_RATIO = 1.4
+# Below this rms a frame is (near-)digital silence, no evidence (a phone's recorder not on
+# yet, its noise gate shut: about -100 dBFS); -80 also cut a real pour heard 20 dB quieter
+SILENCE_DBFS = -90.0
 G = 9.81  # m/s^2 (local gravity is 9.78-9.83; a scale read with it is off < 0.3 %)
 _DB_TO_LN_POWER = np.log(10.0) / 10.0
 
@@ -166,8 +169,8 @@ class ResonanceTracker:
         warmup=10,
         start_window_mm=None,
         start_margin=2.0,
-        min_level_db=-80.0,
-        silence_dbfs=-80.0,
+        min_level_db=SILENCE_DBFS,
+        silence_dbfs=SILENCE_DBFS,
         taper=0.0,
         c=SPEED_OF_SOUND,
     ):

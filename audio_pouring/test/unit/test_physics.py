@@ -34,6 +34,18 @@ def test_tracker_gives_no_reading_on_digital_silence():
     assert all(tracker.step(f) is None for f in spectrogram_db(np.zeros(4096)))
 
 
+@pytest.mark.parametrize('dbfs, reads', [(-85.0, True), (-100.0, False)])
+def test_tracker_hears_a_quiet_pour_but_not_near_digital_silence(dbfs, reads):
+    sr, r, h_a = 16000, 0.03, 0.06
+    t = np.arange(sr) / sr
+    x = sum(np.sin(2 * np.pi * physics.resonance_hz(h_a, r, k) * t) / k for k in (1, 2, 3))
+    x = x + np.random.default_rng(0).standard_normal(sr)
+    x *= 10 ** (dbfs / 20) / np.sqrt(np.mean(x ** 2))  # rms at dbfs
+    tracker = ResonanceTracker(r)
+    readings = [tracker.step(f) for f in spectrogram_db(x)]
+    assert any(v is not None for v in readings) == reads
+
+
 def test_tracker_refuses_an_absurd_radius():
     with pytest.raises(ValueError):
         ResonanceTracker(3.0)
