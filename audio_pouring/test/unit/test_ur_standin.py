@@ -100,18 +100,26 @@ def test_connect_and_blocking_movej(connect):
 
 def test_async_movej_then_stopj_decelerates_at_a(connect):
     arm, receive, control, _ = connect(loopback_host(12))
-    goal = HOME + [3.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # cruising for 3 s, until stopJ
-    assert control.moveJ(list(goal), 1.0, 4.0, True)
-    status = control.getAsyncOperationProgressEx()
-    assert status.isAsyncOperationRunning() and status.progress() == 0
-    wait_for(lambda: lead_speed(receive) > 0.999, 5.0, 'cruise speed')
-    samples = [(receive.getTimestamp(), lead_speed(receive))]  # at cruise still
-    control.stopJ(2.0, True)
-    while samples[-1][1] > 0.0:
-        samples.append((receive.getTimestamp(), lead_speed(receive)))
-        assert samples[-1][0] - samples[0][0] < 2.0, 'arm does not stop'
-    t, v = np.array(samples).T
-    ramp = (v > 0.1) & (v < 0.9)
+    # The stand-in's own clock times each sample, but this process must run to take them:
+    # a stop it slept through (a busy machine) is measured again, back the other way.
+    for direction in (1.0, -1.0, 1.0):
+        goal = np.array(receive.getActualQ()) + [3.0 * direction, 0, 0, 0, 0, 0]
+        assert control.moveJ(list(goal), 1.0, 4.0, True)  # cruising for 3 s, until stopJ
+        status = control.getAsyncOperationProgressEx()
+        assert status.isAsyncOperationRunning() and status.progress() == 0
+        wait_for(lambda: lead_speed(receive) > 0.999, 5.0, 'cruise speed')
+        samples = [(receive.getTimestamp(), lead_speed(receive))]  # at cruise still
+        control.stopJ(2.0, True)
+        while samples[-1][1] > 0.0:
+            samples.append((receive.getTimestamp(), lead_speed(receive)))
+            assert samples[-1][0] - samples[0][0] < 2.0 or samples[-1][1] == 0.0, (
+                'arm does not stop')
+        t, v = np.array(samples).T
+        ramp = (v > 0.1) & (v < 0.9)
+        if ramp.sum() >= 5:
+            break
+    else:
+        pytest.fail('three stops of 0.5 s each, none sampled five times on the ramp')
     deceleration = -np.polyfit(t[ramp], v[ramp], 1)[0]
     # The stop began between the last sample at cruise and the next, ended at the first zero.
     assert v[0] > 0.999
