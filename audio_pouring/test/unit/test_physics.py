@@ -161,10 +161,11 @@ def test_once_settled_the_tracker_takes_a_longer_column_only_after_it_has_won_fo
     from audio_pouring.core.containers import Container
 
     glass = Container('glass', ((0.0, 0.03), (0.2, 0.03)))
-    frames = np.concatenate([_falling(0.07, 5.0), _falling(0.16, 8.0, seed=1)])
+    first = _falling(0.07, 5.0)
+    frames = np.concatenate([first, _falling(0.16, 8.0, seed=1)])
     tracker = ResonanceTracker.for_container(glass)
     readings = np.array([np.nan if (r := tracker.step(f)) is None else r for f in frames])
-    switch = len(_falling(0.07, 5.0))
+    switch = len(first)
     assert readings[switch - 1] == pytest.approx(60.0, abs=3.0)
     held = readings[switch: switch + int(3.0 / DspConfig().hop_s)]  # the longer column, 3 s
     assert np.nanmax(held) < 70.0

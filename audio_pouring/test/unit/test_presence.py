@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 
-def heard(presences, **kw):
-    gate = PresenceGate(0.5, hold=0.3, hold_after=3, **kw)
+def heard(presences):
+    gate = PresenceGate(0.5, hold=0.3, hold_after=3)
     return [gate(p) for p in presences]
 
 
