@@ -111,6 +111,9 @@ class PourControllerNode(Node):
         self.create_service(Trigger, '~/recover', self.on_recover)
         self.reset_client = self.create_client(Trigger, 'inference_node/reset')
         self.goal = None  # the Pour goal under way, if the pour came as one
+        # claimed from acceptance to result: a goal waiting for the reset service has not
+        # started yet, and a second one accepted then would set the first pour's target
+        self.goal_claimed = False
         self.goal_ended = None  # its Future, done when the pour is DONE or ABORTED
         ActionServer(
             self, Pour, '~/pour', self.execute_pour, goal_callback=self.on_pour_goal,
@@ -250,8 +253,8 @@ class PourControllerNode(Node):
         return {k: v for k, v in changes.items() if v != self.p[k]}
 
     def on_pour_goal(self, goal):
-        if self.goal is not None or self.ctl.state in RUNNING:
-            running = self.ctl.state.value
+        if self.goal_claimed or self.ctl.state in RUNNING:
+            running = 'a Pour goal' if self.goal_claimed else self.ctl.state.value
             self.get_logger().warning(f'Pour goal refused: a pour is running ({running})')
             return GoalResponse.REJECT
         changes = self.goal_changes(goal)
@@ -259,9 +262,16 @@ class PourControllerNode(Node):
         if reason:
             self.get_logger().warning(f'Pour goal refused: {reason}')
             return GoalResponse.REJECT
+        self.goal_claimed = True
         return GoalResponse.ACCEPT
 
     async def execute_pour(self, goal_handle):
+        try:
+            return await self.pour_goal(goal_handle)
+        finally:
+            self.goal_claimed = False
+
+    async def pour_goal(self, goal_handle):
         changes = self.goal_changes(goal_handle.request)
         refused = None
         if changes:  # as parameters, so that they read back as what this pour is poured to

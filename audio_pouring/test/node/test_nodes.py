@@ -609,6 +609,11 @@ def test_a_pour_goal_sent_before_the_reset_service_is_found_waits_for_it(graph, 
     t0 = time.monotonic()  # inference_node comes up half a second after the goal
     spin_until(ex, lambda: time.monotonic() > t0 + 0.5, timeout=10.0)
     assert not done.done()  # still waiting for the reset service, not aborted
+    # a second goal meanwhile is refused: its target would be the first pour's
+    second = client.send_goal_async(Pour.Goal(target_air_column=0.12))
+    spin_until(ex, second.done, timeout=10.0)
+    assert not second.result().accepted
+    assert node.p['target_air_column'] == 0.09
     probe.create_service(Trigger, 'inference_node/reset', lambda request, response: response)
     spin_until(ex, done.done, timeout=20.0)
     # found: the pour's own checks answer (no arm here), not the missing service
