@@ -53,6 +53,7 @@ import socket
 import struct
 import threading
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -72,6 +73,13 @@ _SAFETY_BITS = {NORMAL: 1 << 0, PROTECTIVE_STOP: 1 << 2 | 1 << 10}  # + stopped 
 # (a test run) takes its own 127.a.b.0/24 (Linux routes all of 127/8 to loopback), so
 # two test runs on one machine (make test beside colcon test) do not collide.
 _LOOPBACK_NET = f'127.{1 + os.getpid() % 250}.{1 + os.getpid() // 250 % 250}'
+
+
+class TookEffect(NamedTuple):
+    """When an injected fault took effect, by the controller's clocks."""
+
+    timestamp: float  # RTDE's timestamp (controller time), s
+    system_time: float  # time.time(): the clock DDS source timestamps are on
 
 
 def loopback_host(n: int) -> str:
@@ -271,12 +279,17 @@ class URStandIn:
         with self._lock:
             return self._mode != 'idle'
 
-    def protective_stop(self):
-        """Halt at 20 rad/s^2, raise the protective-stop status, kill the control script."""
+    def protective_stop(self) -> TookEffect:
+        """
+        Halt at 20 rad/s^2, raise the protective-stop status, kill the control script.
+
+        Every state stamped after the TookEffect's timestamp says so.
+        """
         with self._lock:
             self._safety = PROTECTIVE_STOP
             self._stop_program(PROTECTIVE_STOP_DECELERATION)
             self._publish()
+            return TookEffect(self._t, time.time())
 
     def unlock_protective_stop(self):
         """Clear the protective stop; moving again takes a new upload of the script."""
@@ -284,18 +297,22 @@ class URStandIn:
             self._safety = NORMAL
             self._publish()
 
-    def drop_link(self, mode='reset'):
+    def drop_link(self, mode='reset') -> TookEffect:
         """
         Cut every client off.
 
         'reset' resets every client socket and refuses connections until
         restore_link(); 'silent' keeps them open but sends nothing and ignores input.
+        No state stamped after the TookEffect's timestamp is sent.
         """
         if mode not in ('reset', 'silent'):
             raise ValueError(f'unknown link drop mode {mode!r}')
-        self._link = mode
+        with self._lock:
+            self._link = mode
+            dropped = TookEffect(self._t, time.time())
         if mode == 'reset':
             self._hang_up()
+        return dropped
 
     def restore_link(self):
         """Listen and talk again after drop_link()."""
@@ -430,8 +447,9 @@ class URStandIn:
             if self._stop.wait(max(0.0, deadline - time.monotonic())):
                 return
             deadline = max(deadline, time.monotonic() - conn.period)  # late: skip, no burst
+            state = self._snapshot  # before the link's check: none from after a drop is sent
             if conn.streaming and self._link == 'up':
-                packet = conn.output.pack(self._snapshot)
+                packet = conn.output.pack(state)
                 try:
                     conn.send(struct.pack('>HB', len(packet) + 3, ord('U')) + packet)
                 except OSError:
@@ -728,14 +746,14 @@ class URStandInProcess:
     moving = property(lambda self: self._call('moving'), doc='Whether the arm moves.')
     commands = property(lambda self: self._call('commands'), doc='The command log (a copy).')
 
-    def protective_stop(self):
-        self._call('protective_stop')
+    def protective_stop(self) -> TookEffect:
+        return self._call('protective_stop')
 
     def unlock_protective_stop(self):
         self._call('unlock_protective_stop')
 
-    def drop_link(self, mode='reset'):
-        self._call('drop_link', mode)
+    def drop_link(self, mode='reset') -> TookEffect:
+        return self._call('drop_link', mode)
 
     def restore_link(self):
         self._call('restore_link')

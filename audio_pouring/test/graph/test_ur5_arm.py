@@ -135,8 +135,8 @@ def test_a_dropped_link_is_a_fault_within_100_ms_and_no_motion_until_reset(stand
             s.add_ur5_arm(standin.host)
             s.pour_until_heard(0.5)
             seen = len(n.arm_states)
-            dropped = time.time()
-            standin.drop_link('silent')
+            # by the stand-in's clock and the node's (its DDS stamps), not this process's
+            dropped = standin.drop_link('silent').system_time
             s.spin_until(
                 lambda: any(x.startswith('FAULT') for _, x in n.arm_states[seen:]), 2.0, 'fault'
             )
