@@ -70,6 +70,7 @@ class BagReplayNode(Node):
         self.t0_bag = self.pending[2]
         self.t0 = None
         self.published = 0
+        self.ack_deadline = None  # once the bag is done: until when to wait for the acks
         # the steady clock: under use_sim_time, the ROS clock stands still until
         # something publishes /clock, and a system clock step would stall or burst it
         self.create_timer(0.001, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -80,7 +81,10 @@ class BagReplayNode(Node):
 
     def diagnostics(self):
         waiting = self.t0 is None
-        return WARN if waiting else OK, 'waiting for subscribers' if waiting else 'replaying', {
+        state = 'waiting for subscribers' if waiting else (
+            'replaying' if self.ack_deadline is None else 'waiting for the last acknowledgements'
+        )
+        return WARN if waiting else OK, state, {
             'published': self.published, 'total': self.bag.count}
 
     def destroy_node(self):
@@ -107,18 +111,26 @@ class BagReplayNode(Node):
             self.published += 1
             self.pending = next(self.bag, None)
         if self.pending is None:
+            self.finish(now)
+
+    def finish(self, now):
+        """Shut down once the subscribers have acknowledged the bag, or ACK_TIMEOUT_S passed."""
+        if self.ack_deadline is None:
             self.bag.close()
-            # Reliable samples not yet acknowledged die with this process: a
-            # loaded subscriber can be a second behind (seen: 42 of 343 chunks).
-            wait = Duration(seconds=ACK_TIMEOUT_S)
-            if all(p.wait_for_all_acked(wait) for p in self.pubs.values()):
-                self.get_logger().info('replay finished')
-            else:
-                self.get_logger().warn(
-                    f'replay finished; not every message was acknowledged within '
-                    f'{ACK_TIMEOUT_S:.0f} s'
-                )
-            rclpy.try_shutdown()
+            self.ack_deadline = now + int(ACK_TIMEOUT_S * 1e9)
+        # Reliable samples not yet acknowledged die with this process: a loaded
+        # subscriber can be a second behind (seen: 42 of 343 chunks). Polled, not
+        # waited for: the node answers (diagnostics, Ctrl-C) meanwhile.
+        if all(p.wait_for_all_acked(Duration()) for p in self.pubs.values()):
+            self.get_logger().info('replay finished')
+        elif now > self.ack_deadline:
+            self.get_logger().warn(
+                f'replay finished; not every message was acknowledged within '
+                f'{ACK_TIMEOUT_S:.0f} s'
+            )
+        else:
+            return
+        rclpy.try_shutdown()
 
 
 def main(args=None):
