@@ -104,6 +104,8 @@ class Monitor(Node):
         super().__init__('pour_monitor', context=context, namespace=namespace)
         self.record = None
         self.state = ''
+        # when the controller published `state` (DDS), as arm_states' times are
+        self.state_sent_at = None
         self.truth = None
         self.flow = 0.0
         self.spilled = 0.0
@@ -135,6 +137,7 @@ class Monitor(Node):
         self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
         self.diagnostics = {}  # node name -> (level, message, {key: value})
         self.diagnostics_count = {}
+        self.diagnostics_stamp = {}  # node name -> its last status's stamp (the node's clock)
         self.hardware = {}  # node name -> the hardware_id it names
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 50)
         self.start_client = self.create_client(Trigger, 'pour_controller_node/start')
@@ -147,8 +150,8 @@ class Monitor(Node):
     def t(self):
         return time.time()
 
-    def on_state(self, msg):
-        self.state = msg.data
+    def on_state(self, msg, info):
+        self.state, self.state_sent_at = msg.data, 1e-9 * info['source_timestamp']
         if self.record is not None:
             self.record.states.append((self.t(), msg.data))
 
@@ -216,6 +219,7 @@ class Monitor(Node):
                 {kv.key: kv.value for kv in st.values},
             )
             self.diagnostics_count[name] = self.diagnostics_count.get(name, 0) + 1
+            self.diagnostics_stamp[name] = seconds(msg.header.stamp)
             self.hardware[name] = st.hardware_id
 
     def on_pour_end(self, rec):

@@ -89,9 +89,9 @@ def test_killing_the_mic_aborts_within_perception_timeout():
             s.wait_connected()
             s.pour_until_heard()
             procs.kill('fake_mic_node', signal.SIGKILL)
-            killed = time.monotonic()
+            killed = time.time()  # once it is dead: a late clock reading only shortens took
             s.spin_until(lambda: s.node.state.startswith('ABORTED'), 5.0, 'ABORTED')
-            took = time.monotonic() - killed
+            took = s.node.state_sent_at - killed  # by the controller's clock, not when seen
             arm = s.node.diagnostics.get('fake_arm_node', (None, '', {}))[2]
             print(
                 f'aborted {took * 1e3:.0f} ms after the mic died: {s.node.state}; the arm '

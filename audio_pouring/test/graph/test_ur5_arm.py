@@ -262,11 +262,15 @@ def test_an_unreachable_robot_is_a_clear_error_and_the_node_keeps_ticking(case):
                 assert want in text
                 # the executor never froze: the 250 Hz timer ticked all along
                 s.spin_until(lambda: 'ur5_arm_node' in n.diagnostics, 5.0, 'diagnostics')
-                t0, ticks0 = time.monotonic(), int(n.diagnostics['ur5_arm_node'][2]['ticks'])
-                s.spin_for(2.0)
-                rate = (int(n.diagnostics['ur5_arm_node'][2]['ticks']) - ticks0) / (
-                    time.monotonic() - t0
-                )
+
+                def ticked():  # by the node's own clock, at its last diagnostics
+                    return (n.diagnostics_stamp['ur5_arm_node'],
+                            int(n.diagnostics['ur5_arm_node'][2]['ticks']))
+
+                t0, ticks0 = ticked()
+                s.spin_until(lambda: ticked()[0] >= t0 + 2.0, 10.0, 'diagnostics 2 s later')
+                t1, ticks1 = ticked()
+                rate = (ticks1 - ticks0) / (t1 - t0)
                 print(f'{case}: timer at {rate:.0f} Hz while connecting')
                 assert rate > 100
                 procs.check_alive()
