@@ -66,8 +66,8 @@ from ..core.model_config import read_model_config
 from ..core.targets import resolve_target
 from ..core.trajectory_controller import ARM_DRIVERS
 from ..core.trajectory_controller import driver_fault
-from ..core.trajectory_controller import for_trajectory_controller
 from ..core.trajectory_controller import PROGRAM_RUNNING_TOPIC
+from ..core.trajectory_controller import tick_for_trajectory_controller
 from ..resources import default_containers_file
 from ..resources import default_model_path
 
@@ -111,13 +111,14 @@ class PourControllerNode(Node):
         self.create_service(Trigger, '~/recover', self.on_recover)
         self.reset_client = self.create_client(Trigger, 'inference_node/reset')
         self.goal = None  # the Pour goal under way, if the pour came as one
+        self.goal_ended = None  # its Future, done when the pour is DONE or ABORTED
         # claimed from acceptance to result: a goal waiting for the reset service has not
         # started yet, and a second one accepted then would set the first pour's target
         self.goal_claimed = False
-        self.goal_ended = None  # its Future, done when the pour is DONE or ABORTED
+        self.goal_aborted = None  # why the claimed goal, not begun yet, must not begin
         ActionServer(
             self, Pour, '~/pour', self.execute_pour, goal_callback=self.on_pour_goal,
-            cancel_callback=self.on_pour_cancel,
+            handle_accepted_callback=self.on_pour_accepted, cancel_callback=self.on_pour_cancel,
         )
         self.create_timer(1.0 / self.p['control_rate'], self.on_timer)
         Diagnostics(self, self.diagnostics)
@@ -217,7 +218,8 @@ class PourControllerNode(Node):
             self.step()
 
     def on_start(self, request, response):
-        refused = self.start_pour()
+        # (a Pour goal not begun yet has set this pour's target: the goal's, not start's)
+        refused = 'a Pour goal is starting' if self.goal_claimed else self.start_pour()
         response.success, response.message = not refused, refused or 'pouring'
         return response
 
@@ -262,8 +264,13 @@ class PourControllerNode(Node):
         if reason:
             self.get_logger().warning(f'Pour goal refused: {reason}')
             return GoalResponse.REJECT
-        self.goal_claimed = True
         return GoalResponse.ACCEPT
+
+    def on_pour_accepted(self, goal_handle):
+        # claimed here, once the client has its answer (one that could not be sent
+        # executes nothing, and would hold the claim for good), with no callback between
+        self.goal_claimed, self.goal_aborted = True, None
+        goal_handle.execute()
 
     async def execute_pour(self, goal_handle):
         try:
@@ -273,8 +280,8 @@ class PourControllerNode(Node):
 
     async def pour_goal(self, goal_handle):
         changes = self.goal_changes(goal_handle.request)
-        refused = None
-        if changes:  # as parameters, so that they read back as what this pour is poured to
+        refused = self.goal_aborted  # (aborted before this ran: its target is not set either)
+        if changes and not refused:  # as parameters: they read back as this pour's target
             # (at once: a target_air_column alone is refused while target_volume is set)
             applied = self.set_parameters_atomically(
                 [Parameter(k, value=v) for k, v in changes.items()]
@@ -284,7 +291,7 @@ class PourControllerNode(Node):
             await self.reset_service_found(goal_handle)
         if goal_handle.is_cancel_requested:  # (cancelled before it began)
             refused = 'Pour goal cancelled'
-        refused = refused or self.start_pour()
+        refused = refused or self.goal_aborted or self.start_pour()
         if refused:
             self.get_logger().warning(f'Pour goal not started: {refused}')
             if goal_handle.is_cancel_requested:
@@ -297,10 +304,10 @@ class PourControllerNode(Node):
             state, reason = await self.goal_ended
         finally:
             self.goal = self.goal_ended = None
-        if goal_handle.is_cancel_requested:
-            goal_handle.canceled()
-        elif state == PourState.DONE.value:
+        if state == PourState.DONE.value:  # (a cancel that came after it is too late)
             goal_handle.succeed()
+        elif goal_handle.is_cancel_requested:
+            goal_handle.canceled()
         else:
             goal_handle.abort()
         return self.pour_result(state, reason)
@@ -308,7 +315,8 @@ class PourControllerNode(Node):
     async def reset_service_found(self, goal_handle) -> None:
         """Wait, up to RESET_SERVICE_WAIT_S, for the reset service; the executor runs on."""
         deadline = time.monotonic() + RESET_SERVICE_WAIT_S
-        while not (self.reset_client.service_is_ready() or goal_handle.is_cancel_requested):
+        while not (self.reset_client.service_is_ready() or goal_handle.is_cancel_requested
+                   or self.goal_aborted):
             if time.monotonic() >= deadline:
                 return
             tick = Future()
@@ -355,6 +363,8 @@ class PourControllerNode(Node):
 
     def on_abort(self, request, response):
         was = self.ctl.state
+        if self.goal_claimed and self.goal is None:  # waiting to begin: it never does
+            self.goal_aborted = 'abort requested'
         self.ctl.abort(self.now(), 'abort requested')
         self.step()
         response.success = self.ctl.state == PourState.ABORTED or was in (
@@ -380,9 +390,10 @@ class PourControllerNode(Node):
         self.pour_feedback()
 
     def step(self):
-        cmd = self.ctl.tick(self.now())
-        if cmd is not None and self.p['arm_driver'] == ARM_DRIVERS[1]:
-            cmd = for_trajectory_controller(cmd, self.ctl.positions, self.p['goal_horizon'])
+        if self.p['arm_driver'] == ARM_DRIVERS[1]:
+            cmd = tick_for_trajectory_controller(self.ctl, self.now(), self.p['goal_horizon'])
+        else:
+            cmd = self.ctl.tick(self.now())
         if cmd is not None:
             self.traj_pub.publish(self.trajectory(cmd))
         self.publish_state()

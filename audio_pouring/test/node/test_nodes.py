@@ -623,6 +623,45 @@ def test_a_pour_goal_sent_before_the_reset_service_is_found_waits_for_it(graph, 
     node.destroy_node()
 
 
+def test_a_pour_goal_waiting_for_the_reset_service_is_ended_by_abort_and_holds_off_start(
+    graph, tiny_model
+):
+    from action_msgs.msg import GoalStatus
+    from audio_pouring_interfaces.action import Pour
+    from rclpy.action import ActionClient
+    from std_srvs.srv import Trigger
+
+    ex, probe = graph
+    node = _controller(tiny_model)
+    ex.add_node(node)
+    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
+    spin_until(ex, client.server_is_ready, timeout=10.0)
+    sent = client.send_goal_async(Pour.Goal(target_air_column=0.09))
+    spin_until(ex, sent.done, timeout=10.0)
+    assert sent.result().accepted and node.goal_claimed
+    done = sent.result().get_result_async()
+
+    def call(name):
+        cli = probe.create_client(Trigger, f'pour_controller_node/{name}')
+        spin_until(ex, cli.service_is_ready, timeout=10.0)
+        fut = cli.call_async(Trigger.Request())
+        spin_until(ex, fut.done, timeout=10.0)
+        return fut.result()
+
+    # the goal has set the pour's target: start would pour to it, outside the goal
+    started = call('start')
+    assert not started.success and 'Pour goal' in started.message
+    assert not done.done()
+    assert call('abort').success  # (it used to say so, and the goal began after it)
+    probe.create_service(Trigger, 'inference_node/reset', lambda request, response: response)
+    spin_until(ex, done.done, timeout=20.0)
+    assert done.result().status == GoalStatus.STATUS_ABORTED
+    assert done.result().result.reason == 'abort requested'
+    assert node.ctl.state.value == 'IDLE' and not node.goal_claimed
+    client.destroy()
+    node.destroy_node()
+
+
 @pytest.mark.parametrize('target', [0.0, 0.004, 0.0099])
 def test_pour_controller_node_refuses_targets_at_the_brim(graph, tiny_model, target):
     node = _controller(tiny_model)  # (its span starts at 5 mm: min_air_column refuses first)
