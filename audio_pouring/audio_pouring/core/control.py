@@ -239,6 +239,10 @@ class PourController:
         """The arm's joint positions as last heard, UR5 order; None: not heard."""
         return self._joints[1] if self._joints else None
 
+    def fresh_positions(self, now) -> Optional[tuple]:
+        """Return the arm's joint positions if heard within joint_state_timeout, else None."""
+        return self._joints[1] if self._joints_fresh(now) else None
+
     def on_joints(self, now, positions, velocities) -> None:
         """Take the arm's joint positions and velocities: non-finite ones are counted, not kept."""
         positions, velocities = tuple(positions), tuple(velocities)

@@ -41,10 +41,12 @@ def for_trajectory_controller(cmd: Command, here, horizon_s: float) -> Optional[
 
     A Stop becomes a Move to where the arm is (a controller without a deadman holds
     it); a Move is cut to horizon_s of its travel, so that the arm runs on that
-    long at most once the commands stop. None: a Stop with the arm not heard.
+    long at most once the commands stop. None, to send nothing, where `here` is None
+    (the arm not heard lately): a hold at an old position would swing the arm back
+    there, and the controller holds at the end of its last goal, horizon_s away at most.
     """
     if here is None:
-        return None if isinstance(cmd, Stop) else cmd
+        return None
     if isinstance(cmd, Stop):
         return Move(tuple(here), HOLD_S)
     if cmd.duration <= horizon_s:
@@ -52,3 +54,11 @@ def for_trajectory_controller(cmd: Command, here, horizon_s: float) -> Optional[
     share = horizon_s / cmd.duration
     goal = tuple(h + (g - h) * share for g, h in zip(cmd.positions, here))
     return Move(goal, horizon_s)
+
+
+def tick_for_trajectory_controller(ctl, now: float, horizon_s: float) -> Optional[Move]:
+    """Tick a PourController; return its command for a trajectory controller, from fresh joints."""
+    cmd = ctl.tick(now)
+    return None if cmd is None else for_trajectory_controller(
+        cmd, ctl.fresh_positions(now), horizon_s
+    )

@@ -898,6 +898,33 @@ def test_recover_brings_an_arm_left_elsewhere_back_slowly_so_that_a_pour_can_sta
     assert c.state == PourState.POURING
 
 
+def test_for_a_trajectory_controller_joint_states_that_stop_mid_return_never_turn_it_back():
+    from audio_pouring.core.trajectory_controller import tick_for_trajectory_controller
+
+    c = started()
+    tilted = HOME[:5] + (HOME[5] + 0.6,)
+    c.abort(0.01, 'test')
+    t, cmd = 0.01, None
+    while not isinstance(cmd, Move):  # settled, tilted: on its way back upright
+        t += 0.01
+        c.on_joints(t, tilted, [0.0] * 6)
+        c.on_air_column(t, None)
+        assert t < 1.0
+        cmd = c.tick(t)
+    heard_at = t
+    sent = []
+    while t < heard_at + 3 * CFG.joint_state_timeout:  # joint_states stop; the arm goes on
+        t += 0.01
+        c.on_air_column(t, None)
+        cmd = tick_for_trajectory_controller(c, t, 0.2)
+        sent.append((t - heard_at, cmd))
+    # toward upright from the last position heard; then nothing, never a hold back there
+    # (the arm is past it by then, and a hold there tilted it back at 4 rad/s)
+    assert all(cmd.positions[5] < tilted[5] for dt, cmd in sent if cmd is not None)
+    assert all(cmd is None for dt, cmd in sent if dt > CFG.joint_state_timeout + 1e-9)
+    assert any(cmd is not None for _, cmd in sent)
+
+
 def test_for_a_trajectory_controller_a_stop_holds_where_the_arm_is_and_goals_are_near():
     from audio_pouring.core.trajectory_controller import for_trajectory_controller
     from audio_pouring.core.trajectory_controller import HOLD_S
@@ -906,6 +933,7 @@ def test_for_a_trajectory_controller_a_stop_holds_where_the_arm_is_and_goals_are
     # an empty trajectory (the stop) is refused by ros2_control's controller: hold here
     assert for_trajectory_controller(Stop(), here, 0.2) == Move(here, HOLD_S)
     assert for_trajectory_controller(Stop(), None, 0.2) is None  # (nowhere to hold)
+    assert for_trajectory_controller(Move(HOME, 20.0), None, 0.2) is None  # (nor to cut from)
     far = Move(HOME[:5] + (HOME[5] + 1.1,), 20.0)  # 1 rad in 20 s
     near = for_trajectory_controller(far, here, 0.2)  # no deadman there: 0.2 s of it
     assert near.duration == 0.2
