@@ -65,11 +65,19 @@ class Arm(Protocol):
         Head for goal, arriving after duration (s); sent again each tick as a heartbeat.
 
         Raises ValueError when the arm cannot follow it (the reason says why);
-        the caller should then stop the arm.
+        the caller should then refuse() it.
         """
 
     def stop(self, now: float) -> None:
         """Stop at the arm's stop deceleration."""
+
+    def refuse(self, now: float) -> None:
+        """
+        Stop for a command that could not be followed (a move refused, or malformed).
+
+        Not a sign of life: the deadman's clock runs on from the last command taken,
+        so a stream of bad commands still ends upright, and a return upright goes on.
+        """
 
     def step(self, now: float) -> ArmStatus:
         """Run the arm up to now and report it."""

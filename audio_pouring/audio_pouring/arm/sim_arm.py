@@ -68,6 +68,11 @@ class SimArm:
         self._last_command = now
         self._returning = False
 
+    def refuse(self, now) -> None:
+        """Stop for a command refused: no sign of life, and a return upright goes on."""
+        if not self._returning:
+            self._goal = None
+
     @property
     def returning(self) -> bool:
         """Whether it is on its own way upright (or there), since the commands stopped."""

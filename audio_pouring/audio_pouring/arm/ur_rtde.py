@@ -273,6 +273,8 @@ class URArm:
         self._script_stopped_at = None  # time.monotonic() the control script was seen stopped
         self._commanded_at = None  # the caller's last move or stop; None: none since a fault
         self.returning = False  # on its own way upright, since the commands stopped
+        self._stepped_at = None  # the caller's last step
+        self._awake_since = None  # when the caller stepped again after a stall of its own
 
     # --- the Arm interface --------------------------------------------------
     def move(self, now, goal, duration) -> None:
@@ -301,11 +303,24 @@ class URArm:
         if self.link is not None and self.connected and self._moved_since_stop:
             self.link.send('stop', self.config.stop_deceleration)
         self._moved_since_stop = False
-        self.goal = None
-        self._commanded_at, self.returning = now, False
+        self.goal, self.returning = None, False
+        if not self.fault:  # (in fault, none: once reset, nothing moves until commanded)
+            self._commanded_at = now
+
+    def refuse(self, now) -> None:
+        """Stop for a command refused: no sign of life, and a return upright goes on."""
+        if not self.returning:
+            commanded = self._commanded_at
+            self.stop(now)
+            self._commanded_at = commanded
 
     def step(self, now) -> ArmStatus:
         fresh = False
+        if self._stepped_at is None or now - self._stepped_at > WORKER_TIMEOUT_S:
+            # stalled itself: the child dropped what it had no room for in the pipe,
+            # and what is left there is old (that is this node's stall, not the child's)
+            self._awake_since = now
+        self._stepped_at = now
         if self.link is None:
             # A UR refuses the RTDE input registers to a second client (IN_USE) while
             # the old child still holds them, stopping the arm and disconnecting.
@@ -458,19 +473,19 @@ class URArm:
         # judged on the child's sample times, so a stall of this node (or of the
         # pipe) is not taken for a stall of the robot
         s = self.state
-        if s is None and now <= self._clock_advanced_at:
+        if s is None and now <= self._clock_advanced_at and self.link.alive:
             return False  # connected; the first state is on its way
         stale = s is None or s.sent_at - self._clock_advanced_at > cfg.link_timeout
-        hung = s is None or now - s.sent_at > WORKER_TIMEOUT_S
+        hung = s is None or now - max(s.sent_at, self._awake_since) > WORKER_TIMEOUT_S
         lost = not self.link.alive or (s is not None and not s.connected)
         if lost or stale or hung:
             self._set_fault(f'link to {cfg.host} lost')
             self._drop(f'link to {cfg.host} lost', now)
             return False
-        if s.protective_stop:
-            self._set_fault('protective stop')
-        elif s.emergency_stop:
+        if s.emergency_stop:  # (the one that outranks: one sample can show both)
             self._set_fault('emergency stop')
+        elif s.protective_stop:
+            self._set_fault('protective stop')
         elif s.program_running:
             self._script_stopped_at = None
         elif self._script_stopped_at is None:

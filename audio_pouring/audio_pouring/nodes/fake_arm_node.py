@@ -122,7 +122,7 @@ class FakeArmNode(Node):
                 self.arm.move(now, *command)
         except ValueError as exc:
             # A command we cannot follow must not leave the arm on an old one.
-            self.arm.stop(now)
+            self.arm.refuse(now)
             self.rejected += 1
             self.last_error = f'rejected trajectory ({exc}); stopping'
             self.get_logger().error(self.last_error, throttle_duration_sec=1.0)

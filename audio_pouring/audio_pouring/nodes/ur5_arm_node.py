@@ -132,7 +132,7 @@ class UR5ArmNode(Node):
                 self.arm.move(now, *command)
         except ValueError as exc:
             # a command we cannot follow must not leave the arm on an old one
-            self.arm.stop(now)
+            self.arm.refuse(now)
             self.counts['rejected_commands'] += 1
             self.get_logger().error(f'refused a trajectory: {exc}', throttle_duration_sec=1.0)
 

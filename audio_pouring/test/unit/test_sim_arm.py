@@ -103,3 +103,18 @@ def test_when_the_commands_stop_the_arm_turns_the_source_upright_at_its_own_spee
     assert np.allclose(arm.pos[:5], start[:5])  # only the tilt joint turned
     arm.stop(6.0)  # a controller back: its commands win again
     assert not arm.returning
+
+
+def test_refused_commands_stop_the_arm_but_it_still_turns_upright():
+    upright = Upright(joint=5, position=0.8, speed=0.3)
+    start = HOME[:5] + (0.8,)
+    arm = SimArm(start, ArmLimits(deadman_timeout=0.2), upright)
+    tilt = start[:5] + (1.8,)
+    run(arm, 1.0, lambda t: arm.move(t, tilt, (1.8 - arm.pos[5]) / 0.5))
+    for k in range(int(7.0 / DT)):  # then commands that cannot be followed, each step
+        t = 1.0 + k * DT
+        arm.refuse(t)
+        arm.step(t, DT)
+        if k == int(0.1 / DT):
+            assert arm.pos[5] > 1.2 and not arm.returning  # stopped, not on the old move
+    assert arm.upright_returns == 1 and abs(arm.pos[5] - 0.8) <= upright.tolerance

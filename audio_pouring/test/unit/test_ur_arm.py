@@ -390,6 +390,71 @@ def test_after_a_fault_nothing_moves_by_itself_until_commanded():
     assert not rig.arm.returning and rig.arm.counts['upright_returns'] == 0
 
 
+def test_after_a_lost_link_a_stop_sent_during_the_fault_moves_nothing_once_reset():
+    rig = Rig()
+    rig.connect()
+    tilt = ur5.HOME[:5] + (ur5.HOME[5] + 1.0,)
+    rig.run(0.5, lambda t: rig.arm.move(t, tilt, 3.0 - t))
+    rig.arm.link.alive = False  # the link is lost: a fault
+    rig.tick()
+    assert rig.arm.fault
+    rig.arm.stop(rig.t)  # the controller's last commands, before it heard FAULT
+    rig.arm.refuse(rig.t)
+    rig.until(lambda: rig.arm.link is not None)  # back
+    rig.arm.link.up = True
+    rig.tick(('connected', HOST))
+    assert rig.arm.reset(rig.t)[0]  # and cleared
+    held = rig.robot.q.copy()
+    rig.run(1.0)  # (an upright return used to start at once, timed from that stop)
+    assert not rig.arm.returning and rig.arm.counts['upright_returns'] == 0
+    assert np.array_equal(rig.robot.q, held)
+
+
+def test_refused_commands_stop_the_arm_but_it_still_turns_upright():
+    rig = Rig()
+    link = rig.connect()
+    tilt = ur5.HOME[:5] + (ur5.HOME[5] + 1.0,)
+    rig.run(1.0, lambda t: rig.arm.move(t, tilt, 1.0 / 0.3 - t))
+    refused_from = len(link.sent)
+    # a controller alive but sending what cannot be followed, every tick
+    rig.run(0.1, lambda t: rig.arm.refuse(t))
+    assert 'stop' in link.kinds()[refused_from:]  # not left on the last move
+    rig.run(CONFIG.deadman_timeout, lambda t: rig.arm.refuse(t))
+    assert rig.arm.returning  # the refusals were no sign of life
+    rig.run(10.0, lambda t: rig.arm.refuse(t))  # nor do they stop the return
+    assert abs(rig.robot.q[5] - CONFIG.upright.position) < 1e-6
+
+
+def test_a_stall_of_the_node_itself_is_not_a_hung_child():
+    rig = Rig()
+    rig.connect()
+    rig.arm.move(rig.t, GOAL, 4.0)
+    rig.run(0.2)
+    rig.t += 2.0  # this node did not run; the pipe kept the samples from before
+    status = rig.arm.step(rig.t)
+    assert not status.fault, status  # (it used to be 'link lost', and no return upright)
+    assert rig.tick(('deadman', 0.2)).ready  # the child's own deadman stopped the arm
+    rig.streaming = False  # and a child that truly hangs still is a fault
+    statuses = rig.run(WORKER_TIMEOUT_S + 3 * DT)
+    assert statuses[-1].fault == f'link to {HOST} lost'
+
+
+def test_a_child_that_dies_before_its_first_sample_is_not_ready():
+    rig = Rig()
+    rig.until(lambda: rig.arm.link is not None)
+    assert rig.tick(('connected', HOST)).ready  # (the first sample is on its way)
+    rig.arm.link.alive = False
+    assert not rig.tick().ready
+
+
+def test_one_sample_with_both_stops_is_an_emergency_stop():
+    rig = Rig()
+    rig.connect()
+    rig.flags.update(protective_stop=True, emergency_stop=True)
+    rig.tick()
+    assert rig.arm.fault == 'emergency stop'
+
+
 def test_a_missing_ur_rtde_is_reported_up_the_link_with_the_install_line(monkeypatch):
     import multiprocessing
     import signal
