@@ -127,12 +127,17 @@ class InferenceNode(Node):
         return None
 
     def apply(self, changes):
+        # a value set again (a parameter dump loaded mid-pour) changes nothing: a tracker
+        # started afresh takes its first reading near the top, as if the container were empty
+        changes = {k: v for k, v in changes.items() if v != self.p[k]}
+        fused = bool(self.p['tracker_weight'])
         self.p.update(changes)
         if 'container' in changes:
             self.readout.set_mouth_radius(self.mouth_radius(self.p['container']))
             self.get_logger().info(f'container {self.p["container"]!r}')
-        if {'container', 'tracker_weight'} & set(changes):
+        if 'tracker_weight' in changes:
             self.readout.tracker_weight = self.p['tracker_weight']
+        if 'container' in changes or fused != bool(self.p['tracker_weight']):
             self.readout.set_tracker(self.tracker(self.p))
         if 'spike_threshold' in changes:
             self.readout.spikes.threshold_mm = 1e3 * self.p['spike_threshold']

@@ -331,6 +331,13 @@ def test_inference_node_fuses_the_tracker_only_when_told_the_container(graph, ti
     glass = node.containers['glass']
     assert node.readout.tracker_weight == 0.75
     assert node.readout.tracker.grid_mm[-1] == pytest.approx(1e3 * glass.height + 10.0)
+    # mid-pour, the same values again or a new weight keep the tracker (and where it is)
+    tracker = node.readout.tracker
+    for name, value in (('container', 'glass'), ('tracker_weight', 0.75)):
+        assert node.set_parameters([Parameter(name, value=value)])[0].successful
+    assert node.set_parameters([Parameter('tracker_weight', value=0.5)])[0].successful
+    assert node.readout.tracker is tracker
+    assert node.readout.tracker_weight == 0.5
     assert not node.set_parameters([Parameter('container', value='')])[0].successful
     assert node.set_parameters([Parameter('tracker_weight', value=0.0)])[0].successful
     assert node.readout.tracker is None
