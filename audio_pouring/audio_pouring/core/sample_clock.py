@@ -10,6 +10,8 @@ squeezes a burst of chunks into a few milliseconds.
 
 from collections import deque
 
+import numpy as np
+
 # s: a lag every chunk this long had is the source clock's, not a burst's
 FOLLOW_WINDOW_S = 1.0
 # s: a chunk this far off the count follows a gap: the clock starts over at its arrival
@@ -51,6 +53,11 @@ class SampleClock:
 # s of arrivals a stream's rate is judged over, and how far off its label it may come
 RATE_WINDOW_S = 4.0
 RATE_TOLERANCE = 0.5
+# The rates audio devices run at. A stream that comes within DEVICE_RATE_MATCH of one
+# of them other than its label is mislabelled: 48 kHz labelled 44.1 kHz hears every
+# sound 8 % low, and reads the air column 5-7 mm long (an overfill)
+DEVICE_RATES = (8000, 11025, 16000, 22050, 24000, 32000, 44100, 48000, 88200, 96000, 192000)
+DEVICE_RATE_MATCH = 0.015
 
 
 class RateCheck:
@@ -60,7 +67,8 @@ class RateCheck:
     Interleaved stereo taken for mono comes at twice its label: the spectrogram then
     hears every sound an octave low (H_a twice as long). Judged over RATE_WINDOW_S of
     arrivals, within RATE_TOLERANCE (bursts of a loaded host average out; a mic's clock
-    is off by far less), and started over after a gap of GAP_S (a stall is no rate).
+    is off by far less) and not at another of DEVICE_RATES, and started over after a gap
+    of GAP_S (a stall is no rate).
     """
 
     def __init__(self, rate: float):
@@ -81,10 +89,31 @@ class RateCheck:
         span = arrival_s - c[0][0]
         if span < 0.75 * RATE_WINDOW_S:
             return ''
-        came = self._samples - c[0][1]  # the samples that came after the first chunk
-        if abs(came / span / self.rate - 1.0) <= RATE_TOLERANCE:
-            return ''
-        return (
-            f'samples come at {came / span:.0f} a second where the stream says {self.rate:.0f} '
-            'Hz: interleaved channels sent as mono, or a wrong rate label'
-        )
+        came = (self._samples - c[0][1]) / span  # the first and last chunk: quick, swayed
+        if abs(came / self.rate - 1.0) > DEVICE_RATE_MATCH:  # by a stall: then judged again
+            came = self._samples_per_second()
+        if abs(came / self.rate - 1.0) > RATE_TOLERANCE:
+            return (
+                f'samples come at {came:.0f} a second where the stream says {self.rate:.0f} '
+                'Hz: interleaved channels sent as mono, or a wrong rate label'
+            )
+        device = next((r for r in DEVICE_RATES if r != self.rate
+                       and abs(came / r - 1.0) <= DEVICE_RATE_MATCH), None)
+        if device is not None:
+            return (
+                f'samples come at {came:.0f} a second, as a device at {device} Hz, where the '
+                f'stream says {self.rate:.0f} Hz: a wrong rate label'
+            )
+        return ''
+
+    def _samples_per_second(self) -> float:
+        # Between the chunks least late (against the label's clock) of the window's first
+        # and last quarters: a stall only makes chunks later, and its burst then comes late
+        # too; the first and last chunk alone could fall in one (GAP_S < a quarter)
+        t = np.fromiter((a for a, _ in self._chunks), float, len(self._chunks))
+        counted = np.cumsum(np.fromiter((n for _, n in self._chunks), float, len(t)))
+        late = t - counted / self.rate
+        quarter = (t[-1] - t[0]) / 4.0
+        early, recent = np.flatnonzero(t <= t[0] + quarter), np.flatnonzero(t >= t[-1] - quarter)
+        i, j = early[np.argmin(late[early])], recent[np.argmin(late[recent])]
+        return float((counted[j] - counted[i]) / (t[j] - t[i]))

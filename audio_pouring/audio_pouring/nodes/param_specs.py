@@ -62,8 +62,9 @@ SPECTROGRAM = (
         'check_rate',
         True,
         'refuse audio whose samples come faster or slower than its rate label by half '
-        '(interleaved stereo sent as mono hears every sound an octave low); false for a '
-        'bag replayed faster than real time',
+        '(interleaved stereo sent as mono hears every sound an octave low), or as fast as '
+        'another device rate (48 kHz labelled 44.1 kHz hears every sound 8 % low: the air '
+        'column reads long); false for a bag replayed faster than real time',
         read_only=True,
     ),
     Param('frame_id', 'microphone', 'frame_id of the spectrogram header'),

@@ -162,3 +162,25 @@ def test_a_stream_whose_samples_come_at_twice_its_rate_is_told_apart():
     assert not any(run(882)) and not any(run(882, bursty=True))
     twice = run(2 * 882)  # interleaved stereo sent as mono
     assert not any(twice[:100]) and all(twice[200:]) and 'interleaved' in twice[-1]
+    device = run(960)  # 48 kHz labelled 44.1 kHz: every sound 8 % low
+    assert not any(device[:100]) and all(device[200:]) and 'device at 48000 Hz' in device[-1]
+
+
+def test_stalls_and_their_bursts_are_no_wrong_rate():
+    from audio_pouring.core.sample_clock import RateCheck
+
+    rng = np.random.default_rng(5)
+    check, queued, reasons = RateCheck(48000), 0, []
+    stalls = [(a, a + rng.uniform(0.05, 0.49)) for a in rng.uniform(0.0, 20.0, 30)]
+    for k in range(1000):  # 20 s of 20 ms chunks, held back by the sender's stalls
+        t = 0.02 * k
+        queued += 960
+        if any(a <= t < b for a, b in stalls):
+            continue
+        sent = t + abs(rng.normal(0.0, 0.003))
+        while queued:  # then sent in a burst
+            reasons.append(check.push(sent, 960))
+            queued -= 960
+    # (the first and last chunk alone, or the slope of samples against arrival, read
+    # some of these as a device at 44.1 kHz)
+    assert not any(reasons)
