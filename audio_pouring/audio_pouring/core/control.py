@@ -314,8 +314,9 @@ class PourController:
             raise PourError(f'the arm is not ready: {self._arm_fault}')
         if self._phase is not MotionPhase.REST:
             raise PourError('the arm is still returning from the last pour')
-        if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
-            raise PourError('no fresh joint_states from the arm')
+        stale = self.stale_input(now)
+        if stale:
+            raise PourError(stale)
         # the tilt turns one joint from start_pose: from elsewhere every joint would travel
         off = [abs(q - s) for q, s in zip(self._joints[1], self.cfg.start_pose)]
         joint = int(np.argmax(off))
@@ -324,10 +325,6 @@ class PourController:
                 f'the arm is not at start_pose: joint {joint} is {off[joint]:.3f} rad from it '
                 f'(position_tolerance {self.cfg.position_tolerance} rad); `recover` moves it '
                 'there'
-            )
-        if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
-            raise PourError(
-                'no fresh air_column: is inference_node running and connected?' + self._lag_note()
             )
         self.conclude()  # the last pour, with what was heard of its settling
         self._readings.clear()
@@ -339,6 +336,15 @@ class PourController:
         self.result = PourResult(PourState.POURING, start_time=now)
         self.state = PourState.POURING
         self._phase = MotionPhase.TILT
+
+    def stale_input(self, now) -> str:
+        """Return what start() finds stale (no joint_states or air_column lately), or ''."""
+        if self._joints is None or now - self._joints[0] > self.cfg.joint_state_timeout:
+            return 'no fresh joint_states from the arm'
+        if self._last_message is None or now - self._last_message > self.cfg.perception_timeout:
+            lag = self._lag_note()
+            return 'no fresh air_column: is inference_node running and connected?' + lag
+        return ''
 
     def recover(self, now) -> str:
         """

@@ -74,9 +74,10 @@ from ..resources import default_model_path
 CONFIG_FIELDS = {f.name for f in dataclasses.fields(PourConfig)}
 RUNNING = (PourState.POURING, PourState.STOPPING, PourState.RETURNING)
 FEEDBACK_PERIOD_S = 0.1  # a Pour goal's feedback: the state and reading, ten times a second
-# A goal sent just after bring-up waits this long (s) for inference_node's reset service to
-# be discovered, rather than aborting at once: a client sees it a second or so after it starts
-RESET_SERVICE_WAIT_S = 5.0
+# A goal sent just after bring-up waits this long (s) for the graph, rather than aborting at
+# once: inference_node's reset service is discovered, and the first joint_states and air_column
+# come, a second or so after the node starts
+GRAPH_WAIT_S = 5.0
 
 
 class PourControllerNode(Node):
@@ -288,7 +289,7 @@ class PourControllerNode(Node):
             )
             refused = None if applied.successful else applied.reason
         if not refused:
-            await self.reset_service_found(goal_handle)
+            await self.graph_up(goal_handle)
         if goal_handle.is_cancel_requested:  # (cancelled before it began)
             refused = 'Pour goal cancelled'
         refused = refused or self.goal_aborted or self.start_pour()
@@ -312,11 +313,14 @@ class PourControllerNode(Node):
             goal_handle.abort()
         return self.pour_result(state, reason)
 
-    async def reset_service_found(self, goal_handle) -> None:
-        """Wait, up to RESET_SERVICE_WAIT_S, for the reset service; the executor runs on."""
-        deadline = time.monotonic() + RESET_SERVICE_WAIT_S
-        while not (self.reset_client.service_is_ready() or goal_handle.is_cancel_requested
-                   or self.goal_aborted):
+    async def graph_up(self, goal_handle) -> None:
+        """Wait up to GRAPH_WAIT_S for the reset service and fresh inputs; the executor runs on."""
+        deadline = time.monotonic() + GRAPH_WAIT_S
+
+        def up():
+            return self.reset_client.service_is_ready() and not self.ctl.stale_input(self.now())
+
+        while not (up() or goal_handle.is_cancel_requested or self.goal_aborted):
             if time.monotonic() >= deadline:
                 return
             tick = Future()

@@ -630,6 +630,44 @@ def test_a_pour_goal_sent_before_the_reset_service_is_found_waits_for_it(graph, 
     node.destroy_node()
 
 
+def test_a_pour_goal_sent_before_the_first_readings_waits_for_them(graph, tiny_model):
+    from action_msgs.msg import GoalStatus
+    from audio_pouring_interfaces.action import Pour
+    from rclpy.action import ActionClient
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    ex, probe = graph
+    node = _controller(tiny_model)
+    ex.add_node(node)
+    probe.create_service(Trigger, 'inference_node/reset', lambda request, response: response)
+    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
+    spin_until(ex, lambda: client.server_is_ready() and node.reset_client.service_is_ready(),
+               timeout=10.0)
+    sent = client.send_goal_async(Pour.Goal(target_air_column=0.09))
+    spin_until(ex, sent.done, timeout=10.0)
+    done = sent.result().get_result_async()
+    t0 = time.monotonic()  # no joint_states nor air_column yet: the arm and the mic come up
+    spin_until(ex, lambda: time.monotonic() > t0 + 0.5, timeout=10.0)
+    assert not done.done()  # (it used to abort: 'no fresh air_column')
+
+    def inputs():
+        node.on_arm_state(String(data='READY'))
+        node.on_joint_states(JointState(name=UR5, position=node.ctl.cfg.start_pose))
+        silence = Range(range=math.nan)  # heard, no pour yet
+        silence.header.stamp = node.get_clock().now().to_msg()
+        node.on_air_column(silence)
+        return node.ctl.state.value == 'POURING'
+
+    spin_until(ex, inputs, timeout=10.0)
+    sent.result().cancel_goal_async()
+    spin_until(ex, done.done, timeout=10.0)
+    assert done.result().status == GoalStatus.STATUS_CANCELED
+    client.destroy()
+    node.destroy_node()
+
+
 def test_a_pour_goal_waiting_for_the_reset_service_is_ended_by_abort_and_holds_off_start(
     graph, tiny_model
 ):
