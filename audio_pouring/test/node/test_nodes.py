@@ -599,20 +599,27 @@ def test_a_pour_goal_sets_the_target_through_the_parameters_and_their_checks(gra
     node.destroy_node()
 
 
-def test_a_pour_goal_sent_before_the_reset_service_is_found_waits_for_it(graph, tiny_model):
+def _send_pour_goal(ex, probe, target_air_column=0.09):
+    """Send pour_controller_node a Pour goal it accepts: (client, goal handle, result future)."""
     from audio_pouring_interfaces.action import Pour
     from rclpy.action import ActionClient
+
+    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
+    spin_until(ex, client.server_is_ready, timeout=10.0)
+    sent = client.send_goal_async(Pour.Goal(target_air_column=target_air_column))
+    spin_until(ex, sent.done, timeout=10.0)
+    assert sent.result().accepted
+    return client, sent.result(), sent.result().get_result_async()
+
+
+def test_a_pour_goal_sent_before_the_reset_service_is_found_waits_for_it(graph, tiny_model):
+    from audio_pouring_interfaces.action import Pour
     from std_srvs.srv import Trigger
 
     ex, probe = graph
     node = _controller(tiny_model)
     ex.add_node(node)
-    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
-    spin_until(ex, client.server_is_ready, timeout=10.0)
-    sent = client.send_goal_async(Pour.Goal(target_air_column=0.09))
-    spin_until(ex, sent.done, timeout=10.0)
-    assert sent.result().accepted
-    done = sent.result().get_result_async()
+    client, _, done = _send_pour_goal(ex, probe)
     t0 = time.monotonic()  # inference_node comes up half a second after the goal
     spin_until(ex, lambda: time.monotonic() > t0 + 0.5, timeout=10.0)
     assert not done.done()  # still waiting for the reset service, not aborted
@@ -632,8 +639,6 @@ def test_a_pour_goal_sent_before_the_reset_service_is_found_waits_for_it(graph, 
 
 def test_a_pour_goal_sent_before_the_first_readings_waits_for_them(graph, tiny_model):
     from action_msgs.msg import GoalStatus
-    from audio_pouring_interfaces.action import Pour
-    from rclpy.action import ActionClient
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
@@ -642,12 +647,8 @@ def test_a_pour_goal_sent_before_the_first_readings_waits_for_them(graph, tiny_m
     node = _controller(tiny_model)
     ex.add_node(node)
     probe.create_service(Trigger, 'inference_node/reset', lambda request, response: response)
-    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
-    spin_until(ex, lambda: client.server_is_ready() and node.reset_client.service_is_ready(),
-               timeout=10.0)
-    sent = client.send_goal_async(Pour.Goal(target_air_column=0.09))
-    spin_until(ex, sent.done, timeout=10.0)
-    done = sent.result().get_result_async()
+    spin_until(ex, node.reset_client.service_is_ready, timeout=10.0)
+    client, handle, done = _send_pour_goal(ex, probe)
     t0 = time.monotonic()  # no joint_states nor air_column yet: the arm and the mic come up
     spin_until(ex, lambda: time.monotonic() > t0 + 0.5, timeout=10.0)
     assert not done.done()  # (it used to abort: 'no fresh air_column')
@@ -661,7 +662,7 @@ def test_a_pour_goal_sent_before_the_first_readings_waits_for_them(graph, tiny_m
         return node.ctl.state.value == 'POURING'
 
     spin_until(ex, inputs, timeout=10.0)
-    sent.result().cancel_goal_async()
+    handle.cancel_goal_async()
     spin_until(ex, done.done, timeout=10.0)
     assert done.result().status == GoalStatus.STATUS_CANCELED
     client.destroy()
@@ -672,19 +673,13 @@ def test_a_pour_goal_waiting_for_the_reset_service_is_ended_by_abort_and_holds_o
     graph, tiny_model
 ):
     from action_msgs.msg import GoalStatus
-    from audio_pouring_interfaces.action import Pour
-    from rclpy.action import ActionClient
     from std_srvs.srv import Trigger
 
     ex, probe = graph
     node = _controller(tiny_model)
     ex.add_node(node)
-    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
-    spin_until(ex, client.server_is_ready, timeout=10.0)
-    sent = client.send_goal_async(Pour.Goal(target_air_column=0.09))
-    spin_until(ex, sent.done, timeout=10.0)
-    assert sent.result().accepted and node.goal_claimed
-    done = sent.result().get_result_async()
+    client, _, done = _send_pour_goal(ex, probe)
+    assert node.goal_claimed
 
     def call(name):
         cli = probe.create_client(Trigger, f'pour_controller_node/{name}')
