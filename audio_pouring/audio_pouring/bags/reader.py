@@ -10,10 +10,10 @@ that a publisher can send as they are.
 """
 
 from pathlib import Path
+import resource
 
 import numpy as np
 from rosbags.rosbag2 import Reader
-from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import get_types_from_msg
@@ -25,6 +25,7 @@ from ..core.contracts import INTERFACE_TYPES
 from ..resources import share_file
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+OPEN_FILES_SPARE = 64  # files a reader keeps free beside a bag's segments (sockets, logs)
 
 
 def _register_interface_types():
@@ -93,6 +94,18 @@ def write_sim_bag(path, clip, chunk=706, start_ns=1_700_000_000 * 10**9):
             w.write(truth, ns, TYPESTORE.serialize_cdr(_range_msg(ns, ha), RANGE_TYPE))
 
 
+def _open_files_for(files: int) -> None:
+    """Let this process open a bag's files at once: a long recording has thousands."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    need = files + OPEN_FILES_SPARE
+    if need <= soft:
+        return
+    if hard != resource.RLIM_INFINITY and need > hard:
+        raise OSError(f'{files} files, and this process may open {hard} at most '
+                      '(ulimit -Hn): raise it')
+    resource.setrlimit(resource.RLIMIT_NOFILE, (need, hard))
+
+
 class BagMessages:
     """
     A bag's messages on `topics` (None: all), in time order, read as they are taken.
@@ -109,8 +122,10 @@ class BagMessages:
             raise FileNotFoundError(f'bag not found: {self.path}')
         try:
             self._reader = Reader(self.path)
+            if self.path.is_dir():  # (rosbags opens every segment at once)
+                _open_files_for(sum(1 for _ in self.path.iterdir()))
             self._reader.open()
-        except (ReaderError, OSError) as exc:  # truncated, foreign storage, no metadata, access
+        except Exception as exc:  # truncated, foreign, no metadata, access, a corrupt header
             raise self._unreadable(exc) from exc
         conns = [c for c in self._reader.connections if topics is None or c.topic in topics]
         missing = set(topics or ()) - {c.topic for c in conns}

@@ -105,6 +105,32 @@ def test_a_full_disk_is_a_clear_error_and_what_was_written_still_opens(tmp_path)
     assert values == [float(i) for i in range(len(values))] and len(values) > 100
 
 
+MANY_FILES_READER = """
+import resource, sys
+from audio_pouring.bags.reader import read_messages
+# a soft limit under the bag's files, as systemd's 1024 is under a long recording's
+hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+resource.setrlimit(resource.RLIMIT_NOFILE, (int(sys.argv[2]), hard))
+print(len(read_messages(sys.argv[1])))
+"""
+
+
+def test_a_bag_of_more_segments_than_the_open_file_limit_still_opens(tmp_path):
+    bag, raw = tmp_path / 'pour', TYPESTORE.serialize_cdr(
+        TYPESTORE.types['std_msgs/msg/Float64'](data=1.0), 'std_msgs/msg/Float64'
+    )
+    w = SegmentedBagWriter(bag, 0.5)
+    w.add_topic('/t', 'std_msgs/msg/Float64')
+    for i in range(150):
+        w.write('/t', i * 10**8, raw)
+        w.flush()  # a segment each, as the recorder's segment_s makes them
+    w.close()
+    out = subprocess.run([sys.executable, '-c', MANY_FILES_READER, str(bag), '100'],
+                         capture_output=True, text=True, timeout=120)
+    # (rosbags opens every segment at once: 'Too many open files')
+    assert out.stdout.strip() == '150', out.stdout + out.stderr
+
+
 def test_a_latched_topic_is_stored_latched_so_that_it_replays_latched(tmp_path):
     from audio_pouring.bags.writer import LATCHED_OFFER
     from rosbags.interfaces import QosDurability
