@@ -82,6 +82,7 @@ class Block:
     samples: np.ndarray  # mono float32
     adc_time: float  # stream clock (s) of its first sample
     latency: float  # s from the capture of its last sample to when it was read
+    lost_before: float = 0.0  # s of audio lost since the block before it
 
 
 class Capture:
@@ -117,6 +118,7 @@ class Capture:
         self.device_name = ''
         self.blocks = 0
         self.lost_s = 0.0
+        self._lost_unsaid = 0.0  # of lost_s, what no Block has said yet
         self.overflows = 0
         self.clipped = 0
         self.last_block_at = None  # time.monotonic() of the last block read
@@ -187,24 +189,29 @@ class Capture:
         now = self.last_block_at = time.monotonic()
         self.overflows += overflow
         if self._next_adc is not None and adc - self._next_adc > 0.5 * n / self.rate:
-            self.lost_s += adc - self._next_adc  # samples the driver never delivered
+            self._lose(adc - self._next_adc)  # samples the driver never delivered
         elif self._next_adc is None and self._reopened_after is not None:
             # the first block of a reopened stream: its ADC clock is a new one, so the
             # time without audio since the old stream's last block is the gap
-            self.lost_s += max(0.0, now - self._reopened_after - n / self.rate)
+            self._lose(max(0.0, now - self._reopened_after - n / self.rate))
             self._reopened_after = None
         self._next_adc = adc + n / self.rate
         heard = data[:, [self.channel]] if self.channel >= 0 else data  # a mix hears them all
         mono = np.ascontiguousarray(heard.mean(axis=1), np.float32)
         latency = self._stream_time() - self._next_adc
         if latency > self.max_latency:
-            self.lost_s += n / self.rate
+            self._lose(n / self.rate)
             return []
         self.blocks += 1
         self.latencies.append(latency)
         self.clipped += clipped_count(heard)
         self._level.append((now, float(np.mean(mono.astype(np.float64) ** 2))))
-        return [Block(mono, adc, latency)]
+        lost, self._lost_unsaid = self._lost_unsaid, 0.0
+        return [Block(mono, adc, latency, lost)]
+
+    def _lose(self, seconds) -> None:
+        self.lost_s += seconds
+        self._lost_unsaid += seconds
 
     def _stream_time(self) -> float:
         stream = self.stream

@@ -49,6 +49,12 @@ class SampleClock:
             self._lags = deque((a, x - lag) for a, x in lags)
         return self.end
 
+    def skip(self, seconds: float) -> None:
+        """Count on from `seconds` later: that much audio was lost before the next chunk."""
+        if self.end is not None and seconds:
+            self.end += seconds
+            self._lags = deque((a, x - seconds) for a, x in self._lags)
+
 
 # s of arrivals a stream's rate is judged over, and how far off its label it may come
 RATE_WINDOW_S = 4.0

@@ -81,6 +81,7 @@ class MicNode(Node):
             # (SampleClock), a burst of blocks keeps the spacing of their sound
             if self.heard is None or self.heard.rate != rate:
                 self.heard = SampleClock(rate)
+            self.heard.skip(block.lost_before)  # (counted on, it would date them early)
             now = self.get_clock().now()
             heard = now.nanoseconds * 1e-9 - max(block.latency, 0.0)
             last = self.heard.push(heard, len(block.samples))

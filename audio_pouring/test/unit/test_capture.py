@@ -49,3 +49,20 @@ def test_a_missing_sounddevice_is_a_device_error_with_the_install_line(monkeypat
     monkeypatch.setitem(sys.modules, 'sounddevice', None)  # import raises ImportError
     with pytest.raises(capture.DeviceError, match='pip install sounddevice'):
         capture._sounddevice()
+
+
+def test_each_block_says_what_audio_was_lost_before_it():
+    cap = Capture(sample_rate=RATE, channels=1, block_size=BLOCK)
+    blk = BLOCK / RATE
+    start = time.time() - 3 * blk  # (no stream: the capture's clock is time.time())
+
+    def take(adc):
+        status = SimpleNamespace(input_overflow=False)
+        cap._callback(np.zeros((BLOCK, 1), np.float32), BLOCK,
+                      SimpleNamespace(inputBufferAdcTime=adc), status)
+        return cap.read()
+
+    assert [b.lost_before for k in range(3) for b in take(start + k * blk)] == [0.0] * 3
+    after = take(start + 3 * blk + 0.3)  # 0.3 s the device never delivered
+    assert [b.lost_before for b in after] == [pytest.approx(0.3)] and cap.lost_s > 0.29
+    assert take(start + 4 * blk + 0.3)[0].lost_before == 0.0

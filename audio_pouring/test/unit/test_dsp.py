@@ -148,6 +148,21 @@ def test_the_sample_clock_catches_up_on_a_lost_chunk_within_its_window():
     assert late[after].max() < 1e-9
 
 
+def test_audio_lost_before_a_chunk_does_not_date_it_early():
+    from audio_pouring.core.sample_clock import SampleClock
+
+    rate, n = 44100, 512
+    clock, t = SampleClock(rate), 100.0
+    for _ in range(200):  # a steady stream: each chunk's last sample heard as it came
+        t += n / rate
+        clock.push(t, n)
+    t += 0.3  # 0.3 s the device never delivered (under GAP_S: counted on, not started over)
+    clock.skip(0.3)
+    for _ in range(100):
+        t += n / rate
+        assert clock.push(t, n) == pytest.approx(t, abs=1e-9)  # (it was 0.3 s early)
+
+
 def test_a_stream_whose_samples_come_at_twice_its_rate_is_told_apart():
     from audio_pouring.core.sample_clock import RateCheck
 
