@@ -297,6 +297,16 @@ class URArm:
         self._advance(now, here, 'move')
 
     def stop(self, now) -> None:
+        self._halt()
+        if not self.fault:  # (in fault, none: once reset, nothing moves until commanded)
+            self._commanded_at = now
+
+    def refuse(self, now) -> None:
+        """Stop for a command refused: no sign of life, and a return upright goes on."""
+        if not self.returning:
+            self._halt()
+
+    def _halt(self) -> None:
         # Forwarded unless the child has had a stop since its last move: the goal
         # cannot tell, as a deadman report still in the pipe may have cleared the goal
         # of a move that started after it.
@@ -304,15 +314,6 @@ class URArm:
             self.link.send('stop', self.config.stop_deceleration)
         self._moved_since_stop = False
         self.goal, self.returning = None, False
-        if not self.fault:  # (in fault, none: once reset, nothing moves until commanded)
-            self._commanded_at = now
-
-    def refuse(self, now) -> None:
-        """Stop for a command refused: no sign of life, and a return upright goes on."""
-        if not self.returning:
-            commanded = self._commanded_at
-            self.stop(now)
-            self._commanded_at = commanded
 
     def step(self, now) -> ArmStatus:
         fresh = False

@@ -113,7 +113,7 @@ class PourControllerNode(Node):
         self.reset_client = self.create_client(Trigger, 'inference_node/reset')
         self.goal = None  # the Pour goal under way, if the pour came as one
         self.goal_ended = None  # its Future, done when the pour is DONE or ABORTED
-        # claimed from acceptance to result: a goal waiting for the reset service has not
+        # claimed from acceptance to result: a goal waiting for the graph (graph_up) has not
         # started yet, and a second one accepted then would set the first pour's target
         self.goal_claimed = False
         self.goal_aborted = None  # why the claimed goal, not begun yet, must not begin
