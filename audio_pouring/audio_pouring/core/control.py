@@ -307,25 +307,32 @@ class PourController:
         if self.state == PourState.POURING:
             self.plausibility.judge(heard_at, air_column, self.rate(), self.cfg.container)
 
-    def start(self, now) -> None:
+    def start_refusal(self, now) -> Optional[str]:
+        """Say why a pour cannot start now, if it cannot."""
         if self.state in (PourState.POURING, PourState.STOPPING, PourState.RETURNING):
-            raise PourError(f'a pour is already running ({self.state.value})')
+            return f'a pour is already running ({self.state.value})'
         if self._arm_fault:
-            raise PourError(f'the arm is not ready: {self._arm_fault}')
+            return f'the arm is not ready: {self._arm_fault}'
         if self._phase is not MotionPhase.REST:
-            raise PourError('the arm is still returning from the last pour')
+            return 'the arm is still returning from the last pour'
         stale = self.stale_input(now)
         if stale:
-            raise PourError(stale)
+            return stale
         # the tilt turns one joint from start_pose: from elsewhere every joint would travel
         off = [abs(q - s) for q, s in zip(self._joints[1], self.cfg.start_pose)]
         joint = int(np.argmax(off))
         if off[joint] > self.cfg.position_tolerance:
-            raise PourError(
+            return (
                 f'the arm is not at start_pose: joint {joint} is {off[joint]:.3f} rad from it '
                 f'(position_tolerance {self.cfg.position_tolerance} rad); `recover` moves it '
                 'there'
             )
+        return None
+
+    def start(self, now) -> None:
+        refused = self.start_refusal(now)
+        if refused:
+            raise PourError(refused)
         self.conclude()  # the last pour, with what was heard of its settling
         self._readings.clear()
         self._rate_dirty = True

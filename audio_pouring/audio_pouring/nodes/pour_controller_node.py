@@ -10,8 +10,9 @@ JointTrajectory messages (an empty one = stop). Its state goes out as text on
 The `~/pour` action (audio_pouring_interfaces/Pour) runs a pour to the goal's
 target, with its state and reading as feedback; cancelling it aborts.
 Services: `~/start`, `~/abort`, `~/recover` (back to start_pose from where the
-arm rests, slowly); it calls `inference_node/reset` at each start (remap it
-for an inference node named otherwise). The stop decision runs in the
+arm rests, slowly). At each start it sets inference_node's `container` to its
+own, when it names one, and calls `inference_node/reset` (remap both for an
+inference node named otherwise). The stop decision runs in the
 air_column callback itself, so a stop leaves within the callback that saw the
 reading; the timer keeps the heartbeat and the timeouts going.
 """
@@ -23,9 +24,11 @@ import time
 from audio_pouring_interfaces.action import Pour
 from audio_pouring_interfaces.msg import PourState as PourStateMsg
 from builtin_interfaces.msg import Duration as DurationMsg
+from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionServer
 from rclpy.action import CancelResponse
 from rclpy.action import GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
 from rclpy.node import Node
@@ -78,6 +81,8 @@ FEEDBACK_PERIOD_S = 0.1  # a Pour goal's feedback: the state and reading, ten ti
 # once: inference_node's reset service is discovered, and the first joint_states and air_column
 # come, a second or so after the node starts
 GRAPH_WAIT_S = 5.0
+# inference_node answers a parameter set within milliseconds; past this it is taken for hung
+TELL_INFERENCE_WAIT_S = 2.0
 
 
 class PourControllerNode(Node):
@@ -107,16 +112,26 @@ class PourControllerNode(Node):
         else:
             self.create_subscription(String, 'arm_state', self.on_arm_state, LATCHED_QOS)
         # node-private, as a namespaced graph expects; inference_node's beside it
-        self.create_service(Trigger, '~/start', self.on_start)
+        # `~/start` waits for inference_node's reply (tell_inference): in the default group it
+        # would hold off the control timer and the readings meanwhile, and the reply and the
+        # wait's own timer, in that group too, would never run
+        self.waiting = ReentrantCallbackGroup()
+        self.create_service(Trigger, '~/start', self.on_start, callback_group=self.waiting)
         self.create_service(Trigger, '~/abort', self.on_abort)
         self.create_service(Trigger, '~/recover', self.on_recover)
         self.reset_client = self.create_client(Trigger, 'inference_node/reset')
+        # the tracker and the network read for the container poured into: one told another
+        # hears the wrong resonance and mouth, and stops off the target
+        self.inference_params = self.create_client(
+            SetParameters, 'inference_node/set_parameters', callback_group=self.waiting
+        )
         self.goal = None  # the Pour goal under way, if the pour came as one
         self.goal_ended = None  # its Future, done when the pour is DONE or ABORTED
-        # claimed from acceptance to result: a goal waiting for the graph (graph_up) has not
-        # started yet, and a second one accepted then would set the first pour's target
-        self.goal_claimed = False
-        self.goal_aborted = None  # why the claimed goal, not begun yet, must not begin
+        # what is starting (a Pour goal, from acceptance to result; a start, until it answers):
+        # one waiting on the graph has not started yet, and a second one then would set the
+        # first one's target
+        self.claimed = None
+        self.start_aborted = None  # why the claimed start, not begun yet, must not begin
         ActionServer(
             self, Pour, '~/pour', self.execute_pour, goal_callback=self.on_pour_goal,
             handle_accepted_callback=self.on_pour_accepted, cancel_callback=self.on_pour_cancel,
@@ -151,6 +166,9 @@ class PourControllerNode(Node):
 
     def validate_update(self, changes):
         values = {**self.p, **changes}
+        if values['container'] != self.p['container'] and self.ctl.state in RUNNING:
+            # (inference_node reads for the one it was told at the start)
+            return f'container cannot change while a pour runs ({self.ctl.state.value})'
         moved = changes.get('target_air_column', self.p['target_air_column'])
         if moved != self.p['target_air_column'] and 'target_volume' not in changes:
             if values['target_volume'] > 0:  # (the same value, as a dump reloaded, is fine)
@@ -218,17 +236,28 @@ class PourControllerNode(Node):
         if self.ctl.state == PourState.POURING:
             self.step()
 
-    def on_start(self, request, response):
-        # (a Pour goal not begun yet has set this pour's target: the goal's, not start's)
-        refused = 'a Pour goal is starting' if self.goal_claimed else self.start_pour()
+    async def on_start(self, request, response):
+        if self.claimed:  # (a Pour goal not begun yet has set this pour's target, not start's)
+            refused = f'{self.claimed} is starting'
+        else:
+            self.claimed, self.start_aborted = 'a start', None
+            try:
+                refused = await self.start_pour()
+            finally:
+                self.claimed = None
         response.success, response.message = not refused, refused or 'pouring'
         return response
 
-    def start_pour(self):
+    async def start_pour(self):
         """Start a pour: None, or why it cannot start."""
         if not self.reset_client.service_is_ready():
             # a pour heard with the last pour's LSTM state would start wrong
             return 'inference reset service not available'
+        # (refused here first: a pour running is not told another container)
+        refused = self.ctl.start_refusal(self.now()) or await self.tell_inference()
+        refused = refused or self.start_aborted
+        if refused:
+            return refused
         last = self.ctl.result
         try:
             self.ctl.start(self.now())
@@ -241,6 +270,28 @@ class PourControllerNode(Node):
             f'stop lead {self.ctl.stop_lead_time:.3f} s'
         )
         self.step()
+        return None
+
+    async def tell_inference(self):
+        """Set inference_node's container to this pour's: None, or why it is not."""
+        name = self.p['container']
+        if not name:  # (no container named here: inference_node reads with its own)
+            return None
+        if not self.inference_params.service_is_ready():
+            return f'inference_node/set_parameters not available: cannot tell it {name!r}'
+        told = self.inference_params.call_async(SetParameters.Request(
+            parameters=[Parameter('container', value=name).to_parameter_msg()]
+        ))
+        await self.wait_until(told.done, TELL_INFERENCE_WAIT_S)
+        if not told.done():
+            self.inference_params.remove_pending_request(told)
+            return f'inference_node did not answer within {TELL_INFERENCE_WAIT_S:g} s ' \
+                f'when told container {name!r}'
+        result = told.result().results[0]
+        if not result.successful:
+            return f'inference_node refused container {name!r}: {result.reason}'
+        if self.p['container'] != name:  # (set here meanwhile)
+            return f'container set to {self.p["container"]!r} while inference_node was told'
         return None
 
     # --- the Pour action ----------------------------------------------------
@@ -256,8 +307,8 @@ class PourControllerNode(Node):
         return {k: v for k, v in changes.items() if v != self.p[k]}
 
     def on_pour_goal(self, goal):
-        if self.goal_claimed or self.ctl.state in RUNNING:
-            running = 'a Pour goal' if self.goal_claimed else self.ctl.state.value
+        if self.claimed or self.ctl.state in RUNNING:
+            running = self.claimed or self.ctl.state.value
             self.get_logger().warning(f'Pour goal refused: a pour is running ({running})')
             return GoalResponse.REJECT
         changes = self.goal_changes(goal)
@@ -270,18 +321,18 @@ class PourControllerNode(Node):
     def on_pour_accepted(self, goal_handle):
         # claimed here, once the client has its answer (one that could not be sent
         # executes nothing, and would hold the claim for good), with no callback between
-        self.goal_claimed, self.goal_aborted = True, None
+        self.claimed, self.start_aborted = 'a Pour goal', None
         goal_handle.execute()
 
     async def execute_pour(self, goal_handle):
         try:
             return await self.pour_goal(goal_handle)
         finally:
-            self.goal_claimed = False
+            self.claimed = None
 
     async def pour_goal(self, goal_handle):
         changes = self.goal_changes(goal_handle.request)
-        refused = self.goal_aborted  # (aborted before this ran: its target is not set either)
+        refused = self.start_aborted  # (aborted before this ran: its target is not set either)
         if changes and not refused:  # as parameters: they read back as this pour's target
             # (at once: a target_air_column alone is refused while target_volume is set)
             applied = self.set_parameters_atomically(
@@ -292,7 +343,7 @@ class PourControllerNode(Node):
             await self.graph_up(goal_handle)
         if goal_handle.is_cancel_requested:  # (cancelled before it began)
             refused = 'Pour goal cancelled'
-        refused = refused or self.goal_aborted or self.start_pour()
+        refused = refused or self.start_aborted or await self.start_pour()
         if refused:
             self.get_logger().warning(f'Pour goal not started: {refused}')
             if goal_handle.is_cancel_requested:
@@ -314,19 +365,25 @@ class PourControllerNode(Node):
         return self.pour_result(state, reason)
 
     async def graph_up(self, goal_handle) -> None:
-        """Wait up to GRAPH_WAIT_S for the reset service and fresh inputs; the executor runs on."""
-        deadline = time.monotonic() + GRAPH_WAIT_S
-
+        """Wait up to GRAPH_WAIT_S for inference_node's services and fresh inputs."""
         def up():
-            return self.reset_client.service_is_ready() and not self.ctl.stale_input(self.now())
+            services = self.reset_client.service_is_ready() and (
+                self.inference_params.service_is_ready() or not self.p['container']
+            )
+            return services and not self.ctl.stale_input(self.now())
 
-        while not (up() or goal_handle.is_cancel_requested or self.goal_aborted):
+        await self.wait_until(lambda: up() or goal_handle.is_cancel_requested, GRAPH_WAIT_S)
+
+    async def wait_until(self, done, seconds) -> None:
+        """Wait until done(), an abort of the claimed start, or seconds; the executor runs on."""
+        deadline = time.monotonic() + seconds
+        while not (done() or self.start_aborted):
             if time.monotonic() >= deadline:
                 return
             tick = Future()
             # steady: a node on sim time whose clock has not started must not wait forever
             timer = self.create_timer(0.05, lambda: tick.done() or tick.set_result(None),
-                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+                                      self.waiting, clock=Clock(clock_type=ClockType.STEADY_TIME))
             try:
                 await tick
             finally:
@@ -367,8 +424,8 @@ class PourControllerNode(Node):
 
     def on_abort(self, request, response):
         was = self.ctl.state
-        if self.goal_claimed and self.goal is None:  # waiting to begin: it never does
-            self.goal_aborted = 'abort requested'
+        if self.claimed and self.goal is None:  # waiting to begin: it never does
+            self.start_aborted = 'abort requested'
         self.ctl.abort(self.now(), 'abort requested')
         self.step()
         response.success = self.ctl.state == PourState.ABORTED or was in (

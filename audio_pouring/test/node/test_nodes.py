@@ -679,7 +679,7 @@ def test_a_pour_goal_waiting_for_the_reset_service_is_ended_by_abort_and_holds_o
     node = _controller(tiny_model)
     ex.add_node(node)
     client, _, done = _send_pour_goal(ex, probe)
-    assert node.goal_claimed
+    assert node.claimed == 'a Pour goal'
 
     def call(name):
         cli = probe.create_client(Trigger, f'pour_controller_node/{name}')
@@ -697,9 +697,99 @@ def test_a_pour_goal_waiting_for_the_reset_service_is_ended_by_abort_and_holds_o
     spin_until(ex, done.done, timeout=20.0)
     assert done.result().status == GoalStatus.STATUS_ABORTED
     assert done.result().result.reason == 'abort requested'
-    assert node.ctl.state.value == 'IDLE' and not node.goal_claimed
+    assert node.ctl.state.value == 'IDLE' and node.claimed is None
     client.destroy()
     node.destroy_node()
+
+
+def _ready_inputs(node):
+    """Tell the controller the arm is READY at start_pose and the mic hears no pour yet."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    node.on_arm_state(String(data='READY'))
+    node.on_joint_states(JointState(name=UR5, position=node.ctl.cfg.start_pose))
+    silence = Range(range=math.nan)
+    silence.header.stamp = node.get_clock().now().to_msg()
+    node.on_air_column(silence)
+
+
+def test_a_pour_goal_naming_a_container_has_inference_node_read_for_it(graph, tiny_model):
+    from audio_pouring.nodes.inference_node import InferenceNode
+    from audio_pouring_interfaces.action import Pour
+    from rclpy.action import ActionClient
+
+    ex, probe = graph
+    inference = InferenceNode(parameter_overrides=[
+        Parameter('model_path', value=str(tiny_model)), Parameter('container', value='glass'),
+    ])
+    node = _controller(tiny_model)
+    node.set_parameters([Parameter('container', value='glass')])
+    ex.add_node(inference)
+    ex.add_node(node)
+    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
+    spin_until(ex, client.server_is_ready, timeout=10.0)
+    _ready_inputs(node)
+    sent = client.send_goal_async(Pour.Goal(target_air_column=0.06, container='mug'))
+    spin_until(ex, lambda: node.ctl.state.value == 'POURING', timeout=10.0)
+    # (it read on with the glass's mouth: the goal's mug was the controller's alone)
+    assert inference.p['container'] == 'mug'
+    # nor does the pour's container change while it runs: inference_node reads for the mug
+    changed = node.set_parameters([Parameter('container', value='glass')])[0]
+    assert not changed.successful and 'while a pour runs' in changed.reason
+    sent.result().cancel_goal_async()
+    spin_until(ex, lambda: node.claimed is None, timeout=10.0)
+    client.destroy()
+    for n in (node, inference):
+        ex.remove_node(n)
+        n.destroy_node()
+
+
+def test_a_container_inference_node_refuses_or_cannot_be_told_is_no_start(
+    graph, tiny_model, tmp_path
+):
+    from audio_pouring.nodes.inference_node import InferenceNode
+    from std_srvs.srv import Trigger
+
+    ex, probe = graph
+    node = _controller(tiny_model)
+    node.set_parameters([Parameter('container', value='wide_jar')])
+    ex.add_node(node)
+    start = probe.create_client(Trigger, 'pour_controller_node/start')
+    spin_until(ex, start.service_is_ready, timeout=10.0)
+
+    def call_start():
+        _ready_inputs(node)
+        fut = start.call_async(Trigger.Request())
+        spin_until(ex, fut.done, timeout=10.0)
+        return fut.result()
+
+    # a reset service, but no inference_node to tell the container
+    reset = probe.create_service(Trigger, 'inference_node/reset', lambda req, resp: resp)
+    spin_until(ex, node.reset_client.service_is_ready, timeout=10.0)
+    answer = call_start()
+    assert not answer.success and 'set_parameters not available' in answer.message
+    probe.destroy_service(reset)
+    # an inference_node whose containers have no wide_jar
+    mine = tmp_path / 'containers.yaml'
+    mine.write_text('containers:\n  glass:\n    profile: [[0.0, 0.03], [0.12, 0.03]]\n')
+    inference = InferenceNode(parameter_overrides=[
+        Parameter('model_path', value=str(tiny_model)),
+        Parameter('containers_file', value=str(mine)),
+    ])
+    ex.add_node(inference)
+    spin_until(ex, lambda: node.inference_params.service_is_ready()
+               and node.reset_client.service_is_ready(), timeout=10.0)
+    answer = call_start()
+    assert not answer.success and "refused container 'wide_jar'" in answer.message
+    assert node.ctl.state.value == 'IDLE' and inference.p['container'] == ''
+    node.set_parameters([Parameter('container', value='glass')])
+    assert call_start().success  # one it knows: told, and the pour starts
+    assert inference.p['container'] == 'glass' and node.ctl.state.value == 'POURING'
+    node.ctl.abort(node.now(), 'test over')
+    for n in (node, inference):
+        ex.remove_node(n)
+        n.destroy_node()
 
 
 @pytest.mark.parametrize('target', [0.0, 0.004, 0.0099])
