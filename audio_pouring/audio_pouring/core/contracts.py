@@ -17,6 +17,7 @@ import signal
 import numpy as np
 
 AUDIO_LABEL = 'mono@{rate}Hz'
+AUDIO_RATES = (4000, 384000)  # Hz: the rates audio messages may have, as devices run at
 _AUDIO_LABEL_RE = re.compile(r'^mono@(\d+)Hz$')
 SPECTROGRAM_ENCODING = '32FC1'
 # REP 117: +inf = nothing detected (no pour audible), nan = the input was invalid.
@@ -54,6 +55,9 @@ INTERFACE_TYPES = tuple(
 # `kill -USR1 <pid>` makes a node write every thread's stack (faulthandler): the graph
 # runner sends it to a node that would not stop before killing it.
 DUMP_STACKS_SIGNAL = signal.SIGUSR1
+# mic_node's stall_timeout is at least this many block periods: under it, a stream that
+# delivers would be judged stalled between two blocks and reopened
+STALL_BLOCKS = 3
 
 # |sample| above which an audio chunk is refused: float audio is in [-1, 1]; integer PCM
 # sent unscaled reads 90 dB too loud (a pour heard in silence). The margin lets overs through.
@@ -168,7 +172,7 @@ def unpack_audio_chunk(msg):
 
 def _check_layout(rate, channels):
     """Raise AudioMessageError unless rate is one a device runs at and channels >= 1."""
-    if not 4000 <= rate <= 384000:
+    if not AUDIO_RATES[0] <= rate <= AUDIO_RATES[1]:
         raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
     if channels < 1:
         raise AudioMessageError(f'{channels} channels')

@@ -22,7 +22,6 @@ cost more than one step's maths). Tests hold the two equal.
 """
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 from scipy.special import expit
@@ -30,6 +29,7 @@ import torch
 from torch import nn
 
 from .dsp import DspConfig
+from .model_config import model_file
 from .model_config import ModelConfig
 from .model_config import ModelConfigError
 
@@ -154,9 +154,7 @@ def load_model(path, dsp: DspConfig = None):
 
     A model trained for a different DSP than `dsp` is refused.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f'model file not found: {path}')
+    path = model_file(path)
     try:
         blob = torch.load(str(path), map_location='cpu', weights_only=True)
         cfg = ModelConfig.from_dict(blob['config'])

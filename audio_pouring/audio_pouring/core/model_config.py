@@ -98,11 +98,19 @@ class _ConfigUnpickler(pickle.Unpickler):
         return None  # a tensor's storage, in the archive's data/ folder
 
 
-def read_model_config(path) -> ModelConfig:
-    """Read the ModelConfig stored in a model file (save_model's) without torch."""
+def model_file(path) -> Path:
+    """Return path as a Path, or raise FileNotFoundError saying why it is no model file."""
     path = Path(path)
+    if path.is_dir():
+        raise FileNotFoundError(f'model_path {path} is a folder, not a model file')
     if not path.is_file():
         raise FileNotFoundError(f'model file not found: {path}')
+    return path
+
+
+def read_model_config(path) -> ModelConfig:
+    """Read the ModelConfig stored in a model file (save_model's) without torch."""
+    path = model_file(path)
     try:
         with zipfile.ZipFile(path) as archive:
             (pkl,) = [n for n in archive.namelist() if n.endswith('/data.pkl')]

@@ -16,6 +16,9 @@ from .control import Stop
 
 # what takes the commands: this package's arms, or a joint trajectory controller
 ARM_DRIVERS = ('audio_pouring', 'ur_driver')
+# goal_horizon is at least this many control periods: a goal outlasts the next tick's, late by
+# up to a period (shorter, each goal ends before the next is sent: the tilt stops and starts)
+GOAL_HORIZON_PERIODS = 2
 HOLD_S = 0.05  # s: a stop for a trajectory controller, a goal where the arm is, reached in this
 # The UR driver has no arm_state: its io_and_status_controller publishes (std_msgs/Bool,
 # latched) whether the External Control program runs, which alone lets it move the arm

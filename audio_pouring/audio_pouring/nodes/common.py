@@ -30,6 +30,7 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 
 from ..arm import Upright
+from ..core import ur5
 from ..core.contracts import DUMP_STACKS_SIGNAL
 
 # QoS per topic (README "Topics"): streams are sensor data, best effort, so a
@@ -175,8 +176,19 @@ def silence(last_monotonic, what):
     return f'no {what} for {quiet:.1f} s' if quiet > STREAM_SILENT_S else None
 
 
-def joint_limits_reason(values, n_joints):
-    """Why lower_limits/upper_limits in `values` are unusable for n_joints, or None."""
+def joint_names_reason(names):
+    """Why joint_names cannot name the UR5's joints, or None."""
+    if len(names) != len(ur5.JOINTS) or len(set(names)) != len(names):
+        return f'joint_names needs {len(ur5.JOINTS)} different names, UR5 order'
+    return None
+
+
+def joint_limits_reason(values):
+    """Why joint_names and lower_limits/upper_limits in `values` are unusable, or None."""
+    reason = joint_names_reason(values['joint_names'])
+    if reason:
+        return reason
+    n_joints = len(ur5.JOINTS)
     lower, upper = values['lower_limits'], values['upper_limits']
     for key, limits in (('lower_limits', lower), ('upper_limits', upper)):
         if len(limits) != n_joints:

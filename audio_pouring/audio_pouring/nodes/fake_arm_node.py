@@ -76,7 +76,7 @@ class FakeArmNode(Node):
 
     def validate(self, values):
         """Why these limits cannot be used where the arm starts, or None."""
-        reason = joint_limits_reason(values, len(self.names))
+        reason = joint_limits_reason(values)
         if reason:
             return reason
         lo, hi = values['lower_limits'], values['upper_limits']

@@ -32,6 +32,7 @@ from std_srvs.srv import Trigger
 
 from .common import declare
 from .common import Diagnostics
+from .common import joint_names_reason
 from .common import OK
 from .common import RELIABLE_QOS
 from .common import run
@@ -47,6 +48,9 @@ from ..core.containers import unknown_container
 from ..resources import default_containers_file
 from ..sim.scene import PouringScene
 from ..sim.world import SourceConfig
+
+# a scale read less often than this says nothing within a pour (and 1 / rate overflows a timer)
+MIN_SCALE_RATE = 0.1
 
 
 class FakeMicNode(Node):
@@ -71,8 +75,12 @@ class FakeMicNode(Node):
             drip_rate_hz=p['drip_rate'],
             drip_decay_s=p['drip_decay'],
         )
-        if p['tilt_joint'] >= len(p['joint_names']):
-            raise ValueError(f'tilt_joint {p["tilt_joint"]} is not an index into joint_names')
+        if 0.0 < p['scale_rate'] < MIN_SCALE_RATE:
+            raise ValueError(f'scale_rate {p["scale_rate"]:g} Hz: 0 (no scale) or at least '
+                             f'{MIN_SCALE_RATE:g} Hz')
+        reason = joint_names_reason(p['joint_names'])
+        if reason:
+            raise ValueError(reason)
         self.tilt_reader = JointReader([p['joint_names'][p['tilt_joint']]])
         self.tilt = 0.0
         self.joints_seen = False

@@ -36,6 +36,7 @@ from ..audio.capture import Capture
 from ..audio.capture import DeviceError
 from ..core.backoff import Backoff
 from ..core.contracts import AUDIO_FORMATS
+from ..core.contracts import STALL_BLOCKS
 from ..core.sample_clock import SampleClock
 
 
@@ -43,6 +44,13 @@ class MicNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('mic_node', **node_kwargs)
         p = self.p = declare(self, MIC)
+        block_s = p['block_size'] / p['sample_rate']
+        if p['stall_timeout'] < STALL_BLOCKS * block_s:
+            raise ValueError(
+                f'stall_timeout {p["stall_timeout"]:g} s is under {STALL_BLOCKS} blocks of '
+                f'block_size {p["block_size"]} at {p["sample_rate"]} Hz '
+                f'({STALL_BLOCKS * block_s:.2f} s): a stream delivering would be reopened'
+            )
         self.capture = Capture(
             device=p['device'],
             sample_rate=p['sample_rate'],

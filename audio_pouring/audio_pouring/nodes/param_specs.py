@@ -18,6 +18,8 @@ from ..arm.sim_arm import ArmLimits
 from ..core import ur5
 from ..core.contracts import AUDIO_FORMATS
 from ..core.contracts import AUDIO_INPUTS
+from ..core.contracts import AUDIO_RATES
+from ..core.contracts import STALL_BLOCKS
 from ..core.control import CONTROL_RATE_HZ
 from ..core.control import HEARD_GAP_S
 from ..core.control import PourConfig
@@ -27,6 +29,7 @@ from ..core.stop_lead import MAX_STOP_LEAD_S
 from ..core.stop_lead import PRIOR_RATE
 from ..core.targets import MIN_AIR_COLUMN_M
 from ..core.trajectory_controller import ARM_DRIVERS
+from ..core.trajectory_controller import GOAL_HORIZON_PERIODS
 
 _POUR = PourConfig()
 _ARM = ArmLimits()
@@ -55,8 +58,8 @@ SPECTROGRAM = (
     Param(
         'expected_sample_rate',
         0,
-        'refuse audio at any other rate (Hz); 0 accepts any rate and resamples it',
-        (0, 384000),
+        'refuse audio at any other rate (Hz, 4000-384000); 0 accepts any rate and resamples it',
+        (0, AUDIO_RATES[1]),
     ),
     Param(
         'check_rate',
@@ -166,7 +169,8 @@ CONTROLLER = (
         'start_pose',
         list(_POUR.start_pose),
         'joint positions (rad) the pour starts from and returns to; `start` is refused while '
-        'the arm is further than position_tolerance from it',
+        "the arm is further than position_tolerance from it. The tilt joint's angle cannot "
+        "change at run time: it is the arm node's upright_position, read-only there",
     ),
     Param(
         'position_tolerance',
@@ -178,8 +182,10 @@ CONTROLLER = (
     Param(
         'tilt_joint',
         _POUR.tilt_joint,
-        'index into joint_names of the joint that tilts the source',
+        "index into joint_names of the joint that tilts the source: the arm node's "
+        'upright_joint',
         (0, 5),
+        read_only=True,
     ),
     Param(
         'max_tilt',
@@ -278,7 +284,8 @@ CONTROLLER = (
         'lock_on_time',
         _POUR.lock_on_time,
         'the pour counts as heard once readings have come this long without a break of '
-        f'{HEARD_GAP_S:g} s; these first readings are not used to stop (s)',
+        f'{HEARD_GAP_S:g} s; these first readings are not used to stop (s; under '
+        'hear_timeout)',
         (0.0, 5.0),
     ),
     Param(
@@ -302,7 +309,7 @@ CONTROLLER = (
         'goal_horizon',
         0.2,
         f'with arm_driver {ARM_DRIVERS[1]!r}: the longest a goal is sent ahead (s), so how long '
-        'the arm runs on if this node dies',
+        f'the arm runs on if this node dies (at least {GOAL_HORIZON_PERIODS} control periods)',
         (0.02, 2.0),
         read_only=True,
     ),
@@ -486,6 +493,7 @@ FAKE_MIC = (
         'upright_angle',
         0.0,
         'tilt joint angle at which the source is upright (rad)',
+        (-ur5.JOINT_RANGE, ur5.JOINT_RANGE),
         read_only=True,
     ),
     Param(
@@ -509,7 +517,7 @@ FAKE_MIC = (
         'scale_rate',
         1.0,
         'a kitchen scale under the target: scale/weight (grams of liquid) at this rate '
-        '(Hz; the paper used 1 Hz); 0: no scale',
+        '(Hz, at least 0.1; the paper used 1 Hz); 0: no scale',
         (0.0, 100.0),
         read_only=True,
     ),
@@ -578,7 +586,8 @@ MIC = (
     Param(
         'stall_timeout',
         2.0,
-        'an open stream that delivers nothing this long is reopened (s)',
+        'an open stream that delivers nothing this long is reopened (s; at least '
+        f'{STALL_BLOCKS} blocks)',
         (0.1, 60.0),
         read_only=True,
     ),

@@ -45,6 +45,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from .common import declare
 from .common import Diagnostics
 from .common import ERROR
+from .common import joint_names_reason
 from .common import LATCHED_QOS
 from .common import OK
 from .common import on_set
@@ -69,6 +70,7 @@ from ..core.model_config import read_model_config
 from ..core.targets import resolve_target
 from ..core.trajectory_controller import ARM_DRIVERS
 from ..core.trajectory_controller import driver_fault
+from ..core.trajectory_controller import GOAL_HORIZON_PERIODS
 from ..core.trajectory_controller import PROGRAM_RUNNING_TOPIC
 from ..core.trajectory_controller import tick_for_trajectory_controller
 from ..resources import default_containers_file
@@ -152,9 +154,22 @@ class PourControllerNode(Node):
             return reason
         if values['arm_driver'] not in ARM_DRIVERS:
             return f'arm_driver {values["arm_driver"]!r} is none of {ARM_DRIVERS}'
-        names = values['joint_names']
-        if len(names) != len(ur5.JOINTS) or len(set(names)) != len(names):
-            return f'joint_names needs {len(ur5.JOINTS)} different names, UR5 order'
+        if values['lock_on_time'] >= values['hear_timeout']:
+            # (the pour counts as heard only after lock_on_time: every pour would abort)
+            return (
+                f'lock_on_time {values["lock_on_time"]:g} s must be under hear_timeout '
+                f'{values["hear_timeout"]:g} s'
+            )
+        period = 1.0 / values['control_rate']
+        if values['goal_horizon'] < GOAL_HORIZON_PERIODS * period:
+            return (
+                f'goal_horizon {values["goal_horizon"]:g} s must be at least '
+                f'{GOAL_HORIZON_PERIODS} control periods ({GOAL_HORIZON_PERIODS * period:g} s '
+                f'at control_rate {values["control_rate"]:g} Hz)'
+            )
+        reason = joint_names_reason(values['joint_names'])
+        if reason:
+            return reason
         pose = values['start_pose']
         if len(pose) != len(ur5.JOINTS):
             return f'start_pose needs {len(ur5.JOINTS)} joint positions'
@@ -177,7 +192,15 @@ class PourControllerNode(Node):
                     f'target_volume is set ({values["target_volume"]:g} mL) and is the '
                     'target; set target_volume to 0.0 to use target_air_column'
                 )
-        return self.validate(values) or self.ctl.refusal(self.pour_config(values))
+        reason = self.validate(values)
+        j = values['tilt_joint']
+        if not reason and values['start_pose'][j] != self.p['start_pose'][j]:
+            # the arm's deadman turns that joint back to its read-only upright_position
+            reason = (
+                f'start_pose[{j}], the tilt joint, cannot change at run time: it is the arm '
+                "node's upright_position, where its deadman returns the source"
+            )
+        return reason or self.ctl.refusal(self.pour_config(values))
 
     def target(self, values):
         name = values['container']

@@ -62,11 +62,27 @@ STATE_QOS = QoSProfile(
 )
 
 
+def bag_folder(name) -> Path:
+    """
+    Return the folder the bags go to; a name that can never be one is a ValueError.
+
+    One missing or unwritable is not: it may be mounted or made later, and each pour
+    that cannot be recorded says so (begin).
+    """
+    if not name:
+        raise ValueError('folder is empty: name where the bags go')
+    folder = Path(name).expanduser()
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f'folder {str(folder)!r} is a file, not a folder')
+    return folder
+
+
 class PourRecorderNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('pour_recorder_node', **node_kwargs)
         self.p = declare(self, RECORDER)
-        self.topics = [t.lstrip('/') for t in self.p['topics']]  # ('/audio' is 'audio')
+        # ('/audio' is 'audio', and one named twice is recorded once)
+        self.topics = list(dict.fromkeys(t.lstrip('/') for t in self.p['topics']))
         unknown = [t for t in self.topics if t not in RECORDED_TOPICS]
         if unknown:
             raise ValueError(
@@ -83,7 +99,7 @@ class PourRecorderNode(Node):
             )
         if 'pour_state' not in self.topics:
             raise ValueError('topics must include pour_state: it opens and closes each bag')
-        self.folder = Path(self.p['folder']).expanduser()
+        self.folder = bag_folder(self.p['folder'])
         self.bag = None
         # time.monotonic() s: when the bag closes (the tail after DONE/ABORTED, or its
         # max_bag_s); on the steady clock, as the flush timer, so that a sim time that

@@ -36,6 +36,7 @@ from .messages import pack_spectrogram
 from .messages import seconds
 from .param_specs import SPECTROGRAM
 from ..core.contracts import AUDIO_INPUTS
+from ..core.contracts import AUDIO_RATES
 from ..core.contracts import AudioMessageError
 from ..core.contracts import clipped_count
 from ..core.contracts import unpack_audio
@@ -54,7 +55,10 @@ class SpectrogramNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('spectrogram_node', **node_kwargs)
         self.p = declare(self, SPECTROGRAM)
-        on_set(self, lambda _changes: None, self.p.update)  # descriptor ranges suffice
+        reason = self.validate(self.p)
+        if reason:
+            raise ValueError(reason)
+        on_set(self, self.validate, self.p.update)
         self.dsp = DspConfig()
         self.framer = StftFramer(self.dsp)
         self.resampler = None
@@ -84,6 +88,15 @@ class SpectrogramNode(Node):
         self.rate_flaps = Growth()
         self.last_rate_change = ''
         Diagnostics(self, self.diagnostics)
+
+    def validate(self, changes):
+        rate = {**self.p, **changes}['expected_sample_rate']
+        if 0 < rate < AUDIO_RATES[0]:  # (no audio message has such a rate: all would drop)
+            return (
+                f'expected_sample_rate {rate} Hz: 0 (any rate) or '
+                f'{AUDIO_RATES[0]}-{AUDIO_RATES[1]} Hz'
+            )
+        return None
 
     def subscribe_audio_common(self, qos):
         try:

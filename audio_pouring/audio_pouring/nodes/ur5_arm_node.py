@@ -75,7 +75,7 @@ class UR5ArmNode(Node):
         self.set_status('CONNECTING: ' + self.p['robot_ip'])
 
     def validate(self, changes):
-        return joint_limits_reason({**self.p, **changes}, len(self.names))
+        return joint_limits_reason({**self.p, **changes})
 
     @staticmethod
     def config(p) -> URConfig:

@@ -980,6 +980,92 @@ def test_fake_arm_node_refuses_initial_positions_it_cannot_take(graph, positions
         FakeArmNode(parameter_overrides=[Parameter('initial_positions', value=positions)])
 
 
+NAMES_7 = [f'j{i}' for i in range(7)]
+
+
+@pytest.mark.parametrize('node_name, overrides, why', [
+    # (7 names and limits for 7 joints: the first move raised inside the arm's timer)
+    ('fake_arm_node', {'joint_names': NAMES_7, 'lower_limits': [-6.0] * 7,
+                       'upper_limits': [6.0] * 7, 'initial_positions': [0.0] * 7},
+     'joint_names needs 6 different names'),
+    ('fake_arm_node', {'joint_names': ['a'] * 6}, 'different names'),
+    ('ur5_arm_node', {'joint_names': ['a', 'b', 'c'], 'lower_limits': [-6.0] * 3,
+                      'upper_limits': [6.0] * 3, 'robot_ip': '127.0.0.1'}, 'different names'),
+    ('fake_mic_node', {'joint_names': NAMES_7}, 'different names'),
+    ('fake_mic_node', {'scale_rate': 1e-12}, 'scale_rate'),  # (1 / rate overflowed a timer)
+    ('fake_mic_node', {'upright_angle': math.nan}, 'upright_angle'),  # (it never poured)
+    # (a block every 0.8 s, judged stalled after 0.1 s: reopened for ever)
+    ('mic_node', {'block_size': 8192, 'sample_rate': 10000, 'stall_timeout': 0.1},
+     'stall_timeout 0.1 s is under 3 blocks'),
+    ('pour_recorder_node', {'folder': ''}, 'folder is empty'),
+    ('spectrogram_node', {'expected_sample_rate': 1}, 'expected_sample_rate 1 Hz'),
+    ('pour_controller_node', {'lock_on_time': 2.0, 'hear_timeout': 1.0},
+     'lock_on_time 2 s must be under hear_timeout'),  # (every pour aborted unheard)
+    ('pour_controller_node', {'arm_driver': 'ur_driver', 'control_rate': 10.0,
+                              'goal_horizon': 0.1}, 'goal_horizon 0.1 s must be at least'),
+])
+def test_nodes_refuse_parameters_that_would_fail_later_at_start_up(
+    graph, tiny_model, node_name, overrides, why
+):
+    import importlib
+
+    from audio_pouring.nodes.common import START_ERRORS
+
+    module = importlib.import_module(f'audio_pouring.nodes.{node_name}')
+    cls = next(v for k, v in vars(module).items() if k.endswith('Node') and k != 'Node')
+    if node_name == 'pour_controller_node':
+        overrides = {'model_path': str(tiny_model), **overrides}
+    with pytest.raises(START_ERRORS, match=why):
+        cls(parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+
+
+def test_pour_recorder_node_refuses_a_file_for_a_folder_and_records_a_topic_named_twice_once(
+    graph, tmp_path
+):
+    from audio_pouring.nodes.pour_recorder_node import PourRecorderNode
+
+    a_file = tmp_path / 'pours'
+    a_file.write_text('')
+    with pytest.raises(ValueError, match='is a file'):
+        PourRecorderNode(parameter_overrides=[Parameter('folder', value=str(a_file))])
+    node = PourRecorderNode(parameter_overrides=[
+        Parameter('folder', value=str(tmp_path / 'bags')),
+        Parameter('topics', value=['pour_state', 'audio', '/audio']),
+    ])
+    assert node.topics == ['pour_state', 'audio']  # (each message was written twice)
+    node.destroy_node()
+
+
+def test_the_tilt_joint_and_its_start_angle_stay_what_the_arm_returns_upright_to(
+    graph, tiny_model
+):
+    node = _controller(tiny_model)
+    tilt = node.p['tilt_joint']
+    result = node.set_parameters([Parameter('tilt_joint', value=3)])[0]
+    # (accepted, the arm's deadman went on turning joint 5 upright while joint 3 poured)
+    assert not result.successful and 'read-only' in result.reason
+    pose = list(node.p['start_pose'])
+    pose[tilt] += 0.1
+    result = node.set_parameters([Parameter('start_pose', value=pose)])[0]
+    assert not result.successful and 'upright_position' in result.reason
+    pose = list(node.p['start_pose'])
+    pose[0] += 0.1  # another joint: the pour happens elsewhere, upright is the same
+    assert node.set_parameters([Parameter('start_pose', value=pose)])[0].successful
+    assert node.ctl.cfg.start_pose == tuple(pose)
+    node.destroy_node()
+
+
+def test_spectrogram_node_refuses_an_expected_rate_no_audio_has_at_run_time(graph):
+    from audio_pouring.nodes.spectrogram_node import SpectrogramNode
+
+    node = SpectrogramNode()
+    result = node.set_parameters([Parameter('expected_sample_rate', value=100)])[0]
+    assert not result.successful and 'expected_sample_rate 100 Hz' in result.reason
+    assert node.p['expected_sample_rate'] == 0
+    assert node.set_parameters([Parameter('expected_sample_rate', value=48000)])[0].successful
+    node.destroy_node()
+
+
 def test_pour_controller_node_keeps_the_tilt_geometry_while_the_arm_moves(graph, tiny_model):
     node = _controller(tiny_model)
     t = node.now()

@@ -144,6 +144,8 @@ def test_a_file_that_is_no_model_is_refused(tmp_path, read):
 def test_missing_file_is_a_clear_error(tmp_path, read):
     with pytest.raises(FileNotFoundError, match='model file not found'):
         read(tmp_path / 'nope.pt')
+    with pytest.raises(FileNotFoundError, match='is a folder, not a model file'):
+        read(tmp_path)
 
 
 def test_the_controller_reads_the_shipped_models_span_without_torch_or_scipy_signal():
