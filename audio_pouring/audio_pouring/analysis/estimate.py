@@ -150,7 +150,7 @@ def plot(readings, frames, cfg, path, title=''):
     ax1.grid(alpha=0.3)
     ax1.legend(loc='upper right')
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format='png')  # (to path itself: no '.png' added)
     plt.close(fig)
 
 

@@ -45,7 +45,10 @@ def pour_summary(pour, containers) -> dict:
         if not present
     ]
     if missing:
-        out['missing'] = ', '.join(missing)
+        out['note'] = 'has no ' + ', '.join(missing)
+    if pour.container and c is None:  # (its scale cannot be read as a level)
+        unknown = f'container {pour.container!r} is not in the containers file'
+        out['note'] = f'{out["note"]}; {unknown}' if missing else unknown
     if ref is None or not np.isfinite(ref).any():
         return out
     final = ref[np.isfinite(ref)][-1]
@@ -68,6 +71,8 @@ def plot_pour(pour, containers, path):
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
+    if not len(pour.frame_t):
+        raise ValueError(f'{pour.path}: no audio in the bag, nothing to plot')
     s = pour_summary(pour, containers)
     t0 = pour.state_time('POURING') or pour.frame_t[0]
     t = pour.frame_t - t0
@@ -97,7 +102,7 @@ def plot_pour(pour, containers, path):
     ax1.grid(alpha=0.3)
     ax1.legend(loc='upper right', fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format='png')  # (to path itself: no '.png' added)
     plt.close(fig)
     return s
 
@@ -132,7 +137,7 @@ def summary_table(rows) -> str:
             f'| {name} | {len(rs)} | {f(np.mean(fe) if fe else np.nan, ".2f")} | '
             f'{f(np.mean(he) if he else np.nan, ".2f")} |'
         )
-    notes = [f'{r["bag"]} has no {r["missing"]}' for r in rows if 'missing' in r]
+    notes = [f'{r["bag"]} {r["note"]}' for r in rows if 'note' in r]
     return '\n'.join(out + ([''] + notes if notes else []))
 
 

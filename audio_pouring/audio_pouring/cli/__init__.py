@@ -52,7 +52,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         VERBS[args.command].main(args)
-    except (FileNotFoundError, ValueError, RuntimeError, TimeoutError) as exc:
+    except (OSError, ValueError, RuntimeError, TimeoutError) as exc:  # (a folder for a file)
         print(f'audio-pouring {args.command}: error: {exc}', file=sys.stderr)
         return 2
     return 0

@@ -5,12 +5,16 @@
 import datetime
 from pathlib import Path
 
+from ._args import output_file
+
 HELP = 'combine models trained from different seeds into one model file'
 
 
 def add_arguments(p):
     p.add_argument('models', nargs='+', help='model files of one config (.pt)')
-    p.add_argument('--out', required=True, help='where to save the ensemble (.pt)')
+    p.add_argument(
+        '--out', required=True, type=output_file, help='where to save the ensemble (.pt)'
+    )
 
 
 def main(args):

@@ -8,7 +8,10 @@ import sys
 import numpy as np
 
 from ._args import mouth_radius_m
+from ._args import output_file
+from ._args import same_file
 from ._args import set_threads
+from ._args import share
 from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..resources import default_model_path
 
@@ -17,8 +20,10 @@ HELP = 'run the streaming estimator over a recording'
 
 def add_arguments(p):
     p.add_argument('recording', help='a WAV/FLAC/OGG file, any common rate, mono or stereo')
-    p.add_argument('--csv', required=True, help='where to write a row per frame')
-    p.add_argument('--plot', help='write a PNG of spectrogram and H_a')
+    p.add_argument(
+        '--csv', required=True, type=output_file, help='where to write a row per frame'
+    )
+    p.add_argument('--plot', type=output_file, help='write a PNG of spectrogram and H_a')
     p.add_argument('--model', default=str(default_model_path()), help='the model file')
     p.add_argument(
         '--mouth-radius',
@@ -34,7 +39,7 @@ def add_arguments(p):
         '--containers-file', help='container profiles YAML (default: the shipped ones)'
     )
     p.add_argument(
-        '--tracker-weight', type=float, default=0.0,
+        '--tracker-weight', type=share, default=0.0,
         help="the tracker's share in the reading, as inference_node's tracker_weight (a real "
         f'robot: {REAL_TRACKER_WEIGHT}); needs --container',
     )
@@ -60,8 +65,9 @@ def main(args):
         if reason:
             raise ValueError(reason)
         container = known[args.container]
-    if not 0.0 <= args.tracker_weight <= 1.0:
-        raise ValueError(f'--tracker-weight {args.tracker_weight} is outside 0..1')
+    for out in (args.csv, args.plot):
+        if out and same_file(out, args.recording):  # (it was emptied before it was read)
+            raise ValueError(f'{out} is the recording: name another file to write')
     if args.tracker_weight and container is None:
         raise ValueError('--tracker-weight needs --container: the tracker reads its profile')
     if args.tracker_weight:

@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: MIT
 """Score models on the held-out synthetic test set."""
 
+from ._args import output_file
 from ._args import set_threads
 from ..resources import default_model_path
 
@@ -12,7 +13,7 @@ def add_arguments(p):
     p.add_argument('--model', default=str(default_model_path()), help='the LSTM model')
     p.add_argument('--gru', help='an AudioGRU model to compare')
     p.add_argument('--fc', help='an AudioFC model to compare')
-    p.add_argument('--json', help='write the figures here')
+    p.add_argument('--json', type=output_file, help='write the figures here')
 
 
 def main(args):

@@ -2,12 +2,11 @@
 # SPDX-License-Identifier: MIT
 """Fine-tune a model on recorded, scale-labelled pours."""
 
-import json
-from pathlib import Path
-
 from ._args import count
 from ._args import given
+from ._args import output_file
 from ._args import set_threads
+from ._args import write_json
 
 HELP = 'fine-tune a model on recorded, scale-labelled pours'
 OPTIONAL = (
@@ -19,7 +18,7 @@ OPTIONAL = (
 def add_arguments(p):
     p.add_argument('bags', nargs='+', help='pour_recorder_node bags with a scale')
     p.add_argument('--init', required=True, help='the model to fine-tune')
-    p.add_argument('--out', required=True, help='where to save the model (.pt)')
+    p.add_argument('--out', required=True, type=output_file, help='where to save the model (.pt)')
     p.add_argument('--steps', type=count, help='(default 400)')
     p.add_argument('--batch', type=count, help='clips per step (default 16)')
     p.add_argument('--lr', type=float, help='peak learning rate (default 3e-4)')
@@ -34,7 +33,7 @@ def add_arguments(p):
         help='how many simulated training clips --synthetic draws from (default 400)',
     )
     p.add_argument('--container', help="the bags' container (default: as recorded)")
-    p.add_argument('--json', help='write the before/after scores here')
+    p.add_argument('--json', type=output_file, help='write the before/after scores here')
 
 
 def main(args):
@@ -45,7 +44,7 @@ def main(args):
         args.init, args.bags, args.out, seed=args.seed, **given(args, OPTIONAL)
     )
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=1))
+        write_json(args.json, res)
     for k, v in res['before'].items():
         print(
             f'held-out mean |H_a error| {k}: {v:.2f} -> {res["after"][k]:.2f} mm '

@@ -2,12 +2,14 @@
 # SPDX-License-Identifier: MIT
 """Plot a recorded pour, or tabulate many."""
 
+from ._args import output_file
+
 HELP = 'plot a recorded pour, or tabulate many (--summary)'
 
 
 def add_arguments(p):
     p.add_argument('bags', nargs='+', help='pour_recorder_node bags')
-    p.add_argument('-o', '--output', help='PNG for one pour')
+    p.add_argument('-o', '--output', type=output_file, help='PNG for one pour')
     p.add_argument('--summary', action='store_true', help='per-bag and per-container table')
     p.add_argument('--containers', help='container profiles YAML (default: the shipped one)')
 

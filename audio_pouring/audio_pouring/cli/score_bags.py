@@ -2,10 +2,9 @@
 # SPDX-License-Identifier: MIT
 """Score a model on recorded, scale-labelled pours."""
 
-import json
-from pathlib import Path
-
+from ._args import output_file
 from ._args import set_threads
+from ._args import write_json
 from ..resources import default_containers_file
 from ..resources import default_model_path
 
@@ -16,7 +15,7 @@ def add_arguments(p):
     p.add_argument('bags', nargs='+', help='pour_recorder_node bags with a scale')
     p.add_argument('--model', default=str(default_model_path()), help='the model file')
     p.add_argument('--container', help="the bags' container (default: as recorded)")
-    p.add_argument('--json', help='write the figures here')
+    p.add_argument('--json', type=output_file, help='write the figures here')
 
 
 def main(args):
@@ -32,8 +31,13 @@ def main(args):
         load_containers(default_containers_file()),
         args.container,
     )
+    scored = [r for r in per_bag if 'skipped' not in r]
     for row in per_bag:
-        print(row)
-    print(f'{args.model}: {len(per_bag)} pours, mean |H_a error| {mean}')
+        print(', '.join(f'{k} {v:.2f}' if isinstance(v, float) else f'{k} {v}'
+                        for k, v in row.items()))
+    if not scored:  # (it printed '0 pours' and succeeded)
+        raise ValueError('no pour of these bags could be scored (each skipped, above)')
+    figures = ', '.join(f'{k} {v:.2f}' for k, v in mean.items())
+    print(f'{args.model}: {len(scored)} pours, mean |H_a error| (mm): {figures}')
     if args.json:
-        Path(args.json).write_text(json.dumps({'mean': mean, 'pours': per_bag}, indent=1))
+        write_json(args.json, {'mean': mean, 'pours': per_bag})

@@ -2,10 +2,10 @@
 # SPDX-License-Identifier: MIT
 """Score a model on real pours laid out as Sound of Water's clips (clips.csv + audio/)."""
 
-import json
-from pathlib import Path
-
+from ._args import output_file
 from ._args import set_threads
+from ._args import share
+from ._args import write_json
 from ..core.fusion import REAL_TRACKER_WEIGHT
 from ..resources import real_model_path
 
@@ -19,11 +19,11 @@ def add_arguments(p):
     )
     p.add_argument('--folds', help='a folder with folds.json: each container read by its model')
     p.add_argument(
-        '--tracker-weight', type=float, default=REAL_TRACKER_WEIGHT,
+        '--tracker-weight', type=share, default=REAL_TRACKER_WEIGHT,
         help="the resonance tracker's share in the reading, as inference_node's tracker_weight "
         '(default: %(default)s, the real-robot setting; 0: the network alone)',
     )
-    p.add_argument('--json', help='write the score here')
+    p.add_argument('--json', type=output_file, help='write the score here')
 
 
 def main(args):
@@ -35,4 +35,4 @@ def main(args):
     s = real_score.score(model, args.data, args.folds, tracker_weight=args.tracker_weight)
     print(real_score.table(s))
     if args.json:
-        Path(args.json).write_text(json.dumps(s, indent=1))
+        write_json(args.json, s)

@@ -4,6 +4,7 @@
 
 from ._args import count
 from ._args import given
+from ._args import output_file
 from ._args import set_threads
 
 HELP = 'train a model on simulated pours'
@@ -16,7 +17,7 @@ def add_arguments(p):
     p.add_argument('--batch', type=count, help='clips per step (default 32)')
     p.add_argument('--seed', type=int, default=0, help='random seed')
     p.add_argument('--threads', type=count, default=2, help='torch threads')
-    p.add_argument('--out', required=True, help='where to save the model (.pt)')
+    p.add_argument('--out', required=True, type=output_file, help='where to save the model (.pt)')
     p.add_argument('--init', help='a model to go on training')
     p.add_argument(
         '--tilting',

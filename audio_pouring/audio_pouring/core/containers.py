@@ -147,8 +147,8 @@ def load_containers(path) -> dict:
         data = yaml.safe_load(Path(path).read_text())
     except yaml.YAMLError as exc:  # a typo in a hand-edited profile: say where
         raise ValueError(f'{path}: not valid YAML: {exc}') from exc
-    if not isinstance(data, dict) or 'containers' not in data:
-        raise ValueError(f'{path}: expected a top-level "containers" mapping')
+    if not isinstance(data, dict) or not isinstance(data.get('containers'), dict):
+        raise ValueError(f'{path}: expected a top-level "containers" mapping of name: profile')
     out = {}
     for name, spec in data['containers'].items():
         try:
@@ -157,7 +157,7 @@ def load_containers(path) -> dict:
                 tuple(tuple(map(float, p)) for p in spec['profile']),
                 tuple(tuple(map(float, p)) for p in spec.get('calibration', ())),
             )
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError) as exc:  # (a list or a number for spec)
             raise ValueError(
                 f'{path}: container {name!r} needs a "profile" of [height, radius] pairs'
             ) from exc

@@ -72,14 +72,19 @@ def _container_of(pour, containers, name=None):
 
 @torch.no_grad()
 def score(model, pours, containers, container=None):
-    """Mean |H_a error| (mm) over the pouring frames, against the scale and the truth."""
+    """
+    Mean |H_a error| (mm) over the pouring frames, against the scale and the truth.
+
+    A bag with nothing poured has a row that says it was skipped, and no figure.
+    """
     model.eval()
     per_bag = []
     for pour in pours:
         c = _container_of(pour, containers, container)
         x, ha, mask, radius = bag_example(pour, c)
-        if not mask.any():
-            continue  # nothing poured: no level to score
+        if not mask.any():  # no level to score
+            per_bag.append({'bag': pour.path.name, 'skipped': 'no pouring frame with a scale'})
+            continue
         y = model(torch.from_numpy(x)[None], torch.tensor([radius]))[0]
         pred = model.to_mm(y).numpy()
         row = {'bag': pour.path.name, 'vs_scale_mm': float(np.mean(np.abs(pred - ha)[mask]))}

@@ -43,6 +43,7 @@ import torch
 from tqdm import tqdm
 
 from . import sow
+from ..core.contracts import sample_refusal
 from ..core.dsp import band_limit_warning
 from ..core.dsp import DspConfig
 from ..core.dsp import frame_end_s
@@ -128,8 +129,14 @@ def readable(clips) -> tuple:
     return ok, unread
 
 
-def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
-    """{item: (T, bins) float32 dB} for every clip, cached (float16) outside the repo."""
+def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE, unread=None) -> dict:
+    """
+    {item: (T, bins) float32 dB} for every clip, cached (float16) outside the repo.
+
+    A clip whose audio cannot be scored (it stops decoding, holds NaN or integer PCM
+    read as float, is shorter than a frame) is left out with a warning that names
+    it, and its reason put in `unread`, as readable() does.
+    """
     cache = Path(cache) if cache else None
     keys = {c.item: _cache_key(c, dsp) for c in clips}
     have = {}
@@ -140,16 +147,33 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE) -> dict:
             return {item: have[k].astype(np.float32) for item, k in keys.items()}
     out = {}
     for c in clips:
-        x, sr = c.audio()
+        try:
+            frames = _frames_of(c, dsp)
+        except (RuntimeError, ValueError) as exc:  # (soundfile's errors are RuntimeErrors)
+            warnings.warn(f'{c.item} left out: {exc}', stacklevel=2)
+            if unread is not None:
+                unread[c.item] = str(exc)
+            continue
         # at the cache's precision, cached or not: a score must not move with a cache miss
-        frames = spectrogram_db(_at_rate(c, x, sr, dsp.sample_rate), dsp).astype(np.float16)
-        out[c.item] = frames.astype(np.float32)
+        out[c.item] = frames.astype(np.float16).astype(np.float32)
     if cache:
         cache.parent.mkdir(parents=True, exist_ok=True)
         # keep the clips cached before: a subset must not replace the whole set
         fresh = {keys[item]: v.astype(np.float16) for item, v in out.items()}
         np.savez(cache, **{**have, **fresh})
     return out
+
+
+def _frames_of(clip, dsp: DspConfig) -> np.ndarray:
+    """Return a clip's dB frames, or raise a ValueError saying why it cannot be scored."""
+    x, sr = clip.audio()
+    reason = sample_refusal(x)  # (as spectrogram_node and `estimate` refuse it)
+    if reason:
+        raise ValueError(f'its audio cannot be heard: {reason}')
+    frames = spectrogram_db(_at_rate(clip, x, sr, dsp.sample_rate), dsp)
+    if not len(frames):
+        raise ValueError(f'its audio is {len(x) / sr:.3f} s, shorter than one frame')
+    return frames
 
 
 def scored_mask(clip, t: np.ndarray) -> np.ndarray:
@@ -273,6 +297,7 @@ def _figures(rec, r) -> dict:
         'rise': rise,
         'steps': steps,
     }
+    out['start_err_mm'] = out['end_err_mm'] = float('nan')
     if n:
         t0, t1 = rec['t'][0], rec['t'][-1]
         s, e = t <= t0 + END_S, t >= t1 - END_S
@@ -297,8 +322,9 @@ def balanced_median(values, groups):
     """
     Median of values with every group weighing the same, however many values it has.
 
-    The lower weighted median; a nan value is left out, the rest of its group sharing
-    the group's weight.
+    Halfway between the two middle values where the weight splits evenly between
+    them (so, all groups alike, the plain median); a nan value is left out, the rest of
+    its group sharing the group's weight.
     """
     v = np.asarray(values, float)
     g = np.asarray(groups, object)
@@ -309,8 +335,12 @@ def balanced_median(values, groups):
     _, inverse, counts = np.unique(g, return_inverse=True, return_counts=True)
     w = 1.0 / counts[inverse]
     order = np.argsort(v, kind='stable')
-    half = np.cumsum(w[order]) >= 0.5 * w.sum() - 1e-12
-    return float(v[order][np.argmax(half)])
+    v, w = v[order], w[order]
+    below = np.cumsum(w) / w.sum()
+    i = int(np.argmax(below >= 0.5 - 1e-12))
+    if abs(below[i] - 0.5) <= 1e-12 and i + 1 < len(v):
+        return float(0.5 * (v[i] + v[i + 1]))
+    return float(v[i])
 
 
 def summarise(recs, key='reading') -> dict:
@@ -438,7 +468,11 @@ def load_folds(folds_dir) -> tuple:
     """({file: model}, {container: file}) from folds_dir/folds.json."""
     folds_dir = Path(folds_dir)
     spec = json.loads((folds_dir / 'folds.json').read_text())
-    mapping = spec['containers'] if 'containers' in spec else spec
+    mapping = spec.get('containers', spec) if isinstance(spec, dict) else None
+    if not isinstance(mapping, dict) or not all(
+        isinstance(v, str) for v in mapping.values()
+    ):
+        raise ValueError(f'{folds_dir / "folds.json"}: expected {{container: model file}}')
     models = {f: load_model(folds_dir / f) for f in sorted(set(mapping.values()))}
     return models, mapping
 
@@ -458,19 +492,27 @@ def score(model=None, data=None, folds_dir=None, physics=True, clips=None,
         raise ValueError('a tracker_weight needs the physics readings')
     clips = clips if clips is not None else sow.load_clips(data)
     unread = {}
-    if frames is None:
-        clips, unread = readable(clips)
-        if not clips:
-            raise ValueError(f'no clip of {data or "the list"} has audio that can be read')
-        frames = clip_frames(clips)
     if folds_dir:
         models, folds = load_folds(folds_dir)
+        unfolded = sorted({c.container for c in clips} - set(folds))
+        if unfolded:  # (said before the audio is read, not at the clip)
+            raise ValueError(f'{folds_dir}/folds.json names no model for {", ".join(unfolded)}')
     else:
         models, folds = {None: model}, None
+    if frames is None:
+        clips, unread = readable(clips)
+        frames = clip_frames(clips, unread=unread)
+        clips = [c for c in clips if c.item in frames]
+        if not clips:
+            raise ValueError(f'no clip of {data or "the list"} has audio that can be scored')
     recs, ungated, network = [], [], []
     for c in tqdm(clips, desc='real clips', leave=False, mininterval=2.0):
         m = model_for(models, folds, c.container)
         f = frames[c.item]
+        if not scored_mask(c, frame_end_s(np.arange(len(f)), DspConfig())).any():
+            unread[c.item] = 'no frame to score: its lead silence or its length'
+            warnings.warn(f'{c.item} left out: {unread[c.item]}', stacklevel=2)
+            continue
         ha, p = network_outputs(m, f, c.mouth_radius_m)
         r = readout(m, ha, p)
         phys = None

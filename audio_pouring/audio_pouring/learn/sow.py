@@ -93,14 +93,20 @@ def load_clips(root) -> list:
     names it (a whole split is not lost to one row).
     """
     root = Path(root)
-    clips = []
-    with open(root / 'clips.csv', newline='') as f:
+    clips, seen = [], set()
+    # (utf-8-sig: a spreadsheet's byte-order mark would read as part of item_id's name)
+    with open(root / 'clips.csv', newline='', encoding='utf-8-sig') as f:
         reader = csv.DictReader(f)
         missing = [k for k in ('item_id', 'container_id', *GEOMETRY)
                    if k not in (reader.fieldnames or ())]
         if missing:
             raise ValueError(f'{root / "clips.csv"} has no column {", ".join(missing)}')
         for line, row in enumerate(reader, start=2):
+            if row['item_id'] in seen:  # (it would be scored twice)
+                raise ValueError(
+                    f'{root / "clips.csv"} line {line}: item_id {row["item_id"]!r} again'
+                )
+            seen.add(row['item_id'])
             bad = [k for k in GEOMETRY if not _float(row.get(k)) > 0]  # (nan > 0 is False)
             if bad:
                 warnings.warn(
@@ -129,6 +135,11 @@ def load_clips(root) -> list:
                     d_neck_m=_float(row.get('d_neck_mm')) / 1000.0,
                 )
             )
+    if not clips:
+        raise ValueError(
+            f'{root / "clips.csv"}: '
+            + (f'none of its {len(seen)} rows has its geometry' if seen else 'no rows')
+        )
     return clips
 
 

@@ -267,6 +267,33 @@ def test_a_scale_that_falls_is_refused_as_labels_and_a_flat_one_is_a_pour_of_not
     # a pour that poured nothing (an early abort): a true example of no pour
     flat = dataclasses.replace(pour, scale=(t, np.zeros(20)))
     assert not bag_example(flat, glass)[2].any()
+    # scored, it is a row that says so (it was dropped without a word)
+    from audio_pouring.learn.finetune import score
+
+    mean, rows = score(load_model(default_model_path()), [flat, rising],
+                       load_containers(default_containers_file()), 'glass')
+    assert 'skipped' in rows[0] and 'vs_scale_mm' not in rows[0]
+    assert 'vs_scale_mm' in rows[1] and mean['vs_scale_mm'] == rows[1]['vs_scale_mm']
+
+
+def test_report_names_a_container_it_does_not_know_and_will_not_plot_a_bag_without_audio(
+    tmp_path,
+):
+    import dataclasses
+
+    from audio_pouring.analysis.report import plot_pour
+    from audio_pouring.analysis.report import pour_summary
+
+    containers = load_containers(default_containers_file())
+    pour = load_pour(TEST_DATA / 'pour_glass')
+    t = np.linspace(pour.frame_t[0], pour.frame_t[-1], 20)
+    unknown = dataclasses.replace(pour, container='nosuch', scale=(t, np.linspace(0, 99, 20)))
+    # (its row was blank, and nothing said why)
+    assert "container 'nosuch' is not in the containers file" in pour_summary(
+        unknown, containers)['note']
+    silent = dataclasses.replace(pour, frame_t=pour.frame_t[:0], frames=pour.frames[:0])
+    with pytest.raises(ValueError, match='no audio in the bag'):  # (an IndexError)
+        plot_pour(silent, containers, tmp_path / 'r.png')
 
 
 @pytest.mark.parametrize('every', [-1, 0, 1, 4])

@@ -384,3 +384,37 @@ def test_estimate_reads_as_a_robot_told_its_container_does(
     assert 'the network alone' in capsys.readouterr().err
     with open(out) as f:
         assert not any(r['physics_mm'] for r in csv.DictReader(f))  # a neck: no tracker
+
+
+def test_estimate_never_writes_over_its_own_recording(stereo_wav, tmp_path, capsys):
+    rec = tmp_path / 'pour.wav'
+    rec.write_bytes(stereo_wav.read_bytes())
+    for out in (['--csv', str(rec)], ['--csv', str(tmp_path / 'x.csv'), '--plot', str(rec)]):
+        # (--csv was opened, and so emptied, before the recording was read)
+        assert main(['estimate', str(rec), *out]) == 2
+        assert 'is the recording' in capsys.readouterr().err
+        assert rec.read_bytes() == stereo_wav.read_bytes()
+
+
+@pytest.mark.parametrize('args, why', [
+    (['estimate', 'REC', '--csv', 'TMP'], 'is a folder'),  # (IsADirectoryError, a traceback)
+    (['estimate', 'REC', '--csv', 'TMP/no/x.csv'], 'does not exist'),
+    (['score-real', 'TMP', '--json', 'TMP'], 'is a folder'),  # (after the whole score)
+    (['score-real', 'TMP', '--tracker-weight', '2'], 'a share, 0 .. 1'),  # (scored anyway)
+    (['score-real', 'TMP', '--tracker-weight', 'nan'], 'a share, 0 .. 1'),
+    (['finetune', 'B', '--init', 'M', '--out', 'TMP/no/m.pt'], 'does not exist'),  # (30 min on)
+])
+def test_an_output_or_share_that_cannot_be_used_is_refused_before_any_work(
+    stereo_wav, tmp_path, capsys, args, why
+):
+    args = [a.replace('REC', str(stereo_wav)).replace('TMP', str(tmp_path)) for a in args]
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 2 and why in capsys.readouterr().err
+
+
+def test_an_os_error_is_one_clear_line_not_a_traceback(tmp_path, capsys):
+    a_file = tmp_path / 'clips.csv'
+    a_file.write_text('')
+    assert main(['score-real', str(a_file)]) == 2  # (NotADirectoryError escaped)
+    assert 'Not a directory' in capsys.readouterr().err

@@ -69,6 +69,11 @@ def test_load_containers(tmp_path):
     p.write_text('containers:\n  glass: {profile: [[0, 0.03], [0.12, 0.033]}\n')  # a ] short
     with pytest.raises(ValueError, match='c.yaml: not valid YAML'):
         cont.load_containers(p)
+    # (each of these raised an AttributeError: a traceback)
+    for text in ('containers:\n', 'containers: [glass]\n', 'containers:\n  glass: [1, 2]\n'):
+        p.write_text(text)
+        with pytest.raises(ValueError, match='mapping|profile'):
+            cont.load_containers(p)
 
 
 def test_a_scale_reading_becomes_h_a_through_the_profile_or_a_calibration():

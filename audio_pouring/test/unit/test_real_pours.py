@@ -86,6 +86,69 @@ def test_the_balanced_median_weighs_every_container_the_same():
     # a clip without a reading is left out; the rest of its container shares the weight
     assert real_score.balanced_median(maes + [np.nan], containers + ['once']) == 10.0
     assert real_score.balanced_median([np.nan], ['once']) is None
+    # an even split is halfway, as the plain median (it took the lower value: biased low)
+    assert real_score.balanced_median([3.99, 9.64], ['cup', 'cup']) == pytest.approx(6.815)
+    assert real_score.balanced_median([1.0, 2.0, 3.0, 9.0], ['a', 'a', 'b', 'b']) == 2.5
+
+
+def test_a_clip_whose_audio_cannot_be_scored_is_left_out_and_the_rest_scored(tmp_path):
+    import soundfile as sf
+
+    def clip(item, lead=0.0, duration=2.0):
+        return sow.Clip(item, 'cup', 0.06, 0.06, 0.1, 'cylindrical', 'glass', lead, duration,
+                        duration, False, tmp_path / f'{item}.flac')
+
+    rng = np.random.default_rng(0)
+    for item in ('good', 'silent_lead'):
+        sf.write(tmp_path / f'{item}.flac', 0.01 * rng.standard_normal(32000), 16000)
+    nan = 0.01 * rng.standard_normal(32000)
+    nan[100] = np.nan  # (float audio in a file that says .flac: libsndfile reads it)
+    sf.write(tmp_path / 'nan.flac', nan, 16000, format='WAV', subtype='FLOAT')
+    sf.write(tmp_path / 'loud.flac', 3.0 * np.ones(32000), 16000, format='WAV', subtype='FLOAT')
+    sf.write(tmp_path / 'short.flac', np.zeros(100), 16000)
+    whole = (tmp_path / 'good.flac').read_bytes()
+    (tmp_path / 'cut.flac').write_bytes(whole[:len(whole) // 2])  # (it stops decoding)
+    clips = [clip('good'), clip('nan'), clip('loud'), clip('short'), clip('cut'),
+             clip('silent_lead', lead=2.0)]
+    torch.manual_seed(0)
+    net = PouringNet(ModelConfig(hidden=16, head_hidden=8)).eval()
+    with pytest.warns(UserWarning, match='left out') as caught:
+        s = real_score.score(net, clips=clips, physics=False)
+    # (each of these ended the whole score, one with a traceback, or was scored as NaN)
+    assert [r['item'] for r in s['per_clip']] == ['good']
+    assert sorted(s['clips_unread']) == ['cut', 'loud', 'nan', 'short', 'silent_lead']
+    said = ' '.join(str(w.message) for w in caught)
+    for why in ('NaN or inf', 'beyond the [-1, 1]', 'shorter than one frame', 'no frame to score'):
+        assert why in said
+
+
+def test_clips_csv_from_a_spreadsheet_reads_and_a_repeated_or_empty_one_is_refused(tmp_path):
+    head = 'item_id,container_id,d_top_mm,d_bottom_mm,net_height_mm,duration_s'
+    csv = tmp_path / 'clips.csv'
+    csv.write_text(f'{head}\na,cup,60,60,100,5\n', encoding='utf-8-sig')  # (a BOM first)
+    assert [c.item for c in sow.load_clips(tmp_path)] == ['a']
+    csv.write_text(f'{head}\na,cup,60,60,100,5\na,cup,60,60,100,5\n')
+    with pytest.raises(ValueError, match="line 3: item_id 'a' again"):
+        sow.load_clips(tmp_path)
+    csv.write_text(f'{head}\na,cup,60,,100,5\n')
+    with pytest.warns(UserWarning), pytest.raises(ValueError, match='none of its 1 rows'):
+        sow.load_clips(tmp_path)
+
+
+def test_folds_that_miss_a_container_are_refused_before_any_audio_is_read(tmp_path):
+    import json
+
+    (tmp_path / 'folds.json').write_text(json.dumps({'containers': {'other': 'm.pt'}}))
+    torch.manual_seed(0)
+    from audio_pouring.core.model import save_model
+    save_model(PouringNet(ModelConfig(hidden=16, head_hidden=8)).eval(), tmp_path / 'm.pt')
+    clip = sow.Clip('a', 'cup', 0.06, 0.06, 0.1, 'cylindrical', 'glass', 0.0, 2.0, 2.0, False,
+                    tmp_path / 'no_audio_needed.flac')
+    with pytest.raises(ValueError, match='names no model for cup'):
+        real_score.score(None, clips=[clip], folds_dir=tmp_path)
+    (tmp_path / 'folds.json').write_text('["m.pt"]')
+    with pytest.raises(ValueError, match='expected {container: model file}'):
+        real_score.score(None, clips=[clip], folds_dir=tmp_path)
 
 
 def test_a_bottles_crude_label_is_scored_apart(tmp_path):
