@@ -137,8 +137,11 @@ class Capture:
         if self.stream is None:
             # PortAudio lists devices once per initialisation: rescan, so a
             # device plugged in (or a sound server started) since is found.
-            sd._terminate()
-            sd._initialize()
+            try:
+                sd._terminate()
+                sd._initialize()
+            except sd.PortAudioError as exc:  # (not a DeviceError: it ended mic_node's retry)
+                raise DeviceError(f'PortAudio cannot rescan the devices: {exc}') from exc
         index = resolve_device(sd, self.device)
         try:
             stream = sd.InputStream(

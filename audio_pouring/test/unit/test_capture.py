@@ -66,3 +66,17 @@ def test_each_block_says_what_audio_was_lost_before_it():
     after = take(start + 3 * blk + 0.3)  # 0.3 s the device never delivered
     assert [b.lost_before for b in after] == [pytest.approx(0.3)] and cap.lost_s > 0.29
     assert take(start + 4 * blk + 0.3)[0].lost_before == 0.0
+
+
+def test_a_rescan_that_portaudio_fails_is_a_device_error_mic_node_retries(monkeypatch):
+    class PortAudioError(Exception):
+        pass
+
+    def fail():
+        raise PortAudioError('Error querying host APIs [PaErrorCode -9999]')
+
+    sd = SimpleNamespace(PortAudioError=PortAudioError, _terminate=lambda: None, _initialize=fail)
+    monkeypatch.setattr(capture_module, '_sounddevice', lambda: sd)
+    cap = Capture(sample_rate=RATE, block_size=BLOCK)
+    with pytest.raises(capture_module.DeviceError, match='cannot rescan the devices'):
+        cap.start()
