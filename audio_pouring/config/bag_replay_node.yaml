@@ -3,5 +3,6 @@
   ros__parameters:
     bag: ''
     wait_for_subscribers: true
+    min_subscribers: 1
     topics: [/audio]
     rate: 1.0

@@ -110,9 +110,10 @@ class BagMessages:
     """
     A bag's messages on `topics` (None: all), in time order, read as they are taken.
 
-    Each is (topic, msgtype, timestamp_ns, raw CDR bytes). `types` (of the
-    topics with messages) and `count` come from the bag's metadata, before any
-    message is read; a bag that cannot be read, at the start or further in, is a
+    Each is (topic, msgtype, timestamp_ns, raw CDR bytes). `types` (of every
+    topic taken), `counts` (messages by topic) and `count` come from the bag's
+    metadata, before any message is read (a count can be wrong: a hand-edited
+    metadata.yaml); a bag that cannot be read, at the start or further in, is a
     ValueError naming it.
     """
 
@@ -133,8 +134,9 @@ class BagMessages:
             has = sorted({c.topic for c in self._reader.connections})
             self.close()
             raise ValueError(f'{self.path}: no topics {sorted(missing)}; it has {has}')
-        self.types = {c.topic: c.msgtype for c in conns if c.msgcount}  # topics to play
-        self.count = sum(c.msgcount for c in conns)
+        self.types = {c.topic: c.msgtype for c in conns}
+        self.counts = {t: sum(c.msgcount for c in conns if c.topic == t) for t in self.types}
+        self.count = sum(self.counts.values())
         # (rosbags reads no connections as all of them)
         self._messages = self._reader.messages(connections=conns) if conns else iter(())
 

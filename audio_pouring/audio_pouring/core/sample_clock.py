@@ -60,8 +60,11 @@ class SampleClock:
 RATE_WINDOW_S = 4.0
 RATE_TOLERANCE = 0.5
 # The rates audio devices run at. A stream that comes within DEVICE_RATE_MATCH of one
-# of them other than its label is mislabelled: 48 kHz labelled 44.1 kHz hears every
-# sound 8 % low, and reads the air column 5-7 mm long (an overfill)
+# of them above its label is mislabelled: 48 kHz labelled 44.1 kHz hears every sound 8 %
+# low, and reads the air column 5-7 mm long (an overfill). Only above: audio lost on the
+# way (a loaded host, a mic's dropped buffers) makes a stream slower, never faster (a
+# fake mic on a busy machine came at 73 % of its label, refused as a 32 kHz device: the
+# pour went unheard), and a slower mislabel reads the column short, an early stop
 DEVICE_RATES = (8000, 11025, 16000, 22050, 24000, 32000, 44100, 48000, 88200, 96000, 192000)
 DEVICE_RATE_MATCH = 0.015
 
@@ -73,7 +76,7 @@ class RateCheck:
     Interleaved stereo taken for mono comes at twice its label: the spectrogram then
     hears every sound an octave low (H_a twice as long). Judged over RATE_WINDOW_S of
     arrivals, within RATE_TOLERANCE (bursts of a loaded host average out; a mic's clock
-    is off by far less) and not at another of DEVICE_RATES, and started over after a gap
+    is off by far less) and not at a DEVICE_RATES above it, and started over after a gap
     of GAP_S (a stall is no rate).
     """
 
@@ -103,7 +106,7 @@ class RateCheck:
                 f'samples come at {came:.0f} a second where the stream says {self.rate:.0f} '
                 'Hz: interleaved channels sent as mono, or a wrong rate label'
             )
-        device = next((r for r in DEVICE_RATES if r != self.rate
+        device = next((r for r in DEVICE_RATES if r > self.rate
                        and abs(came / r - 1.0) <= DEVICE_RATE_MATCH), None)
         if device is not None:
             return (

@@ -21,6 +21,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -117,14 +118,14 @@ class Monitor(Node):
         self.create_subscription(Range, 'sim/air_column', self.on_truth, RELIABLE_QOS)
         self.create_subscription(Float64, 'sim/flow', self.on_flow, RELIABLE_QOS)
         self.create_subscription(Float64, 'sim/spilled', self.on_spilled, RELIABLE_QOS)
-        # reliable and deep (a replay test counts every reading), but volatile:
+        # reliable and keep-all (a replay test counts every reading), but volatile:
         # it must match inference_node's volatile publisher as well as its
         # lossless (transient-local) one
         self.reading_sub = self.create_subscription(
             Range,
             'air_column',
             self.on_reading,
-            QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE),
+            QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
         )
         self.create_subscription(Float32MultiArray, 'audio', self.on_audio, STREAM_QOS)
         self.create_subscription(JointTrajectory, 'joint_trajectory', self.on_traj, RELIABLE_QOS)

@@ -24,6 +24,7 @@ from rclpy.node import Node
 
 from .common import declare
 from .common import Diagnostics
+from .common import LOSSLESS_DEPTH
 from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import run
@@ -35,6 +36,9 @@ from ..core.contracts import RECORDED_TOPICS
 
 SETTLE_S = 0.5
 ACK_TIMEOUT_S = 10.0  # at the end, for the subscribers to acknowledge the last messages
+# no more are published while this many are unacknowledged: under the writer's depth, which
+# would overwrite what a slow subscriber has not had yet (a slow consumer slows the replay)
+UNACKED_MAX = LOSSLESS_DEPTH // 2
 
 
 class BagReplayNode(Node):
@@ -67,9 +71,14 @@ class BagReplayNode(Node):
             )
             for topic, msgtype in self.bag.types.items()
         }
+        # waited for: the topics the metadata says have messages (every one, if it says none)
+        self.awaited = [self.pubs[t] for t, n in self.bag.counts.items() if n] or list(
+            self.pubs.values())
         self.t0_bag = self.pending[2]
         self.t0 = None
         self.published = 0
+        self.acked = 0  # of the published, how many were acknowledged, as last checked
+        self.held = False  # by a subscriber that has not acknowledged UNACKED_MAX
         self.ack_deadline = None  # once the bag is done: until when to wait for the acks
         # the steady clock: under use_sim_time, the ROS clock stands still until
         # something publishes /clock, and a system clock step would stall or burst it
@@ -82,7 +91,8 @@ class BagReplayNode(Node):
     def diagnostics(self):
         waiting = self.t0 is None
         state = 'waiting for subscribers' if waiting else (
-            'replaying' if self.ack_deadline is None else 'waiting for the last acknowledgements'
+            'waiting for the last acknowledgements' if self.ack_deadline is not None else
+            'held by a subscriber behind' if self.held else 'replaying'
         )
         return WARN if waiting else OK, state, {
             'published': self.published, 'total': self.bag.count}
@@ -92,7 +102,17 @@ class BagReplayNode(Node):
         super().destroy_node()
 
     def wait_for_subscribers(self) -> bool:
-        return all(p.get_subscription_count() > 0 for p in self.pubs.values())
+        n = self.p['min_subscribers']
+        return all(p.get_subscription_count() >= n for p in self.awaited)
+
+    def acknowledged(self) -> bool:
+        """Whether fewer than UNACKED_MAX published messages wait for an acknowledgement."""
+        if self.published - self.acked < UNACKED_MAX:
+            return True
+        self.held = not all(p.wait_for_all_acked(Duration()) for p in self.pubs.values())
+        if not self.held:
+            self.acked = self.published
+        return not self.held
 
     def on_timer(self):
         now = time.monotonic_ns()
@@ -106,6 +126,8 @@ class BagReplayNode(Node):
             return
         elapsed = (now - self.t0) * self.p['rate']
         while self.pending is not None and self.pending[2] - self.t0_bag <= elapsed:
+            if not self.acknowledged():
+                return  # (the next tick tries again, and the replay catches up)
             topic, _, _, raw = self.pending
             self.pubs[topic].publish(raw)
             self.published += 1

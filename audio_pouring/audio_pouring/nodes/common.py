@@ -56,16 +56,32 @@ JOINT_STATES_QOS = RELIABLE_QOS
 # Replays and tests: reliable, and transient-local so that a reader the writer
 # has matched before the reader has matched the writer (discovery is not
 # symmetric; under load the gap was ~0.8 s) still gets what was sent meanwhile.
+# The writer keeps the last LOSSLESS_DEPTH for late readers (keep-all and transient-local,
+# it would keep the whole stream); a reader keeps all it has not taken, so that a slow one
+# holds a backlog rather than overwriting it (keep-last, it lost a run of chunks, and each
+# was acknowledged: in its history, not yet taken).
+LOSSLESS_DEPTH = 200
 LOSSLESS_STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=200,
+    depth=LOSSLESS_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+LOSSLESS_READER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
 def stream_qos(lossless: bool) -> QoSProfile:
+    """Return the QoS a stream is published with."""
     return LOSSLESS_STREAM_QOS if lossless else STREAM_QOS
+
+
+def stream_reader_qos(lossless: bool) -> QoSProfile:
+    """Return the QoS a stream is subscribed with."""
+    return LOSSLESS_READER_QOS if lossless else STREAM_QOS
 
 
 def declare(node, specs) -> dict:

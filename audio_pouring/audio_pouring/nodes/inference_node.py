@@ -30,7 +30,7 @@ from .common import on_set
 from .common import RELIABLE_QOS
 from .common import run
 from .common import silence
-from .common import stream_qos
+from .common import stream_reader_qos
 from .common import WARN
 from .messages import air_column_range
 from .messages import seconds
@@ -92,7 +92,7 @@ class InferenceNode(Node):
             Range, 'air_column', LOSSLESS_STREAM_QOS if self.p['lossless'] else RELIABLE_QOS
         )
         self.create_subscription(
-            Image, 'spectrogram', self.on_spectrogram, stream_qos(self.p['lossless'])
+            Image, 'spectrogram', self.on_spectrogram, stream_reader_qos(self.p['lossless'])
         )
         self.create_service(Trigger, '~/reset', self.on_reset)
         Diagnostics(self, self.diagnostics)

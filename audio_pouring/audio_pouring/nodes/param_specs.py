@@ -66,8 +66,9 @@ SPECTROGRAM = (
         True,
         'refuse audio whose samples come faster or slower than its rate label by half '
         '(interleaved stereo sent as mono hears every sound an octave low), or as fast as '
-        'another device rate (48 kHz labelled 44.1 kHz hears every sound 8 % low: the air '
-        'column reads long); false for a bag replayed faster than real time',
+        'a device rate above it (48 kHz labelled 44.1 kHz hears every sound 8 % low: the air '
+        'column reads long; a stream losing audio only comes slower); false for a bag '
+        'replayed faster than real time',
         read_only=True,
     ),
     Param('frame_id', 'microphone', 'frame_id of the spectrogram header'),
@@ -668,7 +669,15 @@ REPLAY = (
     Param(
         'wait_for_subscribers',
         True,
-        'start only when every replayed topic has a subscriber',
+        'start only when every replayed topic has min_subscribers subscribers',
+        read_only=True,
+    ),
+    Param(
+        'min_subscribers',
+        1,
+        'with wait_for_subscribers: how many each topic needs before the replay starts (a '
+        'subscriber found later misses the start: count every node that hears the replay)',
+        (1, 64),
         read_only=True,
     ),
     Param(

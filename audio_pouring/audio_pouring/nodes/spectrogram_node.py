@@ -31,6 +31,7 @@ from .common import RELIABLE_QOS
 from .common import run
 from .common import silence
 from .common import stream_qos
+from .common import stream_reader_qos
 from .common import WARN
 from .messages import pack_spectrogram
 from .messages import seconds
@@ -71,8 +72,8 @@ class SpectrogramNode(Node):
         self.last_chunk_at = None  # time.monotonic() of the last chunk taken
         self.last_error = ''
         self.proc_ms = 0.0
-        qos = stream_qos(self.p['lossless'])
-        self.pub = self.create_publisher(Image, 'spectrogram', qos)
+        self.pub = self.create_publisher(Image, 'spectrogram', stream_qos(self.p['lossless']))
+        qos = stream_reader_qos(self.p['lossless'])
         if self.p['audio_input'] == AUDIO_INPUTS[2]:
             self.subscribe_audio_common(qos)
         elif self.p['audio_input'] == AUDIO_INPUTS[1]:

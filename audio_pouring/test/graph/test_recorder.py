@@ -492,3 +492,49 @@ def test_bag_replay_node_plays_only_the_message_types_of_this_graph(tmp_path, ro
     bag = _audio_bag(tmp_path / 'foreign', [(None, None)], msgtype='std_msgs/msg/Int32')
     with pytest.raises(ValueError, match="'/audio': 'std_msgs/msg/Int32'.* not replayed"):
         BagReplayNode(parameter_overrides=[Parameter('bag', value=str(bag))])
+
+
+def test_bag_replay_node_waits_for_min_subscribers_and_replays_a_bag_whose_counts_are_wrong(
+    tmp_path, ros, monkeypatch
+):
+    from audio_pouring.graph.monitor import spin_until
+    from audio_pouring.nodes.bag_replay_node import BagReplayNode
+    from audio_pouring.nodes.common import LOSSLESS_READER_QOS
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float32MultiArray
+    import yaml
+
+    ok = np.zeros(441, np.float32)
+    bag = _audio_bag(tmp_path / 'pour', [(ok, 'mono@44100Hz')] * 8)
+    meta = tmp_path / 'pour' / 'metadata.yaml'  # (counts edited to 0: a KeyError mid-replay)
+    info = yaml.safe_load(meta.read_text())
+    for t in info['rosbag2_bagfile_information']['topics_with_message_count']:
+        t['message_count'] = 0
+    meta.write_text(yaml.safe_dump(info))
+    ex = SingleThreadedExecutor()
+    # (in this process: its shutdown at the end would end the test's context too)
+    monkeypatch.setattr(ros, 'try_shutdown', lambda *a, **k: None)
+    node = BagReplayNode(parameter_overrides=[
+        Parameter('bag', value=str(bag)), Parameter('min_subscribers', value=2),
+    ])
+    listeners = [Node(f'listener_{i}') for i in range(2)]
+    heard = [[], []]
+    for i, n in enumerate(listeners):
+        ex.add_node(n)
+    ex.add_node(node)
+    listeners[0].create_subscription(Float32MultiArray, 'audio', heard[0].append,
+                                     LOSSLESS_READER_QOS)
+    spin_until(ex, lambda: node.pubs['/audio'].get_subscription_count() == 1, timeout=10.0)
+    for _ in range(20):
+        ex.spin_once(timeout_sec=0.01)
+    # (with one, it started: a second subscriber found later lost the start of the bag)
+    assert node.t0 is None and node.published == 0
+    listeners[1].create_subscription(Float32MultiArray, 'audio', heard[1].append,
+                                     LOSSLESS_READER_QOS)
+    spin_until(ex, lambda: all(len(h) == 8 for h in heard), timeout=10.0)
+    assert node.published == 8
+    for n in (node, *listeners):
+        ex.remove_node(n)
+        n.destroy_node()

@@ -76,3 +76,24 @@ def test_replayed_pour_is_tracked(bag, container, replay):
     assert np.isnan(pred[scored]).mean() < 0.02
     assert np.nanmean(err_mm) < 3.0
     assert np.isfinite(pred[~pour]).mean() < 0.1
+
+
+def test_a_lossless_replay_far_faster_than_real_time_loses_nothing():
+    # (at 100x, 135 of 342 frames never came: the readers' keep-last history overwrote
+    # what they had not taken yet, and the replay still said it finished)
+    bag, container, _ = TEST_BAGS[0]
+    _, n_frames = recorded_truth(DATA / bag)
+    with NodeProcesses() as procs:
+        procs.start('spectrogram_node', {'lossless': True, 'check_rate': False})
+        procs.start('inference_node', {'container': container, 'lossless': True})
+        with Session(procs) as s:
+            n = s.node
+            s.wait_listened(('spectrogram_node', 'inference_node'))
+            procs.start(
+                'bag_replay_node', {'bag': str(DATA / bag), 'rate': 100.0}, one_shot=True
+            )
+            s.spin_until(
+                lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read'
+            )
+            s.spin_for(0.3)
+    assert n.counts['air_column'] == n_frames

@@ -179,6 +179,9 @@ def test_a_stream_whose_samples_come_at_twice_its_rate_is_told_apart():
     assert not any(twice[:100]) and all(twice[200:]) and 'interleaved' in twice[-1]
     device = run(960)  # 48 kHz labelled 44.1 kHz: every sound 8 % low
     assert not any(device[:100]) and all(device[200:]) and 'device at 48000 Hz' in device[-1]
+    # a source losing a quarter of its audio (a loaded host) comes as a 32 kHz device would:
+    # no mislabel (it was refused, and the pour went unheard)
+    assert not any(run(648)) and not any(run(648, bursty=True))
 
 
 def test_stalls_and_their_bursts_are_no_wrong_rate():
