@@ -85,7 +85,8 @@ def generate_launch_description():
             ),
             *(static_transform(*frame) for frame in FRAMES),
             Node(package='audio_pouring', executable='mic_node',
-                 parameters=[{'device': arg('device')}]),
+                 # (as a string: launch reads device:=2 as an integer, which mic_node refuses)
+                 parameters=[{'device': ParameterValue(arg('device'), value_type=str)}]),
             Node(package='audio_pouring', executable='spectrogram_node'),
             Node(
                 package='audio_pouring',

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import soundfile as sf
 
+from ..core.contracts import CLIPPED_SAMPLE
 from ..core.contracts import MAX_SAMPLE
 from ..core.contracts import sample_refusal
 from ..core.dsp import DspConfig
@@ -48,21 +49,27 @@ def mono_blocks(path, block_s=BLOCK_S):
     """
     Yield (start s, float64 mono samples) blocks of a recording, channels averaged.
 
-    Refused as spectrogram_node refuses audio (core.contracts.sample_refusal): a
-    ValueError that says where, once the blocks before it are out.
+    Refused as spectrogram_node refuses audio (core.contracts.sample_refusal), chunk
+    by chunk of CHUNK_S as it comes to the node: a ValueError that says where, once
+    the audio before that chunk is out.
     """
     info = recording_info(path)
     rate, at = info.samplerate, 0
     blocksize = max(1, int(block_s * rate))
+    chunk = max(1, int(CHUNK_S * rate))
     for block in sf.blocks(str(path), blocksize=blocksize, dtype='float64', always_2d=True):
-        x = block.mean(axis=1)
-        reason = sample_refusal(block)
-        if reason:
-            bad = ~np.isfinite(block).all(axis=1) | (np.abs(block) > MAX_SAMPLE).any(axis=1)
-            first = at + int(bad.argmax())
-            raise ValueError(f'{path}: {reason}, the first at {first / rate:.3f} s')
-        yield at / rate, x
-        at += len(x)
+        for i in range(0, len(block), chunk):
+            part = block[i:i + chunk]
+            reason = sample_refusal(part)
+            if reason:
+                if i:
+                    yield at / rate, block[:i].mean(axis=1)
+                magnitude = np.abs(part)
+                bad = ~np.isfinite(part) | (magnitude > MAX_SAMPLE) | (magnitude >= CLIPPED_SAMPLE)
+                first = at + i + int(bad.any(axis=1).argmax())
+                raise ValueError(f'{path}: {reason}, the first at {first / rate:.3f} s')
+        yield at / rate, block.mean(axis=1)
+        at += len(block)
 
 
 def stream_readings(

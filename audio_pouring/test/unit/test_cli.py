@@ -418,3 +418,20 @@ def test_an_os_error_is_one_clear_line_not_a_traceback(tmp_path, capsys):
     a_file.write_text('')
     assert main(['score-real', str(a_file)]) == 2  # (NotADirectoryError escaped)
     assert 'Not a directory' in capsys.readouterr().err
+
+
+def test_estimate_refuses_clipped_audio_where_it_starts_and_keeps_the_rows_before(
+    tmp_path, capsys, tiny_model
+):
+    rng = np.random.default_rng(0)
+    clean = 0.01 * rng.standard_normal(32000)  # 2 s
+    square = np.sign(np.sin(2 * np.pi * 500 * np.arange(16000) / 16000))  # full scale
+    path = tmp_path / 'clips.wav'
+    sf.write(path, np.concatenate([clean, square]).astype(np.float32), 16000, subtype='FLOAT')
+    out = tmp_path / 'x.csv'
+    assert main(['estimate', str(path), '--csv', str(out), '--model', str(tiny_model)]) == 2
+    # (it said 'the first at 0.000 s', the start of the 10 s block, and kept no row)
+    assert 'clipped' in (err := capsys.readouterr().err) and 'the first at 2.000 s' in err
+    with open(out) as fh:
+        times = [float(r['time_s']) for r in csv.DictReader(fh)]
+    assert len(times) > 100 and max(times) <= 2.0
