@@ -7,7 +7,9 @@ Launch a pour on real hardware: a microphone and a UR5 (README, "A first real po
 drives the arm through ur_rtde (ur5_arm_node); with `arm:=ur_driver` the UR ROS 2
 driver, already running, takes the trajectories instead (ur5_arm_node is not started).
 Then `ros2 service call /pour_controller_node/start std_srvs/srv/Trigger`. With
-`record:=true` each pour is recorded to a bag of its own under `record_folder`.
+`record:=true` each pour is recorded to a bag of its own under `record_folder`;
+`params_file:=<yaml>` gives every node your cell's parameters (config/robot.yaml
+shows how), over the arguments.
 """
 
 from audio_pouring.core.fusion import REAL_TRACKER_WEIGHT
@@ -50,6 +52,7 @@ def generate_launch_description():
     model = [PathJoinSubstitution([FindPackageShare('audio_pouring'), 'models', arg('model')])]
     target = ParameterValue(arg('target_air_column'), value_type=float)
     weight = ParameterValue(arg('tracker_weight'), value_type=float)
+    own = arg('params_file')  # (last: what it sets wins over the arguments)
     controller = {
         'container': arg('container'),
         'containers_file': arg('containers_file'),
@@ -79,6 +82,14 @@ def generate_launch_description():
                 description='record each pour to a bag of its own (pour_recorder_node)',
             ),
             DeclareLaunchArgument('record_folder', default_value='pours'),
+            DeclareLaunchArgument(
+                'params_file',
+                default_value=PathJoinSubstitution(
+                    [FindPackageShare('audio_pouring'), 'config', 'robot.yaml']
+                ),
+                description="your cell's parameters by node name: start_pose, upright_position, "
+                'limits (README, A first real pour, step 6)',
+            ),
             *(
                 DeclareLaunchArgument(f'{prefix}_{axis}', default_value='0.0')
                 for _, prefix, _ in FRAMES for axis in 'xyz'
@@ -86,12 +97,12 @@ def generate_launch_description():
             *(static_transform(*frame) for frame in FRAMES),
             Node(package='audio_pouring', executable='mic_node',
                  # (as a string: launch reads device:=2 as an integer, which mic_node refuses)
-                 parameters=[{'device': ParameterValue(arg('device'), value_type=str)}]),
-            Node(package='audio_pouring', executable='spectrogram_node'),
+                 parameters=[{'device': ParameterValue(arg('device'), value_type=str)}, own]),
+            Node(package='audio_pouring', executable='spectrogram_node', parameters=[own]),
             Node(
                 package='audio_pouring',
                 executable='pour_recorder_node',
-                parameters=[{'folder': arg('record_folder')}],
+                parameters=[{'folder': arg('record_folder')}, own],
                 condition=IfCondition(arg('record')),
             ),
             Node(
@@ -99,25 +110,26 @@ def generate_launch_description():
                 executable='inference_node',
                 parameters=[
                     {'container': arg('container'), 'containers_file': arg('containers_file'),
-                     'model_path': model[0], 'tracker_weight': weight}
+                     'model_path': model[0], 'tracker_weight': weight},
+                    own,
                 ],
             ),
             Node(
                 package='audio_pouring',
                 executable='ur5_arm_node',
-                parameters=[{'robot_ip': arg('robot_ip')}],
+                parameters=[{'robot_ip': arg('robot_ip')}, own],
                 condition=UnlessCondition(driver),
             ),
             Node(
                 package='audio_pouring',
                 executable='pour_controller_node',
-                parameters=[controller],
+                parameters=[controller, own],
                 condition=UnlessCondition(driver),
             ),
             Node(
                 package='audio_pouring',
                 executable='pour_controller_node',
-                parameters=[{**controller, 'arm_driver': 'ur_driver'}],
+                parameters=[{**controller, 'arm_driver': 'ur_driver'}, own],
                 remappings=[('joint_trajectory', DRIVER_TRAJECTORY),
                             (PROGRAM_RUNNING_TOPIC, DRIVER_PROGRAM_RUNNING)],
                 condition=IfCondition(driver),

@@ -50,7 +50,7 @@ def _stand_ins(declared, choices_of):
                 return args[self.name]
             if declared.get(self.name) is None:
                 raise KeyError(f'launch argument {self.name!r} is required')
-            return declared[self.name]
+            return _resolve(declared[self.name], args)
 
     class PathJoinSubstitution:
         def __init__(self, parts):
@@ -130,6 +130,17 @@ def _stand_ins(declared, choices_of):
     return modules, Node
 
 
+def _params_file(path, node) -> dict:
+    """Return what a params file sets for `node`, as rcl reads it: '/**', then the node's."""
+    import yaml
+
+    rules = yaml.safe_load(Path(path).read_text()) or {}
+    out = {}
+    for key in ('/**', f'/**/{node}', node, f'/{node}'):
+        out.update((rules.get(key) or {}).get('ros__parameters') or {})
+    return out
+
+
 def nodes(path, args: dict) -> list:
     """Return the LaunchNodes that `path` starts given the launch arguments `args`."""
     declared, choices_of = {}, {}
@@ -158,7 +169,8 @@ def nodes(path, args: dict) -> list:
         if not isinstance(a, node_class) or (a.condition and not a.condition.holds(args)):
             continue
         params = {}
-        for d in a.parameters:
+        for d in a.parameters:  # a dict, or the path of a params file (launch_ros's two)
+            d = d if isinstance(d, dict) else _params_file(_resolve(d, args), a.executable)
             params.update({k: _resolve(v, args) for k, v in d.items()})
         remaps = {_resolve(k, args): _resolve(v, args) for k, v in a.remappings}
         argv = [str(_resolve(v, args)) for v in a.arguments]

@@ -317,3 +317,22 @@ def test_the_frames_the_robot_messages_name_are_in_tf():
     assert named <= set(placed), f'not in TF: {named - set(placed)}'
     mic = placed['microphone']
     assert mic['--z'] == '0.25' and mic['--frame-id'] == 'base_link'
+
+
+def test_the_robot_launch_gives_every_node_a_params_file_over_its_arguments(tmp_path):
+    # (step 6's start_pose, upright_position and limits had no way in through the launch)
+    args = {'container': 'glass', 'robot_ip': '192.168.1.10', 'target_air_column': '0.05'}
+    launch = ROOT / 'launch' / 'pour_robot.launch.py'
+    shipped = {n.executable: n.parameters for n in launch_nodes(launch, args)}
+    assert 'max_tilt' not in shipped['pour_controller_node']  # config/robot.yaml sets none
+    cell = tmp_path / 'cell.yaml'
+    cell.write_text(
+        '/**/pour_controller_node:\n  ros__parameters: {max_tilt: 0.9, target_air_column: 0.06}\n'
+        '/**/ur5_arm_node:\n  ros__parameters: {upright_position: 0.7}\n'
+    )
+    mine = {n.executable: n.parameters
+            for n in launch_nodes(launch, {**args, 'params_file': str(cell)})}
+    assert mine['pour_controller_node']['max_tilt'] == 0.9
+    assert mine['pour_controller_node']['target_air_column'] == 0.06  # over the argument
+    assert mine['ur5_arm_node']['upright_position'] == 0.7
+    assert mine['inference_node'] == shipped['inference_node']
