@@ -124,12 +124,14 @@ def summary_table(rows) -> str:
         )
     out += [
         '',
-        '| container | pours | mean abs final error mm | mean H_a error mm |',
+        '| container | pours | mean abs final error mm (DONE pours) | mean H_a error mm |',
         '|---|---|---|---|',
     ]
     for name in sorted({r['container'] for r in rows}):
         rs = [r for r in rows if r['container'] == name]
-        fe = [abs(r['final_error_mm']) for r in rs if np.isfinite(r.get('final_error_mm', np.nan))]
+        # (an aborted pour stopped where it failed, not at its target)
+        fe = [abs(r['final_error_mm']) for r in rs
+              if r['state'] == 'DONE' and np.isfinite(r.get('final_error_mm', np.nan))]
         he = [
             r['mean_abs_error_mm'] for r in rs if np.isfinite(r.get('mean_abs_error_mm', np.nan))
         ]

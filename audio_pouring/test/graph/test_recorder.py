@@ -538,3 +538,15 @@ def test_bag_replay_node_waits_for_min_subscribers_and_replays_a_bag_whose_count
     for n in (node, *listeners):
         ex.remove_node(n)
         n.destroy_node()
+
+
+def test_a_containers_mean_final_error_is_of_its_done_pours():
+    from audio_pouring.analysis.report import summary_table
+
+    def row(bag, state, err):
+        return {'bag': bag, 'container': 'glass', 'state': state, 'target_mm': 50.0,
+                'final_error_mm': err, 'mean_abs_error_mm': 1.0, 'reference': 'scale'}
+
+    table = summary_table([row('a', 'DONE', 2.0), row('b', 'ABORTED: arm fault', -20.7)])
+    # (the aborted pour, stopped where it failed, made it 11.35)
+    assert '| glass | 2 | 2.00 | 1.00 |' in table
