@@ -18,12 +18,14 @@ import time
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from sensor_msgs.msg import Range
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 import torch
 
 from .common import declare
 from .common import Diagnostics
 from .common import Growth
+from .common import LATCHED_QOS
 from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import on_set
@@ -54,10 +56,15 @@ from ..resources import default_model_path
 LOST_FRAMES_GAP_HOPS = 1.5
 
 
+POURING = ('POURING', 'STOPPING')  # pour_state while the level is still being read to a stop
+
+
 class InferenceNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__('inference_node', **node_kwargs)
         self.p = declare(self, INFERENCE)
+        # the controller's, as pour_state says: a container or a tracker set mid-pour is refused
+        self.pour_state = ''
         path = Path(self.p['model_path'] or default_model_path())
         model = load_model(path, DspConfig())  # a wrong file fails here, loudly
         self.cfg = model.cfg
@@ -95,6 +102,7 @@ class InferenceNode(Node):
             Image, 'spectrogram', self.on_spectrogram, stream_reader_qos(self.p['lossless'])
         )
         self.create_service(Trigger, '~/reset', self.on_reset)
+        self.create_subscription(String, 'pour_state', self.on_pour_state, LATCHED_QOS)
         Diagnostics(self, self.diagnostics)
         self.get_logger().info(
             f'model {path} ({self.readout.net.n_members} x {self.cfg.kind}, '
@@ -116,8 +124,21 @@ class InferenceNode(Node):
             return None
         return ResonanceTracker.for_container(container, self.cfg.dsp)
 
+    def on_pour_state(self, msg):
+        self.pour_state = msg.data
+
     def validate(self, values):
+        changed = {k for k, v in values.items() if v != self.p.get(k)}
         values = {**self.p, **values}
+        fused = bool(values['tracker_weight']) != bool(self.p['tracker_weight'])
+        if self.pour_state in POURING and ('container' in changed or fused):
+            # a tracker started afresh reads near the top, as if the container were empty:
+            # the air column long for a while, a late stop (the controller sets the container
+            # at each start, before the pour)
+            return (
+                f'container and tracker_weight (to or from 0) cannot change while a pour runs '
+                f'({self.pour_state})'
+            )
         name = values['container']
         reason = unknown_container(self.containers, name) if name else None
         if reason:

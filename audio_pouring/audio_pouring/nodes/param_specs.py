@@ -91,7 +91,8 @@ INFERENCE = (
         'container',
         '',
         'target container profile from containers_file: tells the model the '
-        'mouth radius; empty: unknown (less accurate)',
+        'mouth radius; empty: unknown (less accurate). pour_controller_node sets its own at '
+        'each start; refused while pour_state is POURING or STOPPING',
     ),
     Param(
         'containers_file', '', 'container profiles YAML; empty: the shipped one', read_only=True
@@ -102,7 +103,7 @@ INFERENCE = (
         "share of the resonance tracker's reading in air_column, the network's the rest; "
         'needs `container` (the tracker is told its height and taper; a container with a '
         'neck is read by the network alone); 0: the network alone, as the simulator is heard '
-        f'best; {REAL_TRACKER_WEIGHT} on real audio',
+        f'best; {REAL_TRACKER_WEIGHT} on real audio; to or from 0 refused while a pour runs',
         (0.0, 1.0),
     ),
     Param('frame_id', 'container_mouth', 'frame_id of the air_column Range'),

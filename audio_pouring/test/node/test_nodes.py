@@ -338,6 +338,17 @@ def test_inference_node_fuses_the_tracker_only_when_told_the_container(graph, ti
     assert node.set_parameters([Parameter('tracker_weight', value=0.5)])[0].successful
     assert node.readout.tracker is tracker
     assert node.readout.tracker_weight == 0.5
+    # while the controller pours, no new container nor a tracker taken away or added: a
+    # tracker started afresh reads as if the container were empty (a late stop)
+    from std_msgs.msg import String
+
+    node.on_pour_state(String(data='POURING'))
+    for name, value in (('container', 'mug'), ('tracker_weight', 0.0)):
+        refused = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not refused.successful and 'while a pour runs (POURING)' in refused.reason
+    assert node.readout.tracker is tracker and node.p['container'] == 'glass'
+    assert node.set_parameters([Parameter('container', value='glass')])[0].successful
+    node.on_pour_state(String(data='DONE'))
     assert not node.set_parameters([Parameter('container', value='')])[0].successful
     assert node.set_parameters([Parameter('tracker_weight', value=0.0)])[0].successful
     assert node.readout.tracker is None
