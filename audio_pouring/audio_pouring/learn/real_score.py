@@ -149,7 +149,7 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE, unread=None) -
     for c in clips:
         try:
             frames = _frames_of(c, dsp)
-        except (RuntimeError, ValueError) as exc:  # (soundfile's errors are RuntimeErrors)
+        except ValueError as exc:
             warnings.warn(f'{c.item} left out: {exc}', stacklevel=2)
             if unread is not None:
                 unread[c.item] = str(exc)
@@ -166,7 +166,10 @@ def clip_frames(clips, dsp: DspConfig = DspConfig(), cache=CACHE, unread=None) -
 
 def _frames_of(clip, dsp: DspConfig) -> np.ndarray:
     """Return a clip's dB frames, or raise a ValueError saying why it cannot be scored."""
-    x, sr = clip.audio()
+    try:
+        x, sr = clip.audio()
+    except RuntimeError as exc:  # (soundfile's: it stops decoding)
+        raise ValueError(f'its audio cannot be read: {exc}') from exc
     reason = sample_refusal(x)  # (as spectrogram_node and `estimate` refuse it)
     if reason:
         raise ValueError(f'its audio cannot be heard: {reason}')

@@ -94,7 +94,7 @@ class BagReplayNode(Node):
             'waiting for the last acknowledgements' if self.ack_deadline is not None else
             'held by a subscriber behind' if self.held else 'replaying'
         )
-        return WARN if waiting else OK, state, {
+        return WARN if waiting or self.held else OK, state, {
             'published': self.published, 'total': self.bag.count}
 
     def destroy_node(self):

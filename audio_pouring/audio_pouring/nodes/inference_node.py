@@ -131,7 +131,9 @@ class InferenceNode(Node):
         changed = {k for k, v in values.items() if v != self.p.get(k)}
         values = {**self.p, **values}
         fused = bool(values['tracker_weight']) != bool(self.p['tracker_weight'])
-        if self.pour_state in POURING and ('container' in changed or fused):
+        # (a controller gone since leaves its last state here: no pour runs without it)
+        pouring = self.pour_state in POURING and self.count_publishers('pour_state') > 0
+        if pouring and ('container' in changed or fused):
             # a tracker started afresh reads near the top, as if the container were empty:
             # the air column long for a while, a late stop (the controller sets the container
             # at each start, before the pour)

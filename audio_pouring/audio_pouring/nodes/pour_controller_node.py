@@ -308,8 +308,10 @@ class PourControllerNode(Node):
         await self.wait_until(told.done, TELL_INFERENCE_WAIT_S)
         if not told.done():
             self.inference_params.remove_pending_request(told)
-            return f'inference_node did not answer within {TELL_INFERENCE_WAIT_S:g} s ' \
-                f'when told container {name!r}'
+            return self.start_aborted or (  # (an abort or a cancel ended the wait)
+                f'inference_node did not answer within {TELL_INFERENCE_WAIT_S:g} s when told '
+                f'container {name!r}'
+            )
         result = told.result().results[0]
         if not result.successful:
             return f'inference_node refused container {name!r}: {result.reason}'
@@ -413,6 +415,8 @@ class PourControllerNode(Node):
                 self.destroy_timer(timer)
 
     def on_pour_cancel(self, goal_handle):
+        if self.claimed and self.goal is None:  # not begun yet (its wait): it never does
+            self.start_aborted = 'Pour goal cancelled'
         self.ctl.abort(self.now(), 'Pour goal cancelled')
         self.step()
         return CancelResponse.ACCEPT

@@ -340,15 +340,25 @@ def test_inference_node_fuses_the_tracker_only_when_told_the_container(graph, ti
     assert node.readout.tracker_weight == 0.5
     # while the controller pours, no new container nor a tracker taken away or added: a
     # tracker started afresh reads as if the container were empty (a late stop)
+    from audio_pouring.nodes.common import LATCHED_QOS
     from std_msgs.msg import String
 
-    node.on_pour_state(String(data='POURING'))
+    ex, probe = graph
+    ex.add_node(node)
+    controller = probe.create_publisher(String, 'pour_state', LATCHED_QOS)
+    controller.publish(String(data='POURING'))
+    spin_until(ex, lambda: node.pour_state == 'POURING', timeout=10.0)
     for name, value in (('container', 'mug'), ('tracker_weight', 0.0)):
         refused = node.set_parameters([Parameter(name, value=value)])[0]
         assert not refused.successful and 'while a pour runs (POURING)' in refused.reason
     assert node.readout.tracker is tracker and node.p['container'] == 'glass'
     assert node.set_parameters([Parameter('container', value='glass')])[0].successful
-    node.on_pour_state(String(data='DONE'))
+    # a controller gone mid-pour leaves POURING here, and no pour runs: a container is taken
+    probe.destroy_publisher(controller)
+    spin_until(ex, lambda: node.count_publishers('pour_state') == 0, timeout=10.0)
+    assert node.set_parameters([Parameter('container', value='mug')])[0].successful
+    assert node.set_parameters([Parameter('container', value='glass')])[0].successful
+    ex.remove_node(node)
     assert not node.set_parameters([Parameter('container', value='')])[0].successful
     assert node.set_parameters([Parameter('tracker_weight', value=0.0)])[0].successful
     assert node.readout.tracker is None
@@ -801,6 +811,75 @@ def test_a_container_inference_node_refuses_or_cannot_be_told_is_no_start(
     for n in (node, inference):
         ex.remove_node(n)
         n.destroy_node()
+
+
+def test_a_cancel_or_an_abort_while_inference_node_is_told_the_container_pours_nothing(
+    graph, tiny_model
+):
+    import threading
+
+    from action_msgs.msg import GoalStatus
+    from audio_pouring_interfaces.action import Pour
+    from rcl_interfaces.msg import SetParametersResult
+    from rclpy.action import ActionClient
+    from std_srvs.srv import Trigger
+
+    told, answer = threading.Event(), threading.Event()
+
+    class BusyInference(Node):  # answers the container set only when the test says so
+        def __init__(self):
+            super().__init__('inference_node')
+            self.declare_parameter('container', '')
+            self.add_on_set_parameters_callback(self.check)
+            self.create_service(Trigger, '~/reset', lambda request, response: response)
+
+        def check(self, params):
+            told.set()
+            answer.wait(10.0)
+            return SetParametersResult(successful=True)
+
+    busy = BusyInference()
+    own = SingleThreadedExecutor()
+    own.add_node(busy)
+    threading.Thread(target=own.spin, daemon=True).start()
+    ex, probe = graph
+    node = _controller(tiny_model)
+    node.set_parameters([Parameter('container', value='glass')])
+    ex.add_node(node)
+    spin_until(ex, lambda: node.inference_params.service_is_ready()
+               and node.reset_client.service_is_ready(), timeout=10.0)
+    client = ActionClient(probe, Pour, 'pour_controller_node/pour')
+    spin_until(ex, client.server_is_ready, timeout=10.0)
+    _ready_inputs(node)
+    sent = client.send_goal_async(Pour.Goal(target_air_column=0.06))
+    spin_until(ex, told.is_set, timeout=10.0)
+    cancel = sent.result().cancel_goal_async()
+    spin_until(ex, cancel.done, timeout=10.0)
+    answer.set()  # (then the pour began, and ran to its target)
+    done = sent.result().get_result_async()
+    spin_until(ex, done.done, timeout=10.0)
+    assert done.result().status == GoalStatus.STATUS_CANCELED
+    assert node.ctl.state.value == 'IDLE'
+    # the same for `start` and `abort`: the start says why (it said inference_node was late)
+    told.clear()
+    answer.clear()
+    start = probe.create_client(Trigger, 'pour_controller_node/start')
+    abort = probe.create_client(Trigger, 'pour_controller_node/abort')
+    spin_until(ex, lambda: start.service_is_ready() and abort.service_is_ready(), timeout=10.0)
+    _ready_inputs(node)
+    started = start.call_async(Trigger.Request())
+    spin_until(ex, told.is_set, timeout=10.0)
+    aborted = abort.call_async(Trigger.Request())
+    spin_until(ex, aborted.done, timeout=10.0)
+    answer.set()
+    spin_until(ex, started.done, timeout=10.0)
+    assert not started.result().success and started.result().message == 'abort requested'
+    assert node.ctl.state.value == 'IDLE'
+    client.destroy()
+    ex.remove_node(node)
+    node.destroy_node()
+    own.shutdown()
+    busy.destroy_node()
 
 
 @pytest.mark.parametrize('target', [0.0, 0.004, 0.0099])
