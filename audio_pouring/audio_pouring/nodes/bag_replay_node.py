@@ -24,7 +24,6 @@ from rclpy.node import Node
 
 from .common import declare
 from .common import Diagnostics
-from .common import LOSSLESS_DEPTH
 from .common import LOSSLESS_STREAM_QOS
 from .common import OK
 from .common import run
@@ -36,9 +35,10 @@ from ..core.contracts import RECORDED_TOPICS
 
 SETTLE_S = 0.5
 ACK_TIMEOUT_S = 10.0  # at the end, for the subscribers to acknowledge the last messages
-# no more are published while this many are unacknowledged: under the writer's depth, which
-# would overwrite what a slow subscriber has not had yet (a slow consumer slows the replay)
-UNACKED_MAX = LOSSLESS_DEPTH // 2
+# no more are published while this many are unacknowledged: far under the writer's depth,
+# which would overwrite what a slow subscriber has not had yet (a slow consumer slows the
+# replay)
+UNACKED_MAX = 100
 
 
 class BagReplayNode(Node):

@@ -89,8 +89,12 @@ def test_a_lossless_replay_far_faster_than_real_time_loses_nothing():
         with Session(procs) as s:
             n = s.node
             s.wait_listened(('spectrogram_node', 'inference_node'))
+            # (this monitor's audio reader and spectrogram_node's: with one, the replay can
+            # start before spectrogram_node's reader is matched, which then gets only what the
+            # writer kept)
             procs.start(
-                'bag_replay_node', {'bag': str(DATA / bag), 'rate': 100.0}, one_shot=True
+                'bag_replay_node', {'bag': str(DATA / bag), 'rate': 100.0, 'min_subscribers': 2},
+                one_shot=True,
             )
             s.spin_until(
                 lambda: n.counts['air_column'] >= n_frames, 60.0, 'every frame to be read'
