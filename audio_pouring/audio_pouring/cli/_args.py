@@ -81,3 +81,9 @@ def _finite(obj):
 def write_json(path, obj) -> None:
     """Write obj as strict JSON: a NaN (no figure) is null, which every parser reads."""
     Path(path).write_text(json.dumps(_finite(obj), indent=1, allow_nan=False))
+
+
+def figures_line(row: dict) -> str:
+    """Return a row of figures as one line: 'name value, ...', floats to two places."""
+    return ', '.join(f'{k} {v:.2f}' if isinstance(v, float) else f'{k} {v}'
+                     for k, v in row.items())

@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: MIT
 """Plot a recorded pour, or tabulate many."""
 
+from ._args import figures_line
 from ._args import output_file
 
 HELP = 'plot a recorded pour, or tabulate many (--summary)'
@@ -25,5 +26,5 @@ def main(args):
     if len(args.bags) != 1 or not args.output:
         raise ValueError('one BAG and -o PNG, or --summary over any number of bags')
     s = report(args.bags, args.output, containers_file=args.containers)
-    print(', '.join(f'{k} {v:.2f}' if isinstance(v, float) else f'{k} {v}' for k, v in s.items()))
+    print(figures_line(s))
     print(f'plot -> {args.output}')

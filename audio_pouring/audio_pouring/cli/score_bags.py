@@ -2,6 +2,7 @@
 # SPDX-License-Identifier: MIT
 """Score a model on recorded, scale-labelled pours."""
 
+from ._args import figures_line
 from ._args import output_file
 from ._args import set_threads
 from ._args import write_json
@@ -33,11 +34,9 @@ def main(args):
     )
     scored = [r for r in per_bag if 'skipped' not in r]
     for row in per_bag:
-        print(', '.join(f'{k} {v:.2f}' if isinstance(v, float) else f'{k} {v}'
-                        for k, v in row.items()))
+        print(figures_line(row))
     if not scored:  # (it printed '0 pours' and succeeded)
         raise ValueError('no pour of these bags could be scored (each skipped, above)')
-    figures = ', '.join(f'{k} {v:.2f}' for k, v in mean.items())
-    print(f'{args.model}: {len(scored)} pours, mean |H_a error| (mm): {figures}')
+    print(f'{args.model}: {len(scored)} pours, mean |H_a error| (mm): {figures_line(mean)}')
     if args.json:
         write_json(args.json, {'mean': mean, 'pours': per_bag})

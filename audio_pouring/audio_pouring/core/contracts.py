@@ -173,7 +173,8 @@ def unpack_audio_chunk(msg):
 def _check_layout(rate, channels):
     """Raise AudioMessageError unless rate is one a device runs at and channels >= 1."""
     if not AUDIO_RATES[0] <= rate <= AUDIO_RATES[1]:
-        raise AudioMessageError(f'sample rate {rate} Hz is outside 4-384 kHz')
+        lo, hi = (r // 1000 for r in AUDIO_RATES)
+        raise AudioMessageError(f'sample rate {rate} Hz is outside {lo}-{hi} kHz')
     if channels < 1:
         raise AudioMessageError(f'{channels} channels')
 

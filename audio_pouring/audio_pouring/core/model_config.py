@@ -102,7 +102,7 @@ def model_file(path) -> Path:
     """Return path as a Path, or raise FileNotFoundError saying why it is no model file."""
     path = Path(path)
     if path.is_dir():
-        raise FileNotFoundError(f'model_path {path} is a folder, not a model file')
+        raise FileNotFoundError(f'{path} is a folder, not a model file')
     if not path.is_file():
         raise FileNotFoundError(f'model file not found: {path}')
     return path

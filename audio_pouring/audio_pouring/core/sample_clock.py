@@ -61,10 +61,9 @@ RATE_WINDOW_S = 4.0
 RATE_TOLERANCE = 0.5
 # The rates audio devices run at. A stream that comes within DEVICE_RATE_MATCH of one
 # of them above its label is mislabelled: 48 kHz labelled 44.1 kHz hears every sound 8 %
-# low, and reads the air column 5-7 mm long (an overfill). Only above: audio lost on the
-# way (a loaded host, a mic's dropped buffers) makes a stream slower, never faster (a
-# fake mic on a busy machine came at 73 % of its label, refused as a 32 kHz device: the
-# pour went unheard), and a slower mislabel reads the column short, an early stop
+# low, and reads the air column long (an overfill). Only above: audio lost on the way (a
+# loaded host, a mic's dropped buffers) makes a stream slower, never faster, and a slower
+# mislabel reads the column short, an early stop
 DEVICE_RATES = (8000, 11025, 16000, 22050, 24000, 32000, 44100, 48000, 88200, 96000, 192000)
 DEVICE_RATE_MATCH = 0.015
 

@@ -57,11 +57,10 @@ JOINT_STATES_QOS = RELIABLE_QOS
 # has matched before the reader has matched the writer (discovery is not
 # symmetric; under load the gap was ~0.8 s) still gets what was sent meanwhile.
 # The writer keeps the last LOSSLESS_DEPTH for late readers and for those that have not
-# acknowledged yet (keep-all and transient-local, it would keep the whole stream; at 200,
-# a reader matched after a 100x replay's first 200 chunks never had them); a reader keeps
-# all it has not taken, so that a slow one holds a backlog rather than overwriting it
-# (keep-last, it lost a run of chunks, and each was acknowledged: in its history, not yet
-# taken).
+# acknowledged yet (keep-all and transient-local, it would keep the whole stream): deep
+# enough for a reader matched after a fast replay's burst. A reader keeps all it has not
+# taken, so that a slow one holds a backlog: keep-last overwrites what it has not taken,
+# and those were acknowledged (in its history) all the same.
 LOSSLESS_DEPTH = 2000
 LOSSLESS_STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -43,14 +43,12 @@ from .messages import air_column_range
 from .messages import JointReader
 from .messages import pack_audio
 from .param_specs import FAKE_MIC
+from .param_specs import MIN_SCALE_RATE
 from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..resources import default_containers_file
 from ..sim.scene import PouringScene
 from ..sim.world import SourceConfig
-
-# a scale read less often than this says nothing within a pour (and 1 / rate overflows a timer)
-MIN_SCALE_RATE = 0.1
 
 
 class FakeMicNode(Node):

@@ -42,6 +42,7 @@ from ..core.containers import load_containers
 from ..core.containers import unknown_container
 from ..core.contracts import INVALID
 from ..core.contracts import NO_READING
+from ..core.control import PourState
 from ..core.dsp import DspConfig
 from ..core.estimator import ModelReadout
 from ..core.model import load_model
@@ -56,7 +57,8 @@ from ..resources import default_model_path
 LOST_FRAMES_GAP_HOPS = 1.5
 
 
-POURING = ('POURING', 'STOPPING')  # pour_state while the level is still being read to a stop
+# pour_state while the level is still being read to a stop
+POURING = (PourState.POURING.value, PourState.STOPPING.value)
 
 
 class InferenceNode(Node):

@@ -32,6 +32,8 @@ from ..core.trajectory_controller import ARM_DRIVERS
 from ..core.trajectory_controller import GOAL_HORIZON_PERIODS
 
 _POUR = PourConfig()
+# a scale read less often than this says nothing within a pour (and 1 / rate overflows a timer)
+MIN_SCALE_RATE = 0.1
 _ARM = ArmLimits()
 
 
@@ -58,7 +60,8 @@ SPECTROGRAM = (
     Param(
         'expected_sample_rate',
         0,
-        'refuse audio at any other rate (Hz, 4000-384000); 0 accepts any rate and resamples it',
+        f'refuse audio at any other rate (Hz, {AUDIO_RATES[0]}-{AUDIO_RATES[1]}); 0 accepts '
+        'any rate and resamples it',
         (0, AUDIO_RATES[1]),
     ),
     Param(
@@ -519,7 +522,7 @@ FAKE_MIC = (
         'scale_rate',
         1.0,
         'a kitchen scale under the target: scale/weight (grams of liquid) at this rate '
-        '(Hz, at least 0.1; the paper used 1 Hz); 0: no scale',
+        f'(Hz, at least {MIN_SCALE_RATE:g}; the paper used 1 Hz); 0: no scale',
         (0.0, 100.0),
         read_only=True,
     ),
